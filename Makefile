@@ -1,0 +1,31 @@
+# The two set-up commands of the README:
+#   make demo   - the main job: fly the default mission and write its picture (out/)
+#   make test   - the whole test suite
+# Both create .venv and install the project (with its test extra) on first use.
+
+VENV ?= .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed-stamp
+
+.PHONY: demo test lint bench clean
+
+$(STAMP): pyproject.toml
+	python3 -m venv $(VENV)
+	$(VENV)/bin/pip install --quiet --upgrade pip
+	$(VENV)/bin/pip install --quiet -e '.[test]'
+	touch $(STAMP)
+
+demo: $(STAMP)
+	mkdir -p out
+	$(VENV)/bin/genex-companion simulate config/missions/paper-2d-two.yaml \
+		--plot out/demo.png --json out/demo.json --csv out/demo.csv
+
+test: $(STAMP)
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/pytest -n 2 --dist loadgroup -q
+
+bench: $(STAMP)
+	$(PY) -m bench
+
+clean:
+	rm -rf out .pytest_cache .ruff_cache
