@@ -1,0 +1,346 @@
+"""Asyncio byte links for pymavlink/MAVProxy-style connection URLs (no blocking I/O, no threads).
+
+    udpin:HOST:PORT      listen on UDP; reply to whoever sent last (PX4 SITL: udpin:0.0.0.0:14540)
+    udp:HOST:PORT        alias of udpin
+    udpout:HOST:PORT     send to HOST:PORT from an ephemeral (or given) local port
+    tcp:HOST:PORT        connect to a TCP server (ArduPilot SITL: tcp:127.0.0.1:5760)
+    tcpin:HOST:PORT      serve TCP; talk to every connected client
+    serial:DEVICE:BAUD   a serial port in raw mode (serial:/dev/ttyACM0:921600); BAUD optional
+
+A link delivers received bytes to `on_data(data, source)` from the event loop (source names the
+peer, so a server can keep one parser per client) and reports loss through `on_lost(reason)`.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import os
+import termios
+import tty
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+OnData = Callable[[bytes, object], None]
+OnLost = Callable[[str], None]
+
+_KINDS = ("udpin", "udpout", "tcp", "tcpin", "serial")
+
+
+class LinkUrlError(ValueError):
+    """A connection URL that cannot be used; the message says what was expected."""
+
+
+@dataclass(frozen=True)
+class Endpoint:
+    kind: str  # one of _KINDS
+    host: str = ""
+    port: int = 0
+    device: str = ""
+    baud: int = 57600
+
+    def __str__(self) -> str:
+        if self.kind == "serial":
+            return f"serial:{self.device}:{self.baud}"
+        return f"{self.kind}:{self.host}:{self.port}"
+
+
+def parse_url(url: str) -> Endpoint:
+    """Parse `udpin:0.0.0.0:14540`, `tcp:127.0.0.1:5760`, `serial:/dev/ttyACM0:921600`, ...
+
+    `udpin://0.0.0.0:14540` (MAVSDK style) is accepted too.
+    """
+    text = url.strip().replace("://", ":")
+    kind, _, rest = text.partition(":")
+    kind = {"udp": "udpin"}.get(kind, kind)
+    if kind not in _KINDS or not rest:
+        raise LinkUrlError(
+            f"connection URL {url!r}: expected udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT, "
+            "tcpin:HOST:PORT or serial:DEVICE[:BAUD]"
+        )
+    if kind == "serial":
+        device, _, baud = rest.rpartition(":")
+        if not device or not baud.isdigit():
+            device, baud = rest, "57600"
+        if not device.startswith("/"):
+            raise LinkUrlError(f"connection URL {url!r}: serial device must be an absolute path")
+        return Endpoint(kind, device=device, baud=int(baud))
+    host, _, port = rest.rpartition(":")
+    # Port 0 (an ephemeral port) only makes sense where we listen.
+    lowest = 0 if kind in ("udpin", "tcpin") else 1
+    if not host or not port.isdigit() or not lowest <= int(port) < 65536:
+        raise LinkUrlError(f"connection URL {url!r}: expected {kind}:HOST:PORT with PORT 1-65535")
+    return Endpoint(kind, host=host, port=int(port))
+
+
+@dataclass
+class LinkStats:
+    rx_bytes: int = 0
+    tx_bytes: int = 0
+    tx_dropped: int = 0  # nothing to send to yet (udpin before any peer), or write failed
+
+
+@dataclass(eq=False)
+class Link:
+    """An open link. `send()` never blocks; `close()` is idempotent."""
+
+    endpoint: Endpoint
+    stats: LinkStats = field(default_factory=LinkStats)
+    _send: Callable[[bytes], bool] | None = None
+    _close: Callable[[], None] | None = None
+    closed: bool = False
+    local_port: int = 0
+
+    def send(self, data: bytes) -> None:
+        if self.closed or self._send is None or not self._send(data):
+            self.stats.tx_dropped += 1
+            return
+        self.stats.tx_bytes += len(data)
+
+    def close(self) -> None:
+        if not self.closed:
+            self.closed = True
+            if self._close is not None:
+                self._close()
+
+
+class _Udp(asyncio.DatagramProtocol):
+    def __init__(self, link: Link, on_data: OnData, fixed_peer: tuple | None) -> None:
+        self.link, self.on_data = link, on_data
+        self.peer = fixed_peer
+        self.fixed = fixed_peer is not None
+        self.transport: asyncio.DatagramTransport | None = None
+
+    def connection_made(self, transport: asyncio.BaseTransport) -> None:
+        self.transport = transport  # type: ignore[assignment]
+
+    def datagram_received(self, data: bytes, addr: tuple) -> None:
+        if not self.fixed:
+            self.peer = addr
+        self.link.stats.rx_bytes += len(data)
+        self.on_data(data, addr)
+
+    def error_received(self, exc: Exception) -> None:
+        # ICMP port unreachable while the peer is not up yet: not a lost link for UDP.
+        self.link.stats.tx_dropped += 1
+
+    def send(self, data: bytes) -> bool:
+        if self.transport is None or self.peer is None or self.transport.is_closing():
+            return False
+        self.transport.sendto(data, self.peer)
+        return True
+
+
+async def _open_udp(ep: Endpoint, on_data: OnData, local_port: int | None) -> Link:
+    loop = asyncio.get_running_loop()
+    link = Link(ep)
+    if ep.kind == "udpin":
+        proto = _Udp(link, on_data, None)
+        transport, _ = await loop.create_datagram_endpoint(
+            lambda: proto, local_addr=(ep.host, ep.port)
+        )
+    else:
+        proto = _Udp(link, on_data, (ep.host, ep.port))
+        local = (
+            "0.0.0.0" if ep.host not in ("127.0.0.1", "localhost") else "127.0.0.1",
+            local_port or 0,
+        )
+        transport, _ = await loop.create_datagram_endpoint(lambda: proto, local_addr=local)
+    link._send = proto.send
+    link._close = transport.close
+    link.local_port = transport.get_extra_info("sockname")[1]
+    return link
+
+
+async def _pump(
+    reader: asyncio.StreamReader,
+    link: Link,
+    on_data: OnData,
+    source: object,
+    on_eof: Callable[[str], None],
+) -> None:
+    try:
+        while True:
+            data = await reader.read(65536)
+            if not data:
+                on_eof("peer closed the connection")
+                return
+            link.stats.rx_bytes += len(data)
+            on_data(data, source)
+    except (ConnectionError, OSError) as exc:
+        on_eof(f"connection error: {exc}")
+
+
+def _writer_send(writer: asyncio.StreamWriter) -> Callable[[bytes], bool]:
+    def send(data: bytes) -> bool:
+        if writer.is_closing():
+            return False
+        # A peer that stops reading must not make us buffer forever: drop beyond 1 MiB.
+        if writer.transport.get_write_buffer_size() > 1 << 20:
+            return False
+        writer.write(data)
+        return True
+
+    return send
+
+
+async def _open_tcp(ep: Endpoint, on_data: OnData, on_lost: OnLost) -> Link:
+    reader, writer = await asyncio.open_connection(ep.host, ep.port)
+    link = Link(ep)
+
+    def eof(reason: str) -> None:
+        if not link.closed:
+            link.close()
+            on_lost(reason)
+
+    task = asyncio.get_running_loop().create_task(_pump(reader, link, on_data, ep, eof))
+    link._send = _writer_send(writer)
+
+    def close() -> None:
+        task.cancel()
+        writer.close()
+
+    link._close = close
+    link.local_port = writer.get_extra_info("sockname")[1]
+    return link
+
+
+async def _open_tcp_server(ep: Endpoint, on_data: OnData) -> Link:
+    link = Link(ep)
+    clients: dict[object, asyncio.StreamWriter] = {}
+    tasks: set[asyncio.Task] = set()
+
+    async def handle(reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
+        peer = writer.get_extra_info("peername")
+        clients[peer] = writer
+        try:
+            await _pump(reader, link, on_data, peer, lambda _r: None)
+        finally:
+            clients.pop(peer, None)
+            writer.close()
+
+    def on_client(reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
+        t = asyncio.get_running_loop().create_task(handle(reader, writer))
+        tasks.add(t)
+        t.add_done_callback(tasks.discard)
+
+    server = await asyncio.start_server(on_client, ep.host, ep.port)
+
+    def send(data: bytes) -> bool:
+        sent = False
+        for w in list(clients.values()):
+            sent = _writer_send(w)(data) or sent
+        return sent
+
+    def close() -> None:
+        server.close()
+        for w in clients.values():
+            w.close()
+        for t in tasks:
+            t.cancel()
+
+    link._send, link._close = send, close
+    link.local_port = server.sockets[0].getsockname()[1]
+    return link
+
+
+def _baud_constant(baud: int) -> int:
+    const = getattr(termios, f"B{baud}", None)
+    if const is None:
+        raise LinkUrlError(f"serial baud rate {baud} is not supported by this system")
+    return const
+
+
+async def _open_serial(ep: Endpoint, on_data: OnData, on_lost: OnLost) -> Link:
+    loop = asyncio.get_running_loop()
+    fd = os.open(ep.device, os.O_RDWR | os.O_NOCTTY | os.O_NONBLOCK)
+    try:
+        tty.setraw(fd)
+        attrs = termios.tcgetattr(fd)
+        speed = _baud_constant(ep.baud)
+        attrs[4] = attrs[5] = speed
+        termios.tcsetattr(fd, termios.TCSANOW, attrs)
+    except termios.error:
+        pass  # a pty or a USB CDC device ignores line settings; the bytes still flow
+    link = Link(ep)
+    pending = bytearray()
+
+    def lost(reason: str) -> None:
+        if not link.closed:
+            link.close()
+            on_lost(reason)
+
+    def readable() -> None:
+        try:
+            data = os.read(fd, 65536)
+        except BlockingIOError:
+            return
+        except OSError as exc:  # device unplugged: EIO
+            lost(f"serial device error: {exc}")
+            return
+        if not data:
+            lost("serial device closed")
+            return
+        link.stats.rx_bytes += len(data)
+        on_data(data, ep.device)
+
+    def writable() -> None:
+        try:
+            n = os.write(fd, pending)
+        except BlockingIOError:
+            return
+        except OSError as exc:
+            lost(f"serial device error: {exc}")
+            return
+        del pending[:n]
+        if not pending:
+            loop.remove_writer(fd)
+
+    def send(data: bytes) -> bool:
+        if len(pending) > 1 << 16:  # the port cannot keep up: drop, do not queue stale setpoints
+            return False
+        if not pending:
+            try:
+                n = os.write(fd, data)
+            except BlockingIOError:
+                n = 0
+            data = data[n:]
+            if data:
+                pending.extend(data)
+                loop.add_writer(fd, writable)
+        else:
+            pending.extend(data)
+        return True
+
+    def close() -> None:
+        with contextlib.suppress(Exception):
+            loop.remove_reader(fd)
+            loop.remove_writer(fd)
+        with contextlib.suppress(OSError):
+            os.close(fd)
+
+    loop.add_reader(fd, readable)
+    link._send, link._close = send, close
+    return link
+
+
+async def open_link(
+    url_or_endpoint: str | Endpoint,
+    on_data: OnData,
+    on_lost: OnLost | None = None,
+    *,
+    local_port: int | None = None,
+) -> Link:
+    """Open a link. Raises LinkUrlError for a bad URL and OSError when it cannot be opened.
+
+    `local_port` fixes the source port of a `udpout` link (PX4 SITL sends from 14580).
+    """
+    ep = parse_url(url_or_endpoint) if isinstance(url_or_endpoint, str) else url_or_endpoint
+    lost = on_lost or (lambda _reason: None)
+    if ep.kind in ("udpin", "udpout"):
+        return await _open_udp(ep, on_data, local_port)
+    if ep.kind == "tcp":
+        return await _open_tcp(ep, on_data, lost)
+    if ep.kind == "tcpin":
+        return await _open_tcp_server(ep, on_data)
+    return await _open_serial(ep, on_data, lost)

@@ -1,0 +1,155 @@
+"""The shared codec and the asyncio links, over real loopback sockets and a real pty."""
+
+from __future__ import annotations
+
+import asyncio
+import os
+import random
+
+import pytest
+
+from genex_companion.mavlink.codec import MavCodec
+from genex_companion.mavlink.transport import LinkUrlError, open_link, parse_url
+
+
+def _heartbeat(codec: MavCodec) -> bytes:
+    return codec.encode(codec.heartbeat_encode(18, 8, 0, 0, 4))
+
+
+@pytest.mark.parametrize(
+    ("url", "kind", "where"),
+    [
+        ("udpin:0.0.0.0:14540", "udpin", 14540),
+        ("udp:127.0.0.1:14550", "udpin", 14550),
+        ("udpin://0.0.0.0:14540", "udpin", 14540),
+        ("tcp:127.0.0.1:5760", "tcp", 5760),
+        ("serial:/dev/ttyACM0:921600", "serial", 921600),
+        ("serial:/dev/ttyAMA0", "serial", 57600),
+    ],
+)
+def test_parse_url_accepts_the_usual_forms(url, kind, where):
+    # GIVEN a MAVProxy-style URL  WHEN parsed  THEN kind and port/baud are as written
+    ep = parse_url(url)
+    assert ep.kind == kind
+    assert where in (ep.port, ep.baud)
+
+
+@pytest.mark.parametrize("url", ["", "udpin", "http:x:1", "tcp:host", "udpout:h:0", "serial:tty0"])
+def test_parse_url_rejects_bad_urls_with_a_clear_message(url):
+    with pytest.raises(LinkUrlError, match="connection URL"):
+        parse_url(url)
+
+
+def test_codec_counts_and_drops_junk_and_bad_crc():
+    # GIVEN a valid frame surrounded by junk and a frame with a broken CRC
+    tx, rx = MavCodec(1, 1), MavCodec(255, 190)
+    good = _heartbeat(tx)
+    bad = bytearray(_heartbeat(tx))
+    bad[-1] ^= 0xFF
+    # WHEN decoded
+    msgs = rx.decode(b"\x01\x02junk" + good + bytes(bad) + good)
+    # THEN the two good frames come out and both bad pieces are counted
+    assert [m.get_type() for m in msgs] == ["HEARTBEAT", "HEARTBEAT"]
+    assert rx.counters.rx_bad_data == 2
+
+
+def test_codec_with_signing_refuses_unsigned_and_wrongly_signed_frames():
+    key = bytes(range(32))
+    vehicle = MavCodec(1, 1, signing_key=key)
+    signed = MavCodec(2, 191, signing_key=key)
+    unsigned = MavCodec(2, 191)
+    wrong = MavCodec(2, 191, signing_key=bytes(32))
+    cmd = (1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0)
+    assert len(vehicle.decode(signed.encode(signed.command_long_encode(*cmd)))) == 1
+    assert vehicle.decode(unsigned.encode(unsigned.command_long_encode(*cmd))) == []
+    assert vehicle.decode(wrong.encode(wrong.command_long_encode(*cmd))) == []
+    assert vehicle.counters.rx_unsigned_refused == 2
+
+
+def test_codec_survives_random_bytes():
+    rng = random.Random(20250713)
+    rx = MavCodec(1, 1)
+    for _ in range(300):
+        rx.decode(bytes(rng.getrandbits(8) for _ in range(rng.randint(1, 300))))
+    tx = MavCodec(2, 1)
+    # after a flood of junk a valid frame (sent twice: the first may be swallowed) gets through
+    out = rx.decode(b"\x00" * 300 + _heartbeat(tx) + _heartbeat(tx))
+    assert out and out[-1].get_type() == "HEARTBEAT"
+    assert rx.counters.rx_bad_data > 0
+
+
+async def _roundtrip(server_url: str, client_url_fmt: str) -> list[str]:
+    got_server: list[bytes] = []
+    got_client: list[bytes] = []
+    server = await open_link(server_url, lambda d, _s: got_server.append(d))
+    client = await open_link(
+        client_url_fmt.format(port=server.local_port), lambda d, _s: got_client.append(d)
+    )
+    tx, rx = MavCodec(1, 1), MavCodec(2, 1)
+    for _ in range(50):
+        client.send(_heartbeat(tx))
+        await asyncio.sleep(0.01)
+        if got_server:
+            break
+    server.send(_heartbeat(tx))
+    for _ in range(50):
+        await asyncio.sleep(0.01)
+        if got_client:
+            break
+    client.close()
+    server.close()
+    return [m.get_type() for m in rx.decode(b"".join(got_server + got_client))]
+
+
+@pytest.mark.parametrize(
+    ("server", "client"),
+    [
+        ("udpin:127.0.0.1:0", "udpout:127.0.0.1:{port}"),
+        ("tcpin:127.0.0.1:0", "tcp:127.0.0.1:{port}"),
+    ],
+)
+def test_links_carry_frames_both_ways_over_loopback(server, client):
+    # GIVEN a listening link and a client link  WHEN each sends a heartbeat
+    types = asyncio.run(_roundtrip(server, client))
+    # THEN both arrive intact
+    assert types.count("HEARTBEAT") >= 2
+
+
+def test_tcp_client_reports_a_lost_link():
+    async def scenario() -> str:
+        lost: list[str] = []
+        server = await open_link("tcpin:127.0.0.1:0", lambda d, s: None)
+        client = await open_link(
+            f"tcp:127.0.0.1:{server.local_port}", lambda d, s: None, lost.append
+        )
+        await asyncio.sleep(0.05)
+        server.close()  # the vehicle goes away
+        for _ in range(100):
+            await asyncio.sleep(0.01)
+            if lost:
+                break
+        client.close()
+        return lost[0] if lost else ""
+
+    assert "closed" in asyncio.run(scenario()) or "error" in asyncio.run(scenario())
+
+
+def test_serial_link_over_a_real_pty():
+    async def scenario() -> list[str]:
+        master, slave = os.openpty()
+        got: list[bytes] = []
+        link = await open_link(f"serial:{os.ttyname(slave)}:921600", lambda d, _s: got.append(d))
+        tx, rx = MavCodec(1, 1), MavCodec(2, 1)
+        os.write(master, _heartbeat(tx))
+        link.send(_heartbeat(tx))
+        for _ in range(100):
+            await asyncio.sleep(0.01)
+            if got:
+                break
+        echoed = os.read(master, 1024)
+        link.close()
+        os.close(master)
+        os.close(slave)
+        return [m.get_type() for m in rx.decode(b"".join(got) + echoed)]
+
+    assert asyncio.run(scenario()).count("HEARTBEAT") == 2
