@@ -1,0 +1,1 @@
+"""Operations: service unit, Dockerfile, notify protocol, geodesy, import-plan, check, fence."""
