@@ -1,0 +1,76 @@
+"""The barrier term (paper eq. 22), in the corrected form of the reference note §5.
+
+Corrected (default), per obstacle i, with d_i = |p - C_i| - R_i the distance to its surface:
+
+    a_i = μ_i ρ ln(R_s,i / max(d_i, d_min)) · (p - C_i)/|p - C_i|    while d_i < R_s,i and closing
+
+i.e. a push straight away from the obstacle that grows without bound (up to d_min) as the
+surface nears, and is zero outside the safety radius R_s,i or while moving away.
+
+Literal (option `literal_eq22`, kept only for comparison): eq. 22 as printed, per axis,
+a_k = μ_i ρ ln(R_s,i / |Δ_k|) with Δ the vector from the vehicle to the nearest surface point,
+active while d_i < R_s,i. It is broken: ln(...) >= 0 pushes +x/+y on whichever side the obstacle
+is, and a component of Δ near zero gives a huge push far from any collision.
+
+Both return the inertial-frame sum; the guidance projects it onto the velocity normal.
+Plain float math: this runs for every obstacle on every guidance step.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+from genex_companion.core.geometry import Obstacle
+
+
+def barrier_accel(
+    position_m: Sequence[float],
+    velocity_m_s: Sequence[float],
+    obstacles: Sequence[Obstacle],
+    rho: float,
+    default_safety_radius_m: float,
+    default_mu: float,
+    d_min_m: float,
+    closing_only: bool = True,
+    literal_eq22: bool = False,
+) -> tuple[float, ...]:
+    """Sum of the barrier pushes [m/s²], inertial frame, same dimension as position_m."""
+    dim = len(position_m)
+    acc = [0.0] * dim
+    px, py = position_m[0], position_m[1]
+    pz = position_m[2] if dim == 3 else 0.0
+    vx, vy = velocity_m_s[0], velocity_m_s[1]
+    vz = velocity_m_s[2] if dim == 3 else 0.0
+    for ob in obstacles:
+        c = ob.center_m
+        dx = px - c[0]
+        dy = py - c[1]
+        # a 2D obstacle seen from a 3D point is a vertical cylinder: no vertical push
+        dz = pz - c[2] if (dim == 3 and len(c) == 3) else 0.0
+        dist = math.sqrt(dx * dx + dy * dy + dz * dz)
+        rs = ob.safety_radius_m if ob.safety_radius_m is not None else default_safety_radius_m
+        d = dist - ob.radius_m
+        if d >= rs or rs <= 0.0:
+            continue
+        mu = ob.mu if ob.mu is not None else default_mu
+        gain = mu * rho
+        if literal_eq22:
+            if dist < 1e-12:
+                continue
+            # Δ = vector from the vehicle to the nearest surface point, = -(p-C)(1 - R/|p-C|)
+            f = -(1.0 - ob.radius_m / dist)
+            comps = (dx * f, dy * f, dz * f)
+            for k in range(dim):
+                acc[k] += gain * math.log(rs / max(abs(comps[k]), d_min_m))
+            continue
+        if closing_only and dx * vx + dy * vy + dz * vz >= 0.0:
+            continue
+        if dist < 1e-12:
+            continue  # at the centre the direction is undefined; the tie-break handles it
+        mag = gain * math.log(rs / max(d, d_min_m)) / dist
+        acc[0] += mag * dx
+        acc[1] += mag * dy
+        if dim == 3:
+            acc[2] += mag * dz
+    return tuple(acc)
