@@ -1,0 +1,620 @@
+"""Gate planner: which gaps to fly through between start and destination (issue 2).
+
+The paper never says which obstacle pairs to pass between ("it goes between them through the
+different GMPs"). The rule used here, documented in docs/planner.md:
+
+1. Candidate gates. For each obstacle take its `neighbours` nearest obstacles by surface gap.
+   The pair (i, j) is a candidate when `make_gate` gives a passable gate (GAP > vehicle width
+   plus margin) and no third obstacle reaches into the ball of radius GAP/2 centred at the GMP,
+   i.e. i and j are the two nearest surfaces to their GMP (a Gabriel graph of the obstacles
+   weighted by their radii; it keeps the gates of the obstacles' Voronoi diagram, the real
+   passages, and drops pairs that have something in between). A blocker k always has
+   gap(i, k) < gap(i, j), so checking the neighbour lists is exact for every listed pair.
+2. Search. Best-first over gate sequences, shortest path through the GMPs first
+   (start -> GMP_1 -> ... -> destination; the empty sequence, straight there, is the first
+   candidate). Each candidate is screened with a predicted path (one cubic Hermite curve per
+   leg, tangents = the waypoints' final directions scaled by the chord); when the prediction or
+   the fly-out first hits obstacle k on leg l, the children insert at leg l each gate of k's
+   cluster (k and the obstacles joined to it by gaps too narrow to pass, which act as one wall).
+3. Acceptance. A candidate is accepted only when a fly-out of the guidance law
+   (`simulator.fly`) reaches the destination with clearance > `clearance_margin_m` everywhere.
+   The fly-out leaves out obstacles far from the route; that is exact when the flight never
+   enters a left-out obstacle's barrier zone (checked afterwards), and it is redone with every
+   obstacle otherwise.
+
+When the queue or the budget runs out the planner raises NoRouteError naming the obstacles that
+blocked the candidates and the gaps that were too narrow. Pure: numpy and the standard library.
+Obstacles are numbered from 1 in messages (their order in the mission), from 0 in the data.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from genex_companion.core.gates import Gate, gate_final_direction, make_gate
+from genex_companion.core.geometry import Obstacle
+from genex_companion.core.guidance import GuidanceParams, Waypoint
+from genex_companion.core.simulator import fly
+
+# Outcomes of a candidate route, as recorded in PlanReport.candidates.
+ACCEPTED = "accepted"
+# Default passability threshold (vehicle width + margin) when the caller has none [m].
+DEFAULT_MIN_GAP_M = 1.0
+
+PREDICTED_HIT = "predicted path hits an obstacle"
+FLOWN_HIT = "fly-out hits an obstacle"
+FLOWN_NOT_REACHED = "fly-out did not reach the destination"
+
+
+class NoRouteError(ValueError):
+    """No sequence of gates gets the vehicle to the destination without touching an obstacle.
+
+    `report` holds the PlanReport of the failed search (None for a start/destination inside an
+    obstacle, where nothing was searched).
+    """
+
+    def __init__(self, message: str, report: PlanReport | None = None) -> None:
+        super().__init__(message)
+        self.report = report
+
+
+@dataclass(frozen=True, slots=True)
+class Candidate:
+    """One route the planner looked at.
+
+    obstacle_pairs: the gates as (i, j) obstacle indices (0-based), in flying order.
+    length_m: path length through the GMPs [m]. outcome: one of the module's outcome strings.
+    hit_obstacle: 0-based index of the obstacle hit (None when accepted or not reached).
+    hit_leg: 0-based leg (0 = start to first waypoint) where it was hit, or None.
+    min_clearance_m: smallest clearance of the fly-out [m] (None when not flown).
+    """
+
+    obstacle_pairs: tuple[tuple[int, int], ...]
+    length_m: float
+    outcome: str
+    hit_obstacle: int | None = None
+    hit_leg: int | None = None
+    min_clearance_m: float | None = None
+
+
+@dataclass(frozen=True, slots=True)
+class PlanReport:
+    """What the planner did.
+
+    waypoints: the accepted route (GMP waypoints then the destination), empty when it failed.
+    gates: the Gate of each GMP waypoint. candidate_gates: number of candidate gates found.
+    closed_pairs: neighbouring obstacle pairs (0-based) whose gap is too narrow to pass.
+    candidates: every route screened or flown, in the order it was looked at.
+    flyouts: number of fly-outs. min_gap_m: the passability threshold used [m].
+    min_clearance_m: clearance of the accepted fly-out [m] (nan when it failed).
+    """
+
+    waypoints: tuple[Waypoint, ...]
+    gates: tuple[Gate, ...]
+    candidate_gates: int
+    closed_pairs: tuple[tuple[int, int], ...]
+    candidates: tuple[Candidate, ...]
+    flyouts: int
+    min_gap_m: float
+    min_clearance_m: float
+
+
+def plan_route(
+    start_position_m: Sequence[float],
+    start_velocity_dir: Sequence[float],
+    destination_m: Sequence[float],
+    destination_dir: Sequence[float],
+    obstacles: Sequence[Obstacle],
+    params: GuidanceParams,
+    *,
+    speed_m_s: float,
+    **options: float,
+) -> tuple[Waypoint, ...]:
+    """The waypoints to fly: the GMPs of the chosen gates (possibly none), then the destination.
+
+    Each GMP waypoint carries its final direction from `gate_final_direction` (toward the next
+    waypoint); the destination waypoint carries `destination_dir`. Positions [m] and unit
+    directions have 2 or 3 components (the obstacles' dimension). `options` are those of `plan`.
+    Raises NoRouteError when no route is found, ValueError for malformed input.
+    """
+    return plan(
+        start_position_m,
+        start_velocity_dir,
+        destination_m,
+        destination_dir,
+        obstacles,
+        params,
+        speed_m_s=speed_m_s,
+        **options,
+    ).waypoints
+
+
+def plan(
+    start_position_m: Sequence[float],
+    start_velocity_dir: Sequence[float],
+    destination_m: Sequence[float],
+    destination_dir: Sequence[float],
+    obstacles: Sequence[Obstacle],
+    params: GuidanceParams,
+    *,
+    speed_m_s: float,
+    min_gap_m: float = DEFAULT_MIN_GAP_M,
+    clearance_margin_m: float = 0.0,
+    flyout_dt_s: float = 0.02,
+    neighbours: int | None = None,
+    max_candidates: int = 2000,
+    max_flyouts: int = 40,
+) -> PlanReport:
+    """Plan a route and report how (see the module docstring for the rule).
+
+    speed_m_s: the vehicle's (constant) speed, for the fly-out [m/s].
+    min_gap_m: a gap must be wider than this to pass: the vehicle width plus margin [m].
+    clearance_margin_m: the accepted fly-out keeps more than this from every surface [m].
+    flyout_dt_s: fly-out step [s]. neighbours: neighbour list length per obstacle (default 10
+    in 2D, 16 in 3D). max_candidates / max_flyouts: search budget.
+    Raises NoRouteError (with .report) when no candidate is accepted.
+    """
+    start = _vector("start_position_m", start_position_m)
+    dim = start.size
+    dest = _vector("destination_m", destination_m, dim)
+    start_dir = _direction("start_velocity_dir", start_velocity_dir, dim)
+    dest_dir = _direction("destination_dir", destination_dir, dim)
+    centres, radii = _obstacle_arrays(obstacles, dim)
+    speed = float(speed_m_s)
+    if not (math.isfinite(speed) and speed > 0.0):
+        raise ValueError(f"speed_m_s must be a positive number, got {speed_m_s!r}")
+    if not math.isfinite(min_gap_m):
+        raise ValueError(f"min_gap_m must be finite, got {min_gap_m!r}")
+    if not (math.isfinite(flyout_dt_s) and flyout_dt_s > 0.0):
+        raise ValueError(f"flyout_dt_s must be positive, got {flyout_dt_s!r}")
+    if neighbours is None:
+        neighbours = 10 if dim == 2 else 16
+
+    for name, point in (("start", start), ("destination", dest)):
+        if centres.shape[0]:
+            surface = np.linalg.norm(centres - point, axis=1) - radii
+            k = int(np.argmin(surface))
+            if surface[k] <= clearance_margin_m:
+                raise NoRouteError(
+                    f"the {name} {_fmt(point)} is inside obstacle {k + 1} "
+                    f"{_describe(obstacles[k])} (or within the {clearance_margin_m:g} m margin)"
+                )
+
+    gates, closed, cluster_gates, cluster_of = _candidate_gates(
+        obstacles, centres, radii, float(min_gap_m), int(neighbours)
+    )
+    search = _Search(
+        start=start,
+        start_dir=start_dir,
+        dest=dest,
+        dest_dir=dest_dir,
+        obstacles=obstacles,
+        centres=centres,
+        radii=radii,
+        params=params,
+        speed=speed,
+        gates=gates,
+        cluster_gates=cluster_gates,
+        cluster_of=cluster_of,
+        margin=float(clearance_margin_m),
+        dt=float(flyout_dt_s),
+    )
+    route, clearance = search.run(max_candidates, max_flyouts)
+    report = PlanReport(
+        waypoints=search.waypoints(route) if route is not None else (),
+        gates=tuple(gates[g] for g in route) if route is not None else (),
+        candidate_gates=len(gates),
+        closed_pairs=tuple(closed),
+        candidates=tuple(search.candidates),
+        flyouts=search.flyouts,
+        min_gap_m=float(min_gap_m),
+        min_clearance_m=clearance,
+    )
+    if route is None:
+        raise NoRouteError(_no_route_message(report, obstacles, search.exhausted), report)
+    return report
+
+
+# --- candidate gates -----------------------------------------------------------------------
+
+
+def _candidate_gates(
+    obstacles: Sequence[Obstacle],
+    centres: np.ndarray,
+    radii: np.ndarray,
+    min_gap_m: float,
+    neighbours: int,
+) -> tuple[list[Gate], list[tuple[int, int]], dict[int, list[int]], np.ndarray]:
+    """(gates, closed neighbour pairs, gate ids per cluster, cluster label per obstacle)."""
+    n = centres.shape[0]
+    if n < 2:
+        return [], [], {}, np.arange(n)
+    diff = centres[:, None, :] - centres[None, :, :]
+    gap = np.sqrt(np.einsum("ijk,ijk->ij", diff, diff)) - radii[:, None] - radii[None, :]
+    np.fill_diagonal(gap, np.inf)
+    k = min(neighbours, n - 1)
+    near = np.argpartition(gap, k - 1, axis=1)[:, :k] if k < n - 1 else _all_but_self(n)
+
+    # Clusters: obstacles joined by gaps too narrow to pass form one wall (union-find).
+    parent = list(range(n))
+
+    def root(a: int) -> int:
+        while parent[a] != a:
+            parent[a] = parent[parent[a]]
+            a = parent[a]
+        return a
+
+    ci, cj = np.nonzero(np.triu(gap <= min_gap_m, 1))
+    for a, b in zip(ci.tolist(), cj.tolist(), strict=True):
+        ra, rb = root(a), root(b)
+        if ra != rb:
+            parent[ra] = rb
+    cluster_of = np.array([root(a) for a in range(n)])
+
+    rows = np.repeat(np.arange(n), k)
+    cols = near.ravel()
+    lo, hi = np.minimum(rows, cols), np.maximum(rows, cols)
+    pairs = np.unique(np.stack([lo, hi], axis=1), axis=0)
+    open_mask = gap[pairs[:, 0], pairs[:, 1]] > min_gap_m
+    closed = [(int(a), int(b)) for a, b in pairs[~open_mask]]
+    gates: list[Gate] = []
+    for a, b in pairs[open_mask].tolist():
+        gate = make_gate(obstacles, a, b, min_gap_m)
+        if gate is not None:
+            gates.append(gate)
+    if gates:
+        # Gabriel test: no third surface nearer the GMP than GAP/2. Any blocker of (i, j) is
+        # nearer to i than j is (and to j than i is), so it is in i's (or j's) neighbour list.
+        gi = np.array([g.i for g in gates])
+        gj = np.array([g.j for g in gates])
+        gmp = np.array([g.gmp_m for g in gates], dtype=float)
+        half = np.array([0.5 * g.gap_m for g in gates])
+        cand = np.concatenate([near[gi], near[gj]], axis=1)
+        surface = np.linalg.norm(centres[cand] - gmp[:, None, :], axis=2) - radii[cand]
+        surface[(cand == gi[:, None]) | (cand == gj[:, None])] = np.inf
+        keep = surface.min(axis=1) >= half * (1.0 - 1e-9)
+        gates = [g for g, ok in zip(gates, keep.tolist(), strict=True) if ok]
+
+    cluster_gates: dict[int, list[int]] = {}
+    for gid, g in enumerate(gates):
+        for c in {int(cluster_of[g.i]), int(cluster_of[g.j])}:
+            cluster_gates.setdefault(c, []).append(gid)
+    return gates, closed, cluster_gates, cluster_of
+
+
+def _all_but_self(n: int) -> np.ndarray:
+    idx = np.arange(n)
+    return np.array([np.delete(idx, a) for a in range(n)])
+
+
+# --- search --------------------------------------------------------------------------------
+
+
+class _Search:
+    """Best-first search over gate sequences (see the module docstring)."""
+
+    def __init__(
+        self,
+        *,
+        start: np.ndarray,
+        start_dir: np.ndarray,
+        dest: np.ndarray,
+        dest_dir: np.ndarray,
+        obstacles: Sequence[Obstacle],
+        centres: np.ndarray,
+        radii: np.ndarray,
+        params: GuidanceParams,
+        speed: float,
+        gates: list[Gate],
+        cluster_gates: dict[int, list[int]],
+        cluster_of: np.ndarray,
+        margin: float,
+        dt: float,
+    ) -> None:
+        self.start, self.start_dir = start, start_dir
+        self.dest, self.dest_dir = dest, dest_dir
+        self.obstacles = obstacles
+        self.centres, self.radii = centres, radii
+        self.params, self.speed = params, speed
+        self.gates = gates
+        self.gmps = np.array([g.gmp_m for g in gates], dtype=float).reshape(-1, start.size)
+        self.axes = np.array([g.axis for g in gates], dtype=float).reshape(-1, start.size)
+        self.half = np.array([0.5 * g.gap_m for g in gates], dtype=float)
+        self.cluster_gates, self.cluster_of = cluster_gates, cluster_of
+        self.margin, self.dt = margin, dt
+        self.candidates: list[Candidate] = []
+        self.flyouts = 0
+        self.exhausted = False
+        # Barrier activation distance per obstacle (padded by one step of flight): an obstacle
+        # the flight stays farther from than this has no effect on it.
+        default_rs = float(params.barrier_safety_radius_m) if params.barrier_enabled else 0.0
+        pad = speed * dt
+        self.zone_m = np.array(
+            [
+                (default_rs if ob.safety_radius_m is None else ob.safety_radius_m)
+                * params.barrier_enabled
+                + pad
+                for ob in obstacles
+            ],
+            dtype=float,
+        )
+
+    # route = tuple of gate ids in flying order
+    def points(self, route: tuple[int, ...]) -> np.ndarray:
+        if not route:
+            return np.stack([self.start, self.dest])
+        return np.concatenate([self.start[None], self.gmps[list(route)], self.dest[None]])
+
+    def length(self, route: tuple[int, ...]) -> float:
+        return float(np.linalg.norm(np.diff(self.points(route), axis=0), axis=1).sum())
+
+    def waypoints(self, route: tuple[int, ...]) -> tuple[Waypoint, ...]:
+        pts = [tuple(float(x) for x in p) for p in self.points(route)]
+        out = []
+        for idx, gid in enumerate(route):
+            gate = self.gates[gid]
+            direction = gate_final_direction(gate, pts[idx], pts[idx + 2])
+            out.append(Waypoint(position_m=gate.gmp_m, direction=direction, gate=gate))
+        out.append(Waypoint(position_m=pts[-1], direction=tuple(float(x) for x in self.dest_dir)))
+        return tuple(out)
+
+    def run(self, max_candidates: int, max_flyouts: int) -> tuple[tuple[int, ...] | None, float]:
+        first = self.complete(())
+        queue: list[tuple[float, int, tuple[int, ...]]] = [(self.length(first), 0, first)]
+        seen = {first}
+        counter = 1
+        # Routes only the prediction rejected: flown, shortest first, if nothing else works
+        # (the prediction is a screen, the fly-out is the judge).
+        screened_out: list[tuple[float, int, tuple[int, ...]]] = []
+        while queue:
+            if len(self.candidates) >= max_candidates or self.flyouts >= max_flyouts:
+                self.exhausted = True
+                break
+            length, order, route = heapq.heappop(queue)
+            wps = self.waypoints(route)
+            hit = self.predicted_hit(route, wps)
+            if hit is None:
+                accepted, hit = self.judge(route, length, wps)
+                if accepted is not None:
+                    return route, accepted
+            else:
+                self.record(route, length, PREDICTED_HIT, hit)
+                screened_out.append((length, order, route))
+            if hit is None:
+                continue
+            leg, obstacle = hit
+            for gid in self.cluster_gates.get(int(self.cluster_of[obstacle]), ()):
+                if gid in route:
+                    continue
+                child = self.complete((*route[:leg], gid, *route[leg:]))
+                if child in seen:
+                    continue
+                seen.add(child)
+                heapq.heappush(queue, (self.length(child), counter, child))
+                counter += 1
+        for length, _, route in sorted(screened_out):
+            if self.flyouts >= max_flyouts:
+                self.exhausted = True
+                break
+            accepted, _ = self.judge(route, length, self.waypoints(route))
+            if accepted is not None:
+                return route, accepted
+        return None, math.nan
+
+    def judge(
+        self, route: tuple[int, ...], length: float, wps: tuple[Waypoint, ...]
+    ) -> tuple[float | None, tuple[int, int] | None]:
+        """Fly the route: (its clearance if accepted else None, (leg, obstacle) of a hit)."""
+        clearance, hit, reached = self.fly_out(wps)
+        if hit is None and reached:
+            self.record(route, length, ACCEPTED, None, clearance)
+            return clearance, None
+        self.record(route, length, FLOWN_HIT if hit else FLOWN_NOT_REACHED, hit, clearance)
+        return None, hit
+
+    def record(
+        self,
+        route: tuple[int, ...],
+        length: float,
+        outcome: str,
+        hit: tuple[int, int] | None,
+        clearance: float | None = None,
+    ) -> None:
+        pairs = tuple((self.gates[g].i, self.gates[g].j) for g in route)
+        leg, obstacle = hit if hit is not None else (None, None)
+        self.candidates.append(Candidate(pairs, length, outcome, obstacle, leg, clearance))
+
+    def complete(self, route: tuple[int, ...]) -> tuple[int, ...]:
+        """Insert every gate a leg passes through away from its GMP (passing between two
+        neighbouring obstacles means passing through their GMP), first crossing first."""
+        for _ in range(len(self.gates) + 1):
+            crossing = self.first_crossing(route)
+            if crossing is None:
+                break
+            leg, gid = crossing
+            route = (*route[:leg], gid, *route[leg:])
+        return route
+
+    def first_crossing(self, route: tuple[int, ...]) -> tuple[int, int] | None:
+        """(leg, gate) of the first gate disc crossed by a leg: the disc of radius GAP/2 about
+        the GMP, normal to the gate's axis (in 2D the gap segment itself)."""
+        if not self.gates:
+            return None
+        pts = self.points(route)
+        used = np.zeros(len(self.gates), dtype=bool)
+        used[list(route)] = True
+        for leg in range(len(pts) - 1):
+            p0, p1 = pts[leg], pts[leg + 1]
+            s0 = np.einsum("gk,gk->g", p0 - self.gmps, self.axes)
+            s1 = np.einsum("gk,gk->g", p1 - self.gmps, self.axes)
+            cross = (s0 * s1 < 0.0) & ~used
+            if not cross.any():
+                continue
+            idx = np.nonzero(cross)[0]
+            t = s0[idx] / (s0[idx] - s1[idx])
+            x = p0 + t[:, None] * (p1 - p0)
+            inside = np.linalg.norm(x - self.gmps[idx], axis=1) <= self.half[idx]
+            if inside.any():
+                k = int(np.argmin(np.where(inside, t, np.inf)))
+                return leg, int(idx[k])
+        return None
+
+    def predicted_hit(
+        self, route: tuple[int, ...], wps: tuple[Waypoint, ...]
+    ) -> tuple[int, int] | None:
+        """(leg, obstacle) of the first point of the Hermite-predicted path inside an obstacle."""
+        if not self.obstacles:
+            return None
+        pts = self.points(route)
+        dirs = np.array([self.start_dir, *[w.direction for w in wps]], dtype=float)
+        for leg in range(len(pts) - 1):
+            p0, p1 = pts[leg], pts[leg + 1]
+            chord = float(np.linalg.norm(p1 - p0))
+            m = int(min(max(math.ceil(chord / 0.5), 8), 128))
+            s = np.linspace(0.0, 1.0, m + 1)[1:, None]
+            h00 = 2 * s**3 - 3 * s**2 + 1
+            h10 = s**3 - 2 * s**2 + s
+            h01 = -2 * s**3 + 3 * s**2
+            h11 = s**3 - s**2
+            path = h00 * p0 + h10 * chord * dirs[leg] + h01 * p1 + h11 * chord * dirs[leg + 1]
+            surface = _surface(path, self.centres, self.radii)
+            inside = np.nonzero(surface.min(axis=1) < 0.0)[0]
+            if inside.size:
+                return leg, int(np.argmin(surface[inside[0]]))
+        return None
+
+    def fly_out(self, wps: tuple[Waypoint, ...]) -> tuple[float, tuple[int, int] | None, bool]:
+        """(min clearance [m], (leg, obstacle) of the first clearance loss or None, reached)."""
+        pts = np.array([self.start, *[w.position_m for w in wps]], dtype=float)
+        # Keep the obstacles near the polyline through the waypoints; re-fly with all if the
+        # flight enters a left-out obstacle's barrier zone.
+        corridor = _segment_distance(self.centres, pts) - self.radii
+        reach = self.zone_m + max(20.0, 2.0 * self.speed)
+        subset = np.nonzero(corridor <= reach)[0]
+        for attempt in (subset, np.arange(len(self.obstacles))):
+            flight = self._fly(wps, [self.obstacles[i] for i in attempt.tolist()])
+            positions = np.asarray(flight.position_m, dtype=float)
+            surface = _surface(positions, self.centres, self.radii)
+            left_out = np.ones(len(self.obstacles), dtype=bool)
+            left_out[attempt] = False
+            if not left_out.any() or (surface[:, left_out] > self.zone_m[left_out]).all():
+                break
+        clearance = float(surface.min()) if surface.size else math.inf
+        bad = np.nonzero(surface.min(axis=1) <= self.margin)[0] if surface.size else []
+        if len(bad):
+            first = int(bad[0])
+            leg = min(int(flight.waypoint_index[first]), len(wps) - 1)
+            return clearance, (leg, int(np.argmin(surface[first]))), False
+        return clearance, None, bool(flight.reached)
+
+    def _fly(self, wps: tuple[Waypoint, ...], obstacles: list[Obstacle]):
+        self.flyouts += 1
+        total = float(np.linalg.norm(np.diff(self.points_of(wps), axis=0), axis=1).sum())
+        return fly(
+            tuple(float(x) for x in self.start),
+            tuple(float(x) * self.speed for x in self.start_dir),
+            wps,
+            obstacles,
+            self.params,
+            self.dt,
+            3.0 * total / self.speed + 10.0,
+        )
+
+    def points_of(self, wps: tuple[Waypoint, ...]) -> np.ndarray:
+        return np.array([self.start, *[w.position_m for w in wps]], dtype=float)
+
+
+# --- helpers -------------------------------------------------------------------------------
+
+
+def _surface(points: np.ndarray, centres: np.ndarray, radii: np.ndarray) -> np.ndarray:
+    """(m, n) distances from each point to each obstacle surface [m]."""
+    d = points[:, None, :] - centres[None, :, :]
+    return np.sqrt(np.einsum("mnk,mnk->mn", d, d)) - radii[None, :]
+
+
+def _segment_distance(points: np.ndarray, polyline: np.ndarray) -> np.ndarray:
+    """Distance from each point to the polyline [m] (shape (n,))."""
+    best = np.full(points.shape[0], np.inf)
+    for a, b in zip(polyline[:-1], polyline[1:], strict=True):
+        ab = b - a
+        denom = float(ab @ ab)
+        t = np.clip((points - a) @ ab / denom, 0.0, 1.0) if denom > 0 else np.zeros(len(points))
+        best = np.minimum(best, np.linalg.norm(points - (a + t[:, None] * ab), axis=1))
+    return best
+
+
+def _vector(name: str, value: Sequence[float], dim: int | None = None) -> np.ndarray:
+    arr = np.asarray(value, dtype=float)
+    if arr.ndim != 1 or arr.size not in (2, 3) or (dim is not None and arr.size != dim):
+        want = f"{dim}" if dim is not None else "2 or 3"
+        raise ValueError(f"{name} must have {want} components, got {value!r}")
+    if not np.isfinite(arr).all():
+        raise ValueError(f"{name} must be finite, got {value!r}")
+    return arr
+
+
+def _direction(name: str, value: Sequence[float], dim: int) -> np.ndarray:
+    arr = _vector(name, value, dim)
+    norm = float(np.linalg.norm(arr))
+    if norm < 1e-9:
+        raise ValueError(f"{name} must be a non-zero direction, got {value!r}")
+    return arr / norm
+
+
+def _obstacle_arrays(obstacles: Sequence[Obstacle], dim: int) -> tuple[np.ndarray, np.ndarray]:
+    for k, ob in enumerate(obstacles):
+        if len(ob.center_m) != dim:
+            raise ValueError(
+                f"obstacle {k + 1} has {len(ob.center_m)} coordinates, the start has {dim}"
+            )
+        if not (np.isfinite(ob.center_m).all() and math.isfinite(ob.radius_m) and ob.radius_m > 0):
+            raise ValueError(f"obstacle {k + 1} needs a finite centre and a positive radius")
+    centres = np.array([ob.center_m for ob in obstacles], dtype=float).reshape(-1, dim)
+    radii = np.array([ob.radius_m for ob in obstacles], dtype=float)
+    return centres, radii
+
+
+def _fmt(point: Sequence[float]) -> str:
+    return "(" + ", ".join(f"{float(x):.2f}" for x in point) + ")"
+
+
+def _describe(ob: Obstacle) -> str:
+    return f"(centre {_fmt(ob.center_m)}, radius {ob.radius_m:g} m)"
+
+
+def _no_route_message(report: PlanReport, obstacles: Sequence[Obstacle], exhausted: bool) -> str:
+    hits: dict[int, int] = {}
+    for c in report.candidates:
+        if c.hit_obstacle is not None:
+            hits[c.hit_obstacle] = hits.get(c.hit_obstacle, 0) + 1
+    blockers = sorted(hits, key=lambda k: (-hits[k], k))
+    parts = [
+        "no route to the destination: "
+        + (
+            f"the search budget ran out after {len(report.candidates)} candidate routes"
+            if exhausted
+            else f"all {len(report.candidates)} candidate routes hit an obstacle"
+        )
+        + f" ({report.flyouts} flown)"
+    ]
+    if blockers:
+        shown = ", ".join(f"{k + 1} {_describe(obstacles[k])}" for k in blockers[:5])
+        more = f" and {len(blockers) - 5} more" if len(blockers) > 5 else ""
+        parts.append(f"blocked by obstacle(s) {shown}{more}")
+    near = [p for p in report.closed_pairs if p[0] in hits or p[1] in hits]
+    if near:
+        shown = ", ".join(f"{a + 1}-{b + 1}" for a, b in near[:8])
+        more = f" and {len(near) - 8} more" if len(near) > 8 else ""
+        parts.append(
+            f"gaps too narrow to pass (<= {report.min_gap_m:g} m, vehicle width + margin) "
+            f"between obstacles {shown}{more}"
+        )
+    if report.candidate_gates == 0:
+        parts.append("there is no passable gate between neighbouring obstacles")
+    return "; ".join(parts)
