@@ -13,7 +13,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 from genex_companion.core.barrier import barrier_accel
-from genex_companion.core.gates import Gate
+from genex_companion.core.gates import Gate, gate_final_direction
 from genex_companion.core.genex import T_GO_MODES, gains, los_angles, path_length_factor
 from genex_companion.core.geometry import Obstacle
 from genex_companion.core.sequencer import switch_reason
@@ -294,3 +294,20 @@ class Guidance:
             k = p.accel_limit_m_s2 / mag
             total = tuple(x * k for x in total)
         return GuidanceCommand(total, gen, bar, idx, t, rng, switched, False, saturated, tie)
+
+
+def waypoints_through_gates(
+    start_position_m: Sequence[float],
+    gates: Sequence[Gate],
+    destination_m: Sequence[float],
+    destination_direction: Sequence[float],
+) -> tuple[Waypoint, ...]:
+    """The waypoints for a given gate sequence: each GMP with its final direction
+    (`gate_final_direction`, from the previous waypoint toward the next), then the destination."""
+    points = [tuple(start_position_m), *[g.gmp_m for g in gates], tuple(destination_m)]
+    out = [
+        Waypoint(g.gmp_m, gate_final_direction(g, points[k], points[k + 2]), g)
+        for k, g in enumerate(gates)
+    ]
+    out.append(Waypoint(tuple(destination_m), tuple(destination_direction)))
+    return tuple(out)
