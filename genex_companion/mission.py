@@ -121,7 +121,8 @@ _GUIDANCE_KEYS = {
 _BARRIER_KEYS = {
     "enabled": "barrier_enabled", "rho": "barrier_rho",
     "safety_radius_m": "barrier_safety_radius_m", "mu": "barrier_mu",
-    "d_min_m": "barrier_d_min_m", "closing_only": "barrier_closing_only",
+    "d_min_m": "barrier_d_min_m", "closing_weight": "barrier_closing_weight",
+    "closing_ramp": "barrier_closing_ramp",
     "tie_sin": "barrier_tie_sin", "literal_eq22": "literal_eq22",
 }  # fmt: skip
 

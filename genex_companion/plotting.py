@@ -62,7 +62,8 @@ def _switch_lines(ax, flight: Flight) -> None:
 def _accel_axes(ax, t, series, labels, limit) -> None:
     for y, label in zip(series, labels, strict=True):
         ax.plot(t, y, lw=1.0, label=label)
-    if limit is not None and math.isfinite(limit):
+    peak = max((float(np.max(np.abs(y))) for y in series if len(y)), default=0.0)
+    if limit is not None and math.isfinite(limit) and peak > 0.5 * limit:
         for s in (1, -1):
             ax.axhline(s * limit, color="0.6", lw=0.7, ls="--")
     ax.set_xlabel("time [s]")
@@ -169,7 +170,8 @@ def _plot_3d(flight: Flight, obstacles, start, limit):
     ax.text(*dest, " DDP", color="tab:green", fontsize=8)
     ax.set_xlabel("x (east) [m]")
     ax.set_ylabel("y (north) [m]")
-    ax.set_zlabel("z (up) [m]")
+    ax.set_zlabel("z (up) [m]", labelpad=2)
+    ax.zaxis.set_rotate_label(False)
     pts = np.vstack([p, *[np.asarray(o.center_m) for o in obstacles]]) if obstacles else p
     lo, hi = pts.min(axis=0), pts.max(axis=0)
     mid, half = (lo + hi) / 2, (hi - lo).max() / 2 + 5

@@ -2,10 +2,15 @@
 
 Corrected (default), per obstacle i, with d_i = |p - C_i| - R_i the distance to its surface:
 
-    a_i = μ_i ρ ln(R_s,i / max(d_i, d_min)) · (p - C_i)/|p - C_i|    while d_i < R_s,i and closing
+    a_i = w_i μ_i ρ ln(R_s,i / max(d_i, d_min)) · r̂_i,   r̂_i = (p - C_i)/|p - C_i|,   d_i < R_s,i
 
 i.e. a push straight away from the obstacle that grows without bound (up to d_min) as the
-surface nears, and is zero outside the safety radius R_s,i or while moving away.
+surface nears, and is zero outside the safety radius R_s,i. The note's "while closing" is made
+continuous by the closing weight w_i = clip(-r̂_i·v̂ / closing_ramp, 0, 1): 1 when closing at
+more than asin(closing_ramp) from the tangent, down to 0 flying tangentially or away. A hard
+on/off switch on the sign of the closing speed makes the command chatter at the step rate
+along a wall (push -> moving away -> off -> GENEX turns back in -> push ...).
+With `closing_weight=False`, w_i = 1.
 
 Literal (option `literal_eq22`, kept only for comparison): eq. 22 as printed, per axis,
 a_k = μ_i ρ ln(R_s,i / |Δ_k|) with Δ the vector from the vehicle to the nearest surface point,
@@ -32,7 +37,8 @@ def barrier_accel(
     default_safety_radius_m: float,
     default_mu: float,
     d_min_m: float,
-    closing_only: bool = True,
+    closing_weight: bool = True,
+    closing_ramp: float = 0.25,
     literal_eq22: bool = False,
 ) -> tuple[float, ...]:
     """Sum of the barrier pushes [m/s²], inertial frame, same dimension as position_m."""
@@ -64,11 +70,16 @@ def barrier_accel(
             for k in range(dim):
                 acc[k] += gain * math.log(rs / max(abs(comps[k]), d_min_m))
             continue
-        if closing_only and dx * vx + dy * vy + dz * vz >= 0.0:
-            continue
         if dist < 1e-12:
-            continue  # at the centre the direction is undefined; the tie-break handles it
+            continue  # at the centre the direction is undefined
         mag = gain * math.log(rs / max(d, d_min_m)) / dist
+        if closing_weight:
+            speed = math.sqrt(vx * vx + vy * vy + vz * vz)
+            w = -(dx * vx + dy * vy + dz * vz) / (dist * speed) if speed > 0.0 else 0.0
+            if w <= 0.0:
+                continue
+            if w < closing_ramp:
+                mag *= w / closing_ramp
         acc[0] += mag * dx
         acc[1] += mag * dy
         if dim == 3:

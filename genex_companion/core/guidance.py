@@ -49,7 +49,8 @@ class GuidanceParams:
     barrier_safety_radius_m: float = 1.0
     barrier_mu: float = 1.0
     barrier_d_min_m: float = 0.05
-    barrier_closing_only: bool = True
+    barrier_closing_weight: bool = True
+    barrier_closing_ramp: float = 0.25
     barrier_tie_sin: float = 0.25
     literal_eq22: bool = False
 
@@ -67,6 +68,7 @@ class GuidanceParams:
             ("barrier_safety_radius_m", self.barrier_safety_radius_m >= 0.0, "a number >= 0"),
             ("barrier_mu", self.barrier_mu >= 0.0, "a number >= 0"),
             ("barrier_d_min_m", self.barrier_d_min_m > 0.0, "a number > 0"),
+            ("barrier_closing_ramp", 0.0 < self.barrier_closing_ramp <= 1.0, "a number in (0, 1]"),
             ("barrier_tie_sin", 0.0 <= self.barrier_tie_sin <= 1.0, "a number in [0, 1]"),
         )
         for name, ok, expected in checks:
@@ -266,7 +268,7 @@ class Guidance:
             b = barrier_accel(
                 position_m, velocity_m_s, self._obstacles,
                 p.barrier_rho, p.barrier_safety_radius_m, p.barrier_mu, p.barrier_d_min_m,
-                p.barrier_closing_only, p.literal_eq22,
+                p.barrier_closing_weight, p.barrier_closing_ramp, p.literal_eq22,
             )  # fmt: skip
             b_mag = math.hypot(*b)
             if b_mag > 0.0:
