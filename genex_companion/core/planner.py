@@ -43,12 +43,20 @@ from genex_companion.core.simulator import fly
 
 # Outcomes of a candidate route, as recorded in PlanReport.candidates.
 ACCEPTED = "accepted"
+# Node ids of the start and the destination in the search (gates are 0, 1, ...).
+_START = -1
+_DEST = -2
+# Obstacles farther than this plus their barrier zone from the predicted path are left out of
+# the fly-out (checked afterwards, see fly_out) [m].
+CORRIDOR_M = 5.0
+
 # Default passability threshold (vehicle width + margin) when the caller has none [m].
 DEFAULT_MIN_GAP_M = 1.0
 
 PREDICTED_HIT = "predicted path hits an obstacle"
 FLOWN_HIT = "fly-out hits an obstacle"
 FLOWN_NOT_REACHED = "fly-out did not reach the destination"
+LEG_FAILED = "has a leg that failed in an earlier fly-out"
 
 
 class NoRouteError(ValueError):
@@ -144,8 +152,8 @@ def plan(
     *,
     speed_m_s: float,
     min_gap_m: float = DEFAULT_MIN_GAP_M,
-    clearance_margin_m: float = 0.0,
-    flyout_dt_s: float = 0.02,
+    clearance_margin_m: float = 0.1,
+    flyout_step_m: float = 0.25,
     neighbours: int | None = None,
     max_candidates: int = 2000,
     max_flyouts: int = 40,
@@ -155,8 +163,10 @@ def plan(
     speed_m_s: the vehicle's (constant) speed, for the fly-out [m/s].
     min_gap_m: a gap must be wider than this to pass: the vehicle width plus margin [m].
     clearance_margin_m: the accepted fly-out keeps more than this from every surface [m].
-    flyout_dt_s: fly-out step [s]. neighbours: neighbour list length per obstacle (default 10
-    in 2D, 16 in 3D). max_candidates / max_flyouts: search budget.
+    flyout_step_m: distance flown per fly-out step [m] (dt = this / speed; with T = R/V the
+    GENEX path does not depend on the speed, so a fixed distance keeps the accuracy).
+    neighbours: neighbour list length per obstacle (default 10 in 2D, 16 in 3D).
+    max_candidates / max_flyouts: search budget.
     Raises NoRouteError (with .report) when no candidate is accepted.
     """
     start = _vector("start_position_m", start_position_m)
@@ -170,8 +180,8 @@ def plan(
         raise ValueError(f"speed_m_s must be a positive number, got {speed_m_s!r}")
     if not math.isfinite(min_gap_m):
         raise ValueError(f"min_gap_m must be finite, got {min_gap_m!r}")
-    if not (math.isfinite(flyout_dt_s) and flyout_dt_s > 0.0):
-        raise ValueError(f"flyout_dt_s must be positive, got {flyout_dt_s!r}")
+    if not (math.isfinite(flyout_step_m) and flyout_step_m > 0.0):
+        raise ValueError(f"flyout_step_m must be positive, got {flyout_step_m!r}")
     if neighbours is None:
         neighbours = 10 if dim == 2 else 16
 
@@ -202,7 +212,7 @@ def plan(
         cluster_gates=cluster_gates,
         cluster_of=cluster_of,
         margin=float(clearance_margin_m),
-        dt=float(flyout_dt_s),
+        dt=float(flyout_step_m) / speed,
     )
     route, clearance = search.run(max_candidates, max_flyouts)
     report = PlanReport(
@@ -328,6 +338,10 @@ class _Search:
         self.cluster_gates, self.cluster_of = cluster_gates, cluster_of
         self.margin, self.dt = margin, dt
         self.candidates: list[Candidate] = []
+        self._crossings: dict[tuple[int, int], list[int]] = {}
+        self._legs: dict[tuple, tuple[np.ndarray, int]] = {}
+        self._dead: dict[tuple, int] = {}
+        self._states: dict[tuple, tuple[tuple[np.ndarray, np.ndarray], float]] = {}
         self.flyouts = 0
         self.exhausted = False
         # Barrier activation distance per obstacle (padded by one step of flight): an obstacle
@@ -377,14 +391,18 @@ class _Search:
                 break
             length, order, route = heapq.heappop(queue)
             wps = self.waypoints(route)
-            hit = self.predicted_hit(route, wps)
-            if hit is None:
-                accepted, hit = self.judge(route, length, wps)
-                if accepted is not None:
-                    return route, accepted
+            hit = self.failed_leg(route)
+            if hit is not None:
+                self.record(route, length, LEG_FAILED, hit)
             else:
-                self.record(route, length, PREDICTED_HIT, hit)
-                screened_out.append((length, order, route))
+                hit = self.predicted_hit(route, wps)
+                if hit is None:
+                    accepted, hit = self.judge(route, length, wps)
+                    if accepted is not None:
+                        return route, accepted
+                else:
+                    self.record(route, length, PREDICTED_HIT, hit)
+                    screened_out.append((length, order, route))
             if hit is None:
                 continue
             leg, obstacle = hit
@@ -410,10 +428,18 @@ class _Search:
         self, route: tuple[int, ...], length: float, wps: tuple[Waypoint, ...]
     ) -> tuple[float | None, tuple[int, int] | None]:
         """Fly the route: (its clearance if accepted else None, (leg, obstacle) of a hit)."""
-        clearance, hit, reached = self.fly_out(wps)
+        clearance, hit, reached = self.fly_out(route, wps)
         if hit is None and reached:
             self.record(route, length, ACCEPTED, None, clearance)
             return clearance, None
+        if hit is not None:
+            # The leg (and the next node, which sets the direction at its end) is dead for every
+            # route: the arrival state differs a little with the earlier legs, but re-flying
+            # near-copies of a failed leg is what makes the search blow up on forests.
+            nodes = (_START, *route, _DEST)
+            leg = hit[0]
+            after = nodes[leg + 2] if leg + 2 < len(nodes) else None
+            self._dead[(nodes[leg], nodes[leg + 1], after)] = hit[1]
         self.record(route, length, FLOWN_HIT if hit else FLOWN_NOT_REACHED, hit, clearance)
         return None, hit
 
@@ -429,6 +455,18 @@ class _Search:
         leg, obstacle = hit if hit is not None else (None, None)
         self.candidates.append(Candidate(pairs, length, outcome, obstacle, leg, clearance))
 
+    def failed_leg(self, route: tuple[int, ...]) -> tuple[int, int] | None:
+        """(leg, obstacle) of the first leg of the route that failed in an earlier fly-out."""
+        if not self._dead:
+            return None
+        nodes = (_START, *route, _DEST)
+        for leg in range(len(nodes) - 1):
+            after = nodes[leg + 2] if leg + 2 < len(nodes) else None
+            obstacle = self._dead.get((nodes[leg], nodes[leg + 1], after))
+            if obstacle is not None:
+                return leg, obstacle
+        return None
+
     def complete(self, route: tuple[int, ...]) -> tuple[int, ...]:
         """Insert every gate a leg passes through away from its GMP (passing between two
         neighbouring obstacles means passing through their GMP), first crossing first."""
@@ -441,92 +479,158 @@ class _Search:
         return route
 
     def first_crossing(self, route: tuple[int, ...]) -> tuple[int, int] | None:
-        """(leg, gate) of the first gate disc crossed by a leg: the disc of radius GAP/2 about
-        the GMP, normal to the gate's axis (in 2D the gap segment itself)."""
-        if not self.gates:
-            return None
-        pts = self.points(route)
-        used = np.zeros(len(self.gates), dtype=bool)
-        used[list(route)] = True
-        for leg in range(len(pts) - 1):
-            p0, p1 = pts[leg], pts[leg + 1]
+        """(leg, gate) of the first gate disc crossed by a leg of the route, skipping the gates
+        already in it."""
+        nodes = (_START, *route, _DEST)
+        for leg in range(len(nodes) - 1):
+            for gid in self.leg_crossings(nodes[leg], nodes[leg + 1]):
+                if gid not in route:
+                    return leg, gid
+        return None
+
+    def leg_crossings(self, a: int, b: int) -> list[int]:
+        """Gates whose disc (radius GAP/2 about the GMP, normal to the axis; in 2D the gap
+        segment) the straight leg from node a to node b crosses, in order along the leg."""
+        key = (a, b)
+        hit = self._crossings.get(key)
+        if hit is not None:
+            return hit
+        hit = []
+        if self.gates:
+            p0, p1 = self.node_position(a), self.node_position(b)
             s0 = np.einsum("gk,gk->g", p0 - self.gmps, self.axes)
             s1 = np.einsum("gk,gk->g", p1 - self.gmps, self.axes)
-            cross = (s0 * s1 < 0.0) & ~used
-            if not cross.any():
-                continue
-            idx = np.nonzero(cross)[0]
-            t = s0[idx] / (s0[idx] - s1[idx])
-            x = p0 + t[:, None] * (p1 - p0)
-            inside = np.linalg.norm(x - self.gmps[idx], axis=1) <= self.half[idx]
-            if inside.any():
-                k = int(np.argmin(np.where(inside, t, np.inf)))
-                return leg, int(idx[k])
-        return None
+            idx = np.nonzero(s0 * s1 < 0.0)[0]
+            if idx.size:
+                t = s0[idx] / (s0[idx] - s1[idx])
+                x = p0 + t[:, None] * (p1 - p0)
+                inside = np.linalg.norm(x - self.gmps[idx], axis=1) <= self.half[idx]
+                order = np.argsort(t[inside], kind="stable")
+                hit = [int(g) for g in idx[inside][order] if g != a and g != b]
+        self._crossings[key] = hit
+        return hit
+
+    def node_position(self, node: int) -> np.ndarray:
+        if node == _START:
+            return self.start
+        if node == _DEST:
+            return self.dest
+        return self.gmps[node]
+
+    def node_direction(self, before: int | None, node: int, after: int | None) -> np.ndarray:
+        """Final direction at a node (the start's is its velocity direction)."""
+        if node == _START:
+            return self.start_dir
+        if node == _DEST:
+            return self.dest_dir
+        return np.asarray(
+            gate_final_direction(
+                self.gates[node], self.node_position(before), self.node_position(after)
+            ),
+            dtype=float,
+        )
 
     def predicted_hit(
         self, route: tuple[int, ...], wps: tuple[Waypoint, ...]
     ) -> tuple[int, int] | None:
         """(leg, obstacle) of the first point of the Hermite-predicted path inside an obstacle."""
-        if not self.obstacles:
-            return None
-        pts = self.points(route)
-        dirs = np.array([self.start_dir, *[w.direction for w in wps]], dtype=float)
-        for leg in range(len(pts) - 1):
-            p0, p1 = pts[leg], pts[leg + 1]
-            chord = float(np.linalg.norm(p1 - p0))
-            m = int(min(max(math.ceil(chord / 0.5), 8), 128))
-            s = np.linspace(0.0, 1.0, m + 1)[1:, None]
-            h00 = 2 * s**3 - 3 * s**2 + 1
-            h10 = s**3 - 2 * s**2 + s
-            h01 = -2 * s**3 + 3 * s**2
-            h11 = s**3 - s**2
-            path = h00 * p0 + h10 * chord * dirs[leg] + h01 * p1 + h11 * chord * dirs[leg + 1]
+        nodes = (_START, *route, _DEST)
+        for leg in range(len(nodes) - 1):
+            key = (nodes[leg - 1] if leg else None, nodes[leg], nodes[leg + 1],
+                   nodes[leg + 2] if leg + 2 < len(nodes) else None)  # fmt: skip
+            _, obstacle = self.predicted_leg(key)
+            if obstacle >= 0:
+                return leg, obstacle
+        return None
+
+    def predicted_leg(self, key: tuple) -> tuple[np.ndarray, int]:
+        """(sampled path, first obstacle it enters or -1) of one leg: a cubic Hermite curve
+        between the nodes with tangents = their final directions times the chord."""
+        cached = self._legs.get(key)
+        if cached is not None:
+            return cached
+        before, a, b, after = key
+        p0, p1 = self.node_position(a), self.node_position(b)
+        d0 = self.node_direction(before, a, b)
+        d1 = self.node_direction(a, b, after)
+        chord = float(np.linalg.norm(p1 - p0))
+        m = int(min(max(math.ceil(chord / 0.5), 8), 256))
+        s = np.linspace(0.0, 1.0, m + 1)[1:, None]
+        s2, s3 = s * s, s * s * s
+        path = (
+            (2 * s3 - 3 * s2 + 1) * p0
+            + (s3 - 2 * s2 + s) * chord * d0
+            + (3 * s2 - 2 * s3) * p1
+            + (s3 - s2) * chord * d1
+        )
+        obstacle = -1
+        if self.centres.shape[0]:
             surface = _surface(path, self.centres, self.radii)
             inside = np.nonzero(surface.min(axis=1) < 0.0)[0]
             if inside.size:
-                return leg, int(np.argmin(surface[inside[0]]))
-        return None
+                obstacle = int(np.argmin(surface[inside[0]]))
+        self._legs[key] = (path, obstacle)
+        return path, obstacle
 
-    def fly_out(self, wps: tuple[Waypoint, ...]) -> tuple[float, tuple[int, int] | None, bool]:
-        """(min clearance [m], (leg, obstacle) of the first clearance loss or None, reached)."""
-        pts = np.array([self.start, *[w.position_m for w in wps]], dtype=float)
-        # Keep the obstacles near the polyline through the waypoints; re-fly with all if the
-        # flight enters a left-out obstacle's barrier zone.
-        corridor = _segment_distance(self.centres, pts) - self.radii
-        reach = self.zone_m + max(20.0, 2.0 * self.speed)
-        subset = np.nonzero(corridor <= reach)[0]
-        for attempt in (subset, np.arange(len(self.obstacles))):
-            flight = self._fly(wps, [self.obstacles[i] for i in attempt.tolist()])
-            positions = np.asarray(flight.position_m, dtype=float)
-            surface = _surface(positions, self.centres, self.radii)
-            left_out = np.ones(len(self.obstacles), dtype=bool)
-            left_out[attempt] = False
-            if not left_out.any() or (surface[:, left_out] > self.zone_m[left_out]).all():
-                break
-        clearance = float(surface.min()) if surface.size else math.inf
-        bad = np.nonzero(surface.min(axis=1) <= self.margin)[0] if surface.size else []
-        if len(bad):
-            first = int(bad[0])
-            leg = min(int(flight.waypoint_index[first]), len(wps) - 1)
-            return clearance, (leg, int(np.argmin(surface[first]))), False
-        return clearance, None, bool(flight.reached)
+    def fly_out(
+        self, route: tuple[int, ...], wps: tuple[Waypoint, ...]
+    ) -> tuple[float, tuple[int, int] | None, bool]:
+        """(min clearance [m], (leg, obstacle) of the first clearance loss or None, reached).
 
-    def _fly(self, wps: tuple[Waypoint, ...], obstacles: list[Obstacle]):
+        Flown one leg at a time, which is the same flight (the guidance's only state is the
+        waypoint index): it stops at the first leg that loses clearance, and a route resumes
+        from the state where an earlier fly-out passed the same waypoints with the same
+        directions (waypoint k's direction depends on the node after it).
+        """
         self.flyouts += 1
-        total = float(np.linalg.norm(np.diff(self.points_of(wps), axis=0), axis=1).sum())
-        return fly(
-            tuple(float(x) for x in self.start),
-            tuple(float(x) * self.speed for x in self.start_dir),
-            wps,
-            obstacles,
-            self.params,
-            self.dt,
-            3.0 * total / self.speed + 10.0,
-        )
+        nodes = (_START, *route, _DEST)
+        first, state, clearance = 0, (self.start, self.start_dir * self.speed), math.inf
+        for k in range(len(wps) - 2, -1, -1):
+            cached = self._states.get(nodes[: k + 3])
+            if cached is not None:
+                first, (state, clearance) = k + 1, cached
+                break
+        for k in range(first, len(wps)):
+            after = nodes[k + 2] if k + 2 < len(nodes) else None
+            key = (nodes[k - 1] if k else None, nodes[k], nodes[k + 1], after)
+            flight, surface = self.fly_leg(state, wps[k], key)
+            per_sample = surface.min(axis=1) if surface.shape[1] else np.full(len(surface), np.inf)
+            clearance = min(clearance, float(per_sample.min()))
+            bad = np.nonzero(per_sample <= self.margin)[0]
+            if bad.size:
+                return clearance, (k, int(np.argmin(surface[int(bad[0])]))), False
+            if not flight.complete:
+                return clearance, None, False
+            if k == len(wps) - 1:
+                return clearance, None, bool(flight.reached)
+            state = (flight.position_m[-1], flight.velocity_m_s[-1])
+            self._states[nodes[: k + 3]] = (state, clearance)
+        return clearance, None, False  # pragma: no cover - the loop always returns
 
-    def points_of(self, wps: tuple[Waypoint, ...]) -> np.ndarray:
-        return np.array([self.start, *[w.position_m for w in wps]], dtype=float)
+    def fly_leg(self, state: tuple[np.ndarray, np.ndarray], wp: Waypoint, key: tuple):
+        """Fly from `state` (position, velocity) to one waypoint: (Flight, (N, n) surface
+        distances of its samples to every obstacle)."""
+        n = len(self.obstacles)
+        subset = np.arange(n)
+        if n:
+            # Only the obstacles near the predicted leg; redo with all of them if the flight
+            # came within a left-out obstacle's barrier zone (then it was not the same flight).
+            near = _surface(self.predicted_leg(key)[0], self.centres, self.radii).min(axis=0)
+            subset = np.nonzero(near <= self.zone_m + CORRIDOR_M)[0]
+        pos = tuple(float(x) for x in state[0])
+        vel = tuple(float(x) for x in state[1])
+        chord = math.dist(pos, wp.position_m)
+        while True:
+            flight = fly(
+                pos, vel, (wp,), [self.obstacles[i] for i in subset.tolist()], self.params,
+                self.dt, 4.0 * chord / self.speed + 5.0,
+            )  # fmt: skip
+            surface = _surface(np.asarray(flight.position_m, dtype=float), self.centres, self.radii)
+            left_out = np.ones(n, dtype=bool)
+            left_out[subset] = False
+            if not left_out.any() or (surface[:, left_out] > self.zone_m[left_out]).all():
+                return flight, surface
+            subset = np.arange(n)
 
 
 # --- helpers -------------------------------------------------------------------------------
@@ -536,17 +640,6 @@ def _surface(points: np.ndarray, centres: np.ndarray, radii: np.ndarray) -> np.n
     """(m, n) distances from each point to each obstacle surface [m]."""
     d = points[:, None, :] - centres[None, :, :]
     return np.sqrt(np.einsum("mnk,mnk->mn", d, d)) - radii[None, :]
-
-
-def _segment_distance(points: np.ndarray, polyline: np.ndarray) -> np.ndarray:
-    """Distance from each point to the polyline [m] (shape (n,))."""
-    best = np.full(points.shape[0], np.inf)
-    for a, b in zip(polyline[:-1], polyline[1:], strict=True):
-        ab = b - a
-        denom = float(ab @ ab)
-        t = np.clip((points - a) @ ab / denom, 0.0, 1.0) if denom > 0 else np.zeros(len(points))
-        best = np.minimum(best, np.linalg.norm(points - (a + t[:, None] * ab), axis=1))
-    return best
 
 
 def _vector(name: str, value: Sequence[float], dim: int | None = None) -> np.ndarray:

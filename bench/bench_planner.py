@@ -1,0 +1,109 @@
+"""Planner time on random feasible maps with 10, 100 and 1000 obstacles (issue 2 target:
+<= 50 ms median at 100 obstacles).
+
+Run: .venv/bin/python bench/bench_planner.py [--repeats 5] [--dim 2]
+
+Maps (seeded, so every run sees the same ones): obstacles of radius 1-3 m dropped uniformly in a
+square whose area grows with the count (one obstacle per 100 m² on average, about 12 % of the
+area covered), never overlapping each other and at least 5 m from the start (one corner) and
+the destination (the opposite corner). The vehicle starts heading at the destination at 10 m/s
+and must arrive heading the same way. A map counts as feasible when the planner finds a route;
+the few seeds it rejects are reported and skipped. Times are the planner's wall time
+(`plan`, which includes the fly-out that accepts the route).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import statistics
+import sys
+import time
+
+import numpy as np
+
+from genex_companion.core.geometry import Obstacle
+from genex_companion.core.guidance import GuidanceParams
+from genex_companion.core.planner import NoRouteError, plan
+
+SPEED_M_S = 10.0
+AREA_PER_OBSTACLE_M2 = 100.0
+RADIUS_RANGE_M = (1.0, 3.0)
+KEEP_OUT_M = 5.0
+
+
+def random_map(count: int, seed: int, dim: int = 2):
+    """(start, start_dir, destination, destination_dir, obstacles) of a seeded random map."""
+    rng = np.random.default_rng(seed)
+    side = math.sqrt(count * AREA_PER_OBSTACLE_M2) if dim == 2 else (count * 1000.0) ** (1 / 3)
+    start = np.zeros(dim)
+    dest = np.full(dim, side)
+    direction = tuple(float(x) for x in (dest - start) / np.linalg.norm(dest - start))
+    centres: list[np.ndarray] = []
+    radii: list[float] = []
+    tries = 0
+    while len(centres) < count and tries < 100 * count:
+        tries += 1
+        c = rng.uniform(0.0, side, dim)
+        r = float(rng.uniform(*RADIUS_RANGE_M))
+        if min(np.linalg.norm(c - start), np.linalg.norm(c - dest)) - r < KEEP_OUT_M:
+            continue
+        if centres and np.min(np.linalg.norm(np.array(centres) - c, axis=1) - np.array(radii)) < r:
+            continue
+        centres.append(c)
+        radii.append(r)
+    obstacles = [Obstacle(tuple(float(x) for x in c), r) for c, r in zip(centres, radii, strict=True)]
+    return tuple(start.tolist()), direction, tuple(dest.tolist()), direction, obstacles
+
+
+def bench(count: int, repeats: int, dim: int, maps: int) -> dict:
+    params = GuidanceParams()
+    times_ms: list[float] = []
+    rejected = []
+    gates = []
+    flyouts = []
+    for seed in range(maps):
+        start, sdir, dest, ddir, obstacles = random_map(count, seed, dim)
+        try:
+            report = plan(start, sdir, dest, ddir, obstacles, params, speed_m_s=SPEED_M_S)
+        except NoRouteError:
+            rejected.append(seed)
+            continue
+        gates.append(len(report.gates))
+        flyouts.append(report.flyouts)
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            plan(start, sdir, dest, ddir, obstacles, params, speed_m_s=SPEED_M_S)
+            times_ms.append((time.perf_counter() - t0) * 1e3)
+    return {
+        "count": count,
+        "median_ms": statistics.median(times_ms) if times_ms else math.nan,
+        "max_ms": max(times_ms) if times_ms else math.nan,
+        "maps": maps - len(rejected),
+        "rejected_seeds": rejected,
+        "mean_gates": statistics.mean(gates) if gates else math.nan,
+        "mean_flyouts": statistics.mean(flyouts) if flyouts else math.nan,
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=3, help="timed runs per map")
+    parser.add_argument("--maps", type=int, default=10, help="seeded maps per size")
+    parser.add_argument("--dim", type=int, choices=(2, 3), default=2)
+    parser.add_argument("--counts", type=int, nargs="+", default=[10, 100, 1000])
+    args = parser.parse_args(argv)
+    print(f"planner benchmark, {args.dim}D, {args.maps} maps x {args.repeats} runs per size")
+    print(f"{'obstacles':>9} {'median ms':>10} {'max ms':>8} {'maps':>5} {'gates':>6} {'flyouts':>8}")
+    for count in args.counts:
+        r = bench(count, args.repeats, args.dim, args.maps)
+        print(
+            f"{r['count']:>9} {r['median_ms']:>10.1f} {r['max_ms']:>8.1f} {r['maps']:>5} "
+            f"{r['mean_gates']:>6.1f} {r['mean_flyouts']:>8.2f}"
+            + (f"  (no route on seeds {r['rejected_seeds']})" if r["rejected_seeds"] else "")
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
