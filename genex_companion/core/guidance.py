@@ -16,7 +16,6 @@ from genex_companion.core.barrier import barrier_accel
 from genex_companion.core.gates import Gate, gate_final_direction
 from genex_companion.core.genex import T_GO_MODES, gains, los_angles, path_length_factor
 from genex_companion.core.geometry import Obstacle
-from genex_companion.core.sequencer import switch_reason
 
 
 @dataclass(frozen=True, slots=True)
@@ -118,24 +117,16 @@ class GuidanceCommand:
     low_speed: bool = False
 
 
-def _left_normal(vu: tuple[float, ...]) -> tuple[float, ...]:
-    """A deterministic unit normal to unit vector vu: the left one (counter-clockwise seen from
-    above); for a vertical vu, the one toward +x."""
-    if len(vu) == 2:
-        return (-vu[1], vu[0])
-    h = math.hypot(vu[0], vu[1])
-    if h > 1e-6:
-        return (-vu[1] / h, vu[0] / h, 0.0)
-    # vertical velocity: +x made normal to vu
-    px, py, pz = 1.0 - vu[0] * vu[0], -vu[0] * vu[1], -vu[0] * vu[2]
-    m = math.sqrt(px * px + py * py + pz * pz)
-    return (px / m, py / m, pz / m)
-
-
 class Guidance:
-    """Sequenced GENEX guidance through `waypoints` (GMPs, then the destination)."""
+    """Sequenced GENEX guidance through `waypoints` (GMPs, then the destination).
 
-    __slots__ = ("_dim", "_index", "_k1", "_k2", "_obstacles", "_params", "_waypoints", "_zero")
+    Internally every vector has 3 components (2D missions: z = 0 and 2D obstacles are vertical
+    cylinders, which is the same thing), written out as scalars: per-call numpy or generator
+    overhead would dominate at this size.
+    """
+
+    __slots__ = ("_bar", "_dim", "_index", "_k1", "_k2", "_obstacles", "_params", "_waypoints",
+                 "_wp3", "_zero")  # fmt: skip
 
     def __init__(
         self,
@@ -151,6 +142,8 @@ class Guidance:
         for k, wp in enumerate(waypoints):
             if len(wp.position_m) != dim or len(wp.direction) != dim:
                 raise ValueError(f"waypoint {k}: expected {dim} components")
+            if not all(math.isfinite(x) for x in (*wp.position_m, *wp.direction)):
+                raise ValueError(f"waypoint {k}: non-finite position or direction")
             if abs(math.hypot(*wp.direction) - 1.0) > 1e-6:
                 raise ValueError(f"waypoint {k}: direction must be a unit vector")
         for k, ob in enumerate(obstacles):
@@ -163,6 +156,21 @@ class Guidance:
         self._k1, self._k2 = gains(params.n)
         self._index = 0
         self._zero = (0.0,) * dim
+        pad = (0.0,) if dim == 2 else ()
+        self._wp3 = tuple((*wp.position_m, *pad, *wp.direction, *pad) for wp in self._waypoints)
+        # barrier table: (cx, cy, cz, z_on, radius, safety radius, mu*rho); z_on = 0 makes a 2D
+        # obstacle a vertical cylinder. Obstacles whose push is identically zero are left out.
+        bar = []
+        for ob in self._obstacles:
+            rs = ob.safety_radius_m
+            rs = params.barrier_safety_radius_m if rs is None else rs
+            mu = params.barrier_mu if ob.mu is None else ob.mu
+            gain = mu * params.barrier_rho
+            if rs > 0.0 and gain > 0.0:
+                c = ob.center_m
+                cz, z_on = (c[2], 1.0) if len(c) == 3 else (0.0, 0.0)
+                bar.append((c[0], c[1], cz, z_on, ob.radius_m, rs, gain))
+        self._bar = tuple(bar)
 
     @property
     def waypoints(self) -> tuple[Waypoint, ...]:
@@ -192,41 +200,44 @@ class Guidance:
         dim = self._dim
         if len(position_m) != dim or len(velocity_m_s) != dim:
             raise ValueError(f"expected {dim}-component position and velocity")
-        isfinite = math.isfinite
-        for x in (*position_m, *velocity_m_s):
-            if not isfinite(x):
-                raise ValueError("non-finite position or velocity")
+        sqrt = math.sqrt
+        if dim == 2:
+            px, py = position_m
+            vx, vy = velocity_m_s
+            pz = vz = 0.0
+        else:
+            px, py, pz = position_m
+            vx, vy, vz = velocity_m_s
+        # NaN/inf check in one go: any non-finite term makes the sum non-finite
+        if not math.isfinite(px + py + pz + vx + vy + vz):
+            raise ValueError("non-finite (or absurdly large) position or velocity")
         p = self._params
         zero = self._zero
-        speed = math.hypot(*velocity_m_s)
-        wps = self._waypoints
-        n_wp = len(wps)
+        speed = sqrt(vx * vx + vy * vy + vz * vz)
+        wp3 = self._wp3
+        n_wp = len(wp3)
         idx = self._index
         if speed < p.min_speed_m_s:
-            rng = math.dist(wps[idx].position_m, position_m) if idx < n_wp else 0.0
+            rng = math.dist(self._waypoints[idx].position_m, position_m) if idx < n_wp else 0.0
             return GuidanceCommand(
                 zero, zero, zero, idx, math.inf, rng, False, idx >= n_wp, low_speed=True
             )
         inv_v = 1.0 / speed
-        vu = tuple(v * inv_v for v in velocity_m_s)
+        ux, uy, uz = vx * inv_v, vy * inv_v, vz * inv_v
 
-        # --- sequencing (Algorithm 1, with the non-hanging switch rule) ---
+        # --- sequencing (Algorithm 1 with the non-hanging rule of core/sequencer.py) ---
         switched = False
-        rel: tuple[float, ...] = zero
-        rng = 0.0
+        rx = ry = rz = fx = fy = fz = rng = 0.0
+        cap, t_sw, sw_r = p.capture_radius_m, p.t_switch_s, p.switch_radius_m
         while idx < n_wp:
-            wp = wps[idx]
-            rel = tuple(a - b for a, b in zip(wp.position_m, position_m, strict=True))
-            rng = math.hypot(*rel)
-            dot_rv = sum(a * b for a, b in zip(rel, velocity_m_s, strict=True))
-            closing = dot_rv / rng if rng > 0.0 else 0.0
-            past = -sum(a * b for a, b in zip(rel, wp.direction, strict=True))
-            reason = switch_reason(
-                rng, closing, rng * inv_v, past,
-                p.capture_radius_m, p.t_switch_s, p.switch_radius_m,
-            )  # fmt: skip
-            if reason is None:
-                break
+            wx, wy, wz, fx, fy, fz = wp3[idx]
+            rx, ry, rz = wx - px, wy - py, wz - pz
+            rng = sqrt(rx * rx + ry * ry + rz * rz)
+            if rng > cap and rng * inv_v > t_sw and (
+                rng > sw_r
+                or ((rx * vx + ry * vy + rz * vz) > 0.0 and (rx * fx + ry * fy + rz * fz) > 0.0)
+            ):
+                break  # same rule as sequencer.switch_reason(...) is None, inlined
             idx += 1
             switched = True
         self._index = idx
@@ -234,68 +245,110 @@ class Guidance:
             return GuidanceCommand(zero, zero, zero, idx, 0.0, rng, switched, True)
 
         # --- GENEX (eq. 1), projected on the velocity normal (note §2) ---
-        wp = wps[idx]
-        fd = wp.direction
         t_go = rng * inv_v
         if p.t_go_mode == "path_corrected":
-            los = tuple(r / rng for r in rel)
-            t_go *= path_length_factor(p.n, *los_angles(los, vu, fd))
+            inv_r = 1.0 / rng
+            t_go *= path_length_factor(
+                p.n, *los_angles((rx * inv_r, ry * inv_r, rz * inv_r), (ux, uy, uz), (fx, fy, fz))
+            )
         t = t_go if t_go > p.t_go_floor_s else p.t_go_floor_s
         k1, k2 = self._k1, self._k2
         inv_t2 = 1.0 / (t * t)
-        a = [
-            (k1 * (dr - v * t) + k2 * (speed * f - v) * t) * inv_t2
-            for dr, v, f in zip(rel, velocity_m_s, fd, strict=True)
-        ]
-        s = sum(x * u for x, u in zip(a, vu, strict=True))
-        gen = tuple(x - s * u for x, u in zip(a, vu, strict=True))
-        gen_mag = math.hypot(*gen)
+        k2t = k2 * t
+        ax = (k1 * (rx - vx * t) + k2t * (speed * fx - vx)) * inv_t2
+        ay = (k1 * (ry - vy * t) + k2t * (speed * fy - vy)) * inv_t2
+        az = (k1 * (rz - vz * t) + k2t * (speed * fz - vz)) * inv_t2
+        s = ax * ux + ay * uy + az * uz
+        gx, gy, gz = ax - s * ux, ay - s * uy, az - s * uz
+        gen_mag = sqrt(gx * gx + gy * gy + gz * gz)
         tie = False
         scale = -k2 * speed / t  # what a 90° velocity error would command
-        if gen_mag <= 1e-9 * scale:
-            behind = sum(r * u for r, u in zip(rel, vu, strict=True)) < 0.0
-            reversed_ = sum(f * u for f, u in zip(fd, vu, strict=True)) < 0.0
-            if behind or reversed_:
-                # head-on tie (note §2): LOS along v̂ with v̂_f = -v̂ (or target dead astern)
-                # gives no normal command at all; pick the left turn explicitly.
-                gen = tuple(scale * e for e in _left_normal(vu))
-                gen_mag = scale
-                tie = True
+        if gen_mag <= 1e-9 * scale and (
+            rx * ux + ry * uy + rz * uz < 0.0 or fx * ux + fy * uy + fz * uz < 0.0
+        ):
+            # head-on tie (note §2): LOS along v̂ with v̂_f = -v̂ (or the waypoint dead astern)
+            # gives no normal command at all; pick the left turn explicitly.
+            ex, ey, ez = _left_normal3(ux, uy, uz)
+            gx, gy, gz = scale * ex, scale * ey, scale * ez
+            gen_mag = scale
+            tie = True
 
-        # --- barrier (eq. 22, corrected form), projected on the velocity normal ---
-        bar = zero
-        if p.barrier_enabled and self._obstacles:
-            b = barrier_accel(
-                position_m, velocity_m_s, self._obstacles,
-                p.barrier_rho, p.barrier_safety_radius_m, p.barrier_mu, p.barrier_d_min_m,
-                p.barrier_closing_weight, p.barrier_closing_ramp, p.literal_eq22,
-            )  # fmt: skip
-            b_mag = math.hypot(*b)
+        # --- barrier (eq. 22, corrected form; core/barrier.py), on the velocity normal ---
+        bx = by = bz = 0.0
+        if p.barrier_enabled and self._bar:
+            if p.literal_eq22:
+                b = barrier_accel(
+                    position_m, velocity_m_s, self._obstacles,
+                    p.barrier_rho, p.barrier_safety_radius_m, p.barrier_mu, p.barrier_d_min_m,
+                    literal_eq22=True,
+                )  # fmt: skip
+                bx, by = b[0], b[1]
+                bz = b[2] if dim == 3 else 0.0
+            else:
+                d_min = p.barrier_d_min_m
+                weight = p.barrier_closing_weight
+                ramp = p.barrier_closing_ramp
+                log = math.log
+                for cx, cy, cz, z_on, radius, rs, gain in self._bar:
+                    dx, dy, dz = px - cx, py - cy, (pz - cz) * z_on
+                    dist = sqrt(dx * dx + dy * dy + dz * dz)
+                    d = dist - radius
+                    if d >= rs or dist < 1e-12:
+                        continue
+                    mag = gain * log(rs / (d if d > d_min else d_min)) / dist
+                    if weight:
+                        w = -(dx * ux + dy * uy + dz * uz) / dist
+                        if w <= 0.0:
+                            continue
+                        if w < ramp:
+                            mag *= w / ramp
+                    bx += mag * dx
+                    by += mag * dy
+                    bz += mag * dz
+            b_mag = sqrt(bx * bx + by * by + bz * bz)
             if b_mag > 0.0:
-                sb = sum(x * u for x, u in zip(b, vu, strict=True))
-                bar = tuple(x - sb * u for x, u in zip(b, vu, strict=True))
-                bp_mag = math.hypot(*bar)
+                sb = bx * ux + by * uy + bz * uz
+                bx, by, bz = bx - sb * ux, by - sb * uy, bz - sb * uz
+                bp_mag = sqrt(bx * bx + by * by + bz * bz)
                 floor = p.barrier_tie_sin * b_mag
                 if not p.literal_eq22 and bp_mag < floor and sb < 0.0:
-                    # obstacle (nearly) dead ahead: turn, on the side it already pushes to,
-                    # else the side GENEX turns to, else left.
+                    # obstacle (nearly) dead ahead: the projection alone vanishes; turn, on the
+                    # side it already pushes to, else the side GENEX turns to, else left.
                     if bp_mag > 1e-9 * b_mag:
-                        e = tuple(x / bp_mag for x in bar)
+                        k = floor / bp_mag
+                        bx, by, bz = bx * k, by * k, bz * k
                     elif gen_mag > 0.0:
-                        e = tuple(x / gen_mag for x in gen)
+                        k = floor / gen_mag
+                        bx, by, bz = gx * k, gy * k, gz * k
                     else:
-                        e = _left_normal(vu)
-                    bar = tuple(floor * x for x in e)
+                        ex, ey, ez = _left_normal3(ux, uy, uz)
+                        bx, by, bz = floor * ex, floor * ey, floor * ez
                     tie = True
 
         # --- sum and saturation ---
-        total = tuple(g + c for g, c in zip(gen, bar, strict=True))
-        mag = math.hypot(*total)
-        saturated = mag > p.accel_limit_m_s2
+        tx, ty, tz = gx + bx, gy + by, gz + bz
+        mag = sqrt(tx * tx + ty * ty + tz * tz)
+        limit = p.accel_limit_m_s2
+        saturated = mag > limit
         if saturated:
-            k = p.accel_limit_m_s2 / mag
-            total = tuple(x * k for x in total)
-        return GuidanceCommand(total, gen, bar, idx, t, rng, switched, False, saturated, tie)
+            k = limit / mag
+            tx, ty, tz = tx * k, ty * k, tz * k
+        if dim == 2:
+            return GuidanceCommand((tx, ty), (gx, gy), (bx, by), idx, t, rng, switched, False,
+                                   saturated, tie)  # fmt: skip
+        return GuidanceCommand((tx, ty, tz), (gx, gy, gz), (bx, by, bz), idx, t, rng, switched,
+                               False, saturated, tie)  # fmt: skip
+
+
+def _left_normal3(ux: float, uy: float, uz: float) -> tuple[float, float, float]:
+    """A deterministic unit normal to the unit vector u: the horizontal left one
+    (counter-clockwise seen from above); for a vertical u, +x made normal to u."""
+    h = math.sqrt(ux * ux + uy * uy)
+    if h > 1e-6:
+        return (-uy / h, ux / h, 0.0)
+    qx, qy, qz = 1.0 - ux * ux, -ux * uy, -ux * uz
+    m = math.sqrt(qx * qx + qy * qy + qz * qz)
+    return (qx / m, qy / m, qz / m)
 
 
 def waypoints_through_gates(
