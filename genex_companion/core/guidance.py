@@ -36,7 +36,7 @@ class GuidanceParams:
     """
 
     n: float = 1.0
-    t_go_mode: str = "range_over_speed"
+    t_go_mode: str = "path_corrected"
     t_go_floor_s: float = 0.05
     accel_limit_m_s2: float = 60.0
     t_switch_s: float = 0.01
