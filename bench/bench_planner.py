@@ -52,7 +52,9 @@ def random_map(count: int, seed: int, dim: int = 2):
             continue
         centres.append(c)
         radii.append(r)
-    obstacles = [Obstacle(tuple(float(x) for x in c), r) for c, r in zip(centres, radii, strict=True)]
+    obstacles = [
+        Obstacle(tuple(float(x) for x in c), r) for c, r in zip(centres, radii, strict=True)
+    ]
     return tuple(start.tolist()), direction, tuple(dest.tolist()), direction, obstacles
 
 
@@ -94,7 +96,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--counts", type=int, nargs="+", default=[10, 100, 1000])
     args = parser.parse_args(argv)
     print(f"planner benchmark, {args.dim}D, {args.maps} maps x {args.repeats} runs per size")
-    print(f"{'obstacles':>9} {'median ms':>10} {'max ms':>8} {'maps':>5} {'gates':>6} {'flyouts':>8}")
+    print(
+        f"{'obstacles':>9} {'median ms':>10} {'max ms':>8} {'maps':>5} {'gates':>6} {'flyouts':>8}"
+    )
     for count in args.counts:
         r = bench(count, args.repeats, args.dim, args.maps)
         print(

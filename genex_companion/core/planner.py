@@ -31,7 +31,7 @@ from __future__ import annotations
 
 import heapq
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -49,6 +49,12 @@ _DEST = -2
 # Obstacles farther than this plus their barrier zone from the predicted path are left out of
 # the fly-out (checked afterwards, see fly_out) [m].
 CORRIDOR_M = 5.0
+# Failed fly-outs, or candidates, after which the planner checks (once; the answer is kept)
+# whether the map is walled off.
+WALL_CHECK_AFTER = 3
+WALL_CHECK_CANDIDATES = 50
+# Grid cells per axis of that check (2D, 3D).
+WALL_GRID_CELLS = {2: 160, 3: 40}
 
 # Default passability threshold (vehicle width + margin) when the caller has none [m].
 DEFAULT_MIN_GAP_M = 1.0
@@ -75,7 +81,8 @@ class NoRouteError(ValueError):
 class Candidate:
     """One route the planner looked at.
 
-    obstacle_pairs: the gates as (i, j) obstacle indices (0-based), in flying order.
+    obstacle_pairs: the gates as (i, j) obstacle indices (0-based), in flying order; (k, k) is
+    a detour point around obstacle k.
     length_m: path length through the GMPs [m]. outcome: one of the module's outcome strings.
     hit_obstacle: 0-based index of the obstacle hit (None when accepted or not reached).
     hit_leg: 0-based leg (0 = start to first waypoint) where it was hit, or None.
@@ -100,6 +107,9 @@ class PlanReport:
     candidates: every route screened or flown, in the order it was looked at.
     flyouts: number of fly-outs. min_gap_m: the passability threshold used [m].
     min_clearance_m: clearance of the accepted fly-out [m] (nan when it failed).
+    wall: when no route was found and a grid search of the free space proves the start and the
+    destination are separated (no passage wider than min_gap_m), the obstacles that separate
+    them (0-based); else empty.
     """
 
     waypoints: tuple[Waypoint, ...]
@@ -110,6 +120,7 @@ class PlanReport:
     flyouts: int
     min_gap_m: float
     min_clearance_m: float
+    wall: tuple[int, ...] = ()
 
 
 def plan_route(
@@ -211,19 +222,30 @@ def plan(
         gates=gates,
         cluster_gates=cluster_gates,
         cluster_of=cluster_of,
+        min_gap=float(min_gap_m),
         margin=float(clearance_margin_m),
         dt=float(flyout_step_m) / speed,
     )
-    route, clearance = search.run(max_candidates, max_flyouts)
+    wall: list[tuple[int, ...] | None] = []
+
+    def walled_off() -> bool:
+        if not wall:
+            wall.append(_enclosure(start, dest, centres, radii, float(min_gap_m)))
+        return wall[0] is not None
+
+    route, clearance = search.run(max_candidates, max_flyouts, walled_off)
+    if route is None:
+        walled_off()
     report = PlanReport(
         waypoints=search.waypoints(route) if route is not None else (),
-        gates=tuple(gates[g] for g in route) if route is not None else (),
+        gates=tuple(gates[g] for g in route if g < len(gates)) if route is not None else (),
         candidate_gates=len(gates),
         closed_pairs=tuple(closed),
         candidates=tuple(search.candidates),
         flyouts=search.flyouts,
         min_gap_m=float(min_gap_m),
         min_clearance_m=clearance,
+        wall=(wall[0] or ()) if wall else (),
     )
     if route is None:
         raise NoRouteError(_no_route_message(report, obstacles, search.exhausted), report)
@@ -231,6 +253,25 @@ def plan(
 
 
 # --- candidate gates -----------------------------------------------------------------------
+
+
+def candidate_gates(
+    obstacles: Sequence[Obstacle],
+    min_gap_m: float = DEFAULT_MIN_GAP_M,
+    neighbours: int | None = None,
+) -> tuple[Gate, ...]:
+    """The gates the planner may route through (rule 1 of the module docstring).
+
+    min_gap_m: a gap must be wider than this [m]; neighbours: neighbour list length per obstacle
+    (default 10 in 2D, 16 in 3D). For the `check` command and the tests.
+    """
+    if not obstacles:
+        return ()
+    dim = len(obstacles[0].center_m)
+    centres, radii = _obstacle_arrays(obstacles, dim)
+    if neighbours is None:
+        neighbours = 10 if dim == 2 else 16
+    return tuple(_candidate_gates(obstacles, centres, radii, float(min_gap_m), int(neighbours))[0])
 
 
 def _candidate_gates(
@@ -323,6 +364,7 @@ class _Search:
         gates: list[Gate],
         cluster_gates: dict[int, list[int]],
         cluster_of: np.ndarray,
+        min_gap: float,
         margin: float,
         dt: float,
     ) -> None:
@@ -331,7 +373,12 @@ class _Search:
         self.obstacles = obstacles
         self.centres, self.radii = centres, radii
         self.params, self.speed = params, speed
-        self.gates = gates
+        self.gates = list(gates)  # detours are appended during the search
+        self.n_gates = len(gates)
+        self.min_gap = min_gap
+        self._detour_nodes: list[Gate] = []
+        self._detour_ids: dict[tuple[int, int], int] = {}
+        self.detour_dirs = _directions(start.size)
         self.gmps = np.array([g.gmp_m for g in gates], dtype=float).reshape(-1, start.size)
         self.axes = np.array([g.axis for g in gates], dtype=float).reshape(-1, start.size)
         self.half = np.array([0.5 * g.gap_m for g in gates], dtype=float)
@@ -358,11 +405,51 @@ class _Search:
             dtype=float,
         )
 
-    # route = tuple of gate ids in flying order
+    # route = tuple of node ids in flying order: gates 0..G-1, then detours G, G+1, ...
     def points(self, route: tuple[int, ...]) -> np.ndarray:
-        if not route:
-            return np.stack([self.start, self.dest])
-        return np.concatenate([self.start[None], self.gmps[list(route)], self.dest[None]])
+        return np.array(
+            [self.start, *[self.node_position(g) for g in route], self.dest], dtype=float
+        )
+
+    def is_detour(self, node: int) -> bool:
+        return node >= self.n_gates
+
+    def detours_for(self, route: tuple[int, ...], leg: int, obstacle: int) -> list[int]:
+        """Detour nodes around the hit obstacle's cluster, on the sides roughly normal to the
+        leg: for each fixed direction u within 45° of the leg's normal plane, the cluster
+        member farthest along u, and the point `standoff` beyond its surface along u (skipped
+        when another obstacle is there). A detour is a Gate-like node with the axis u, so its
+        final direction (gate_final_direction) is tangent to the obstacle."""
+        nodes = (_START, *route, _DEST)
+        p0, p1 = self.node_position(nodes[leg]), self.node_position(nodes[leg + 1])
+        chord = p1 - p0
+        length = float(np.linalg.norm(chord))
+        if length < 1e-9:
+            return []
+        along = np.abs(self.detour_dirs @ (chord / length))
+        members = np.nonzero(self.cluster_of == self.cluster_of[obstacle])[0]
+        out = []
+        for m in np.nonzero(along <= math.sqrt(0.5) + 1e-9)[0].tolist():
+            u = self.detour_dirs[m]
+            reach = self.centres[members] @ u + self.radii[members]
+            k = int(members[int(np.argmax(reach))])
+            key = (k, m)
+            node = self._detour_ids.get(key)
+            if node is None:
+                standoff = max(2.0 * self.min_gap, 0.5 * float(self.radii[k]), self.zone_m[k])
+                point = self.centres[k] + (self.radii[k] + standoff) * u
+                free = _surface(point[None], self.centres, self.radii).min()
+                node = -3  # blocked
+                if free >= 0.5 * standoff:
+                    node = self.n_gates + len(self._detour_nodes)
+                    gate = Gate(k, k, 2.0 * standoff, tuple(float(x) for x in point),
+                                tuple(float(x) for x in u))  # fmt: skip
+                    self._detour_nodes.append(gate)
+                    self.gates.append(gate)
+                self._detour_ids[key] = node
+            if node >= 0:
+                out.append(node)
+        return out
 
     def length(self, route: tuple[int, ...]) -> float:
         return float(np.linalg.norm(np.diff(self.points(route), axis=0), axis=1).sum())
@@ -373,11 +460,17 @@ class _Search:
         for idx, gid in enumerate(route):
             gate = self.gates[gid]
             direction = gate_final_direction(gate, pts[idx], pts[idx + 2])
-            out.append(Waypoint(position_m=gate.gmp_m, direction=direction, gate=gate))
+            real = None if self.is_detour(gid) else gate
+            out.append(Waypoint(position_m=gate.gmp_m, direction=direction, gate=real))
         out.append(Waypoint(position_m=pts[-1], direction=tuple(float(x) for x in self.dest_dir)))
         return tuple(out)
 
-    def run(self, max_candidates: int, max_flyouts: int) -> tuple[tuple[int, ...] | None, float]:
+    def run(
+        self, max_candidates: int, max_flyouts: int, walled_off: Callable[[], bool]
+    ) -> tuple[tuple[int, ...] | None, float]:
+        """The accepted route and its clearance, or (None, nan). walled_off() (costly) is asked
+        after WALL_CHECK_AFTER failed fly-outs or WALL_CHECK_CANDIDATES candidates (it caches its
+        answer), to stop early on a walled-off map."""
         first = self.complete(())
         queue: list[tuple[float, int, tuple[int, ...]]] = [(self.length(first), 0, first)]
         seen = {first}
@@ -388,6 +481,9 @@ class _Search:
         while queue:
             if len(self.candidates) >= max_candidates or self.flyouts >= max_flyouts:
                 self.exhausted = True
+                break
+            late = self.flyouts >= WALL_CHECK_AFTER or len(self.candidates) >= WALL_CHECK_CANDIDATES
+            if late and walled_off():
                 break
             length, order, route = heapq.heappop(queue)
             wps = self.waypoints(route)
@@ -406,7 +502,11 @@ class _Search:
             if hit is None:
                 continue
             leg, obstacle = hit
-            for gid in self.cluster_gates.get(int(self.cluster_of[obstacle]), ()):
+            options = [
+                *self.cluster_gates.get(int(self.cluster_of[obstacle]), ()),
+                *self.detours_for(route, leg, obstacle),
+            ]
+            for gid in options:
                 if gid in route:
                     continue
                 child = self.complete((*route[:leg], gid, *route[leg:]))
@@ -416,7 +516,7 @@ class _Search:
                 heapq.heappush(queue, (self.length(child), counter, child))
                 counter += 1
         for length, _, route in sorted(screened_out):
-            if self.flyouts >= max_flyouts:
+            if self.flyouts >= max_flyouts or walled_off():
                 self.exhausted = True
                 break
             accepted, _ = self.judge(route, length, self.waypoints(route))
@@ -515,7 +615,9 @@ class _Search:
             return self.start
         if node == _DEST:
             return self.dest
-        return self.gmps[node]
+        if node < self.n_gates:
+            return self.gmps[node]
+        return np.asarray(self.gates[node].gmp_m, dtype=float)
 
     def node_direction(self, before: int | None, node: int, after: int | None) -> np.ndarray:
         """Final direction at a node (the start's is its velocity direction)."""
@@ -642,6 +744,72 @@ def _surface(points: np.ndarray, centres: np.ndarray, radii: np.ndarray) -> np.n
     return np.sqrt(np.einsum("mnk,mnk->mn", d, d)) - radii[None, :]
 
 
+def _enclosure(
+    start: np.ndarray, dest: np.ndarray, centres: np.ndarray, radii: np.ndarray, min_gap_m: float
+) -> tuple[int, ...] | None:
+    """The obstacles walling the destination off from the start, or None when not proven.
+
+    A grid flood fill of the points where the vehicle fits (clearance > min_gap_m / 2, the
+    gate rule's passability): a cell counts as free when its centre is within half a cell
+    diagonal of such a point, so every path of such points runs through free, adjacent cells
+    (8/26-neighbours): no free path on the grid proves there is none at all. The reverse does
+    not hold (the grid may join cells through a gap slightly too narrow).
+    """
+    dim = start.size
+    if not centres.shape[0]:
+        return None
+    pad = float(radii.max()) + 2.0 * min_gap_m
+    lo = np.minimum(np.minimum(start, dest), (centres - radii[:, None]).min(axis=0)) - pad
+    hi = np.maximum(np.maximum(start, dest), (centres + radii[:, None]).max(axis=0)) + pad
+    cells = WALL_GRID_CELLS[dim]
+    h = float((hi - lo).max()) / cells
+    shape = tuple(math.ceil(float(e) / h) + 1 for e in hi - lo)
+    axes = [lo[k] + h * np.arange(shape[k]) for k in range(dim)]
+    grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, dim)
+    nearest = np.full(grid.shape[0], -1)
+    clearance = np.full(grid.shape[0], np.inf)
+    for chunk in range(0, centres.shape[0], 64):
+        surface = _surface(grid, centres[chunk : chunk + 64], radii[chunk : chunk + 64])
+        k = surface.argmin(axis=1)
+        d = surface[np.arange(grid.shape[0]), k]
+        better = d < clearance
+        clearance[better], nearest[better] = d[better], k[better] + chunk
+    free = (clearance > 0.5 * min_gap_m - 0.5 * h * math.sqrt(dim)).reshape(shape)
+    cell = lambda p: tuple(round(float(x)) for x in (p - lo) / h)  # noqa: E731
+    s_cell, d_cell = cell(start), cell(dest)
+    free[s_cell] = free[d_cell] = True
+    reach = np.zeros(shape, dtype=bool)
+    reach[s_cell] = True
+    while True:
+        grown = reach.copy()
+        padded = np.pad(reach, 1)
+        for offset in np.ndindex(*(3,) * dim):
+            grown |= padded[tuple(slice(o, o + n) for o, n in zip(offset, shape, strict=True))]
+        grown &= free
+        if grown[d_cell]:
+            return None
+        if np.array_equal(grown, reach):
+            break
+        reach = grown
+    # The wall: the obstacles nearest to the blocked cells that touch the start's region.
+    padded = np.pad(reach, 1)
+    touch = np.zeros(shape, dtype=bool)
+    for offset in np.ndindex(*(3,) * dim):
+        touch |= padded[tuple(slice(o, o + n) for o, n in zip(offset, shape, strict=True))]
+    border = (touch & ~free).reshape(-1)
+    return tuple(sorted({int(k) for k in nearest[border]}))
+
+
+def _directions(dim: int) -> np.ndarray:
+    """Fixed detour directions: 8 at 45° steps in 2D, the 26 of the unit cube's grid in 3D."""
+    if dim == 2:
+        a = np.arange(8) * (math.pi / 4.0)
+        return np.stack([np.cos(a), np.sin(a)], axis=1)
+    steps = (-1.0, 0.0, 1.0)
+    grid = np.array([(x, y, z) for x in steps for y in steps for z in steps if x or y or z])
+    return grid / np.linalg.norm(grid, axis=1, keepdims=True)
+
+
 def _vector(name: str, value: Sequence[float], dim: int | None = None) -> np.ndarray:
     arr = np.asarray(value, dtype=float)
     if arr.ndim != 1 or arr.size not in (2, 3) or (dim is not None and arr.size != dim):
@@ -686,28 +854,29 @@ def _no_route_message(report: PlanReport, obstacles: Sequence[Obstacle], exhaust
     for c in report.candidates:
         if c.hit_obstacle is not None:
             hits[c.hit_obstacle] = hits.get(c.hit_obstacle, 0) + 1
+    tried = f"{len(report.candidates)} candidate routes checked, {report.flyouts} flown"
+    narrow = f"{report.min_gap_m:g} m (the vehicle width + margin)"
+    if report.wall:
+        shown = ", ".join(str(k + 1) for k in report.wall[:12])
+        more = f" and {len(report.wall) - 12} more" if len(report.wall) > 12 else ""
+        parts = [
+            f"no route to the destination: obstacles {shown}{more} wall it off from the start, "
+            f"with no passage wider than {narrow} ({tried})"
+        ]
+    elif exhausted:
+        parts = [f"no route to the destination found within the search budget ({tried})"]
+    else:
+        parts = [f"no route to the destination: every candidate route hits an obstacle ({tried})"]
     blockers = sorted(hits, key=lambda k: (-hits[k], k))
-    parts = [
-        "no route to the destination: "
-        + (
-            f"the search budget ran out after {len(report.candidates)} candidate routes"
-            if exhausted
-            else f"all {len(report.candidates)} candidate routes hit an obstacle"
-        )
-        + f" ({report.flyouts} flown)"
-    ]
     if blockers:
         shown = ", ".join(f"{k + 1} {_describe(obstacles[k])}" for k in blockers[:5])
         more = f" and {len(blockers) - 5} more" if len(blockers) > 5 else ""
-        parts.append(f"blocked by obstacle(s) {shown}{more}")
+        parts.append(f"the routes tried hit obstacle(s) {shown}{more}")
     near = [p for p in report.closed_pairs if p[0] in hits or p[1] in hits]
     if near:
         shown = ", ".join(f"{a + 1}-{b + 1}" for a, b in near[:8])
         more = f" and {len(near) - 8} more" if len(near) > 8 else ""
-        parts.append(
-            f"gaps too narrow to pass (<= {report.min_gap_m:g} m, vehicle width + margin) "
-            f"between obstacles {shown}{more}"
-        )
-    if report.candidate_gates == 0:
+        parts.append(f"gaps too narrow to pass (<= {narrow}) between obstacles {shown}{more}")
+    if report.candidate_gates == 0 and not report.wall:
         parts.append("there is no passable gate between neighbouring obstacles")
     return "; ".join(parts)

@@ -1,0 +1,226 @@
+"""Gate planner on the paper's maps and on hand-made corner cases (rule: docs/planner.md)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+from genex_companion.core.gates import gate_final_direction, make_gate
+from genex_companion.core.geometry import Obstacle, direction_from_angles
+from genex_companion.core.guidance import GuidanceParams, Waypoint
+from genex_companion.core.planner import (
+    ACCEPTED,
+    NoRouteError,
+    candidate_gates,
+    plan,
+    plan_route,
+)
+from genex_companion.core.simulator import fly
+
+PARAMS = GuidanceParams()
+STEP_M = 0.25  # the planner's default fly-out step
+
+
+def heading(deg: float, pitch_deg: float | None = None) -> tuple[float, ...]:
+    if pitch_deg is None:
+        return direction_from_angles(2, math.radians(deg))
+    return direction_from_angles(3, math.radians(deg), math.radians(pitch_deg))
+
+
+TWO_2D = [Obstacle((20.0, 27.0), 5.0), Obstacle((10.0, 25.0), 4.0)]
+FIVE_2D = [  # Table 3, numbered 1-5
+    Obstacle((20.0, 27.0), 5.0),
+    Obstacle((10.0, 25.0), 4.0),
+    Obstacle((15.0, 10.0), 11.0),
+    Obstacle((-7.0, 20.0), 7.0),
+    Obstacle((30.0, 25.0), 5.0),
+]
+TWO_3D = [Obstacle((20.0, 30.0, 20.0), 7.0), Obstacle((5.0, 15.0, 10.0), 5.0)]
+EIGHT_3D = [  # Table 4
+    Obstacle((float(x), float(y), float(z)), float(r))
+    for x, y, z, r in zip(
+        (38, 0, 20, 12, 23, 22, 33, 44),
+        (38, 20, 10, 28, 24, 23, 33, 44),
+        (33, 15, 0, 20, 10, 28, 17, 20),
+        (7, 7, 10, 8, 6, 7, 7, 5),
+        strict=True,
+    )
+]
+
+
+def fly_route(start, start_dir, speed, waypoints, obstacles, dt_s=None):
+    dt = STEP_M / speed if dt_s is None else dt_s
+    return fly(start, tuple(speed * d for d in start_dir), waypoints, obstacles, PARAMS, dt)
+
+
+def pairs(waypoints: tuple[Waypoint, ...]) -> list[tuple[int, int]]:
+    return [(w.gate.i, w.gate.j) for w in waypoints if w.gate is not None]
+
+
+def test_two_obstacles_goes_through_the_papers_gmp():
+    # GIVEN the paper's two-obstacle map (start (0,0) heading 90 deg at 10 m/s, destination
+    # (25,45) heading 0)
+    start, sdir, dest, ddir = (0.0, 0.0), heading(90), (25.0, 45.0), heading(0)
+    # WHEN the route is planned
+    route = plan_route(start, sdir, dest, ddir, TWO_2D, PARAMS, speed_m_s=10.0)
+    # THEN it is the single gate between the two obstacles, GMP (14.51, 25.90), with the final
+    # direction gate_final_direction gives toward the destination (101.31 deg), then the
+    # destination with its own direction
+    assert len(route) == 2
+    assert sorted(pairs(route)[0]) == [0, 1]
+    assert_allclose(route[0].position_m, (14.51, 25.90), atol=0.005)
+    assert_allclose(
+        route[0].direction, gate_final_direction(route[0].gate, start, dest), atol=1e-12
+    )
+    assert math.degrees(math.atan2(route[0].direction[1], route[0].direction[0])) == (
+        pytest.approx(101.31, abs=0.01)
+    )
+    assert route[1] == Waypoint(dest, ddir)
+    flight = fly_route(start, sdir, 10.0, route, TWO_2D)
+    assert flight.reached and flight.min_clearance_m > 0.0
+
+
+def test_five_obstacles_pick_3_4_then_2_4_and_straight_collides():
+    # GIVEN the paper's five-obstacle map (Table 3)
+    start, sdir, dest, ddir = (0.0, 0.0), heading(90), (35.0, 35.0), heading(0)
+    # WHEN flying straight to the destination (no gate)
+    straight = fly_route(start, sdir, 10.0, (Waypoint(dest, ddir),), FIVE_2D)
+    # THEN the vehicle goes inside an obstacle
+    assert straight.min_clearance_m < 0.0
+    # WHEN the route is planned
+    route = plan_route(start, sdir, dest, ddir, FIVE_2D, PARAMS, speed_m_s=10.0)
+    # THEN it passes between obstacles 3 and 4, then 2 and 4 (1-based), and its fly-out is clear
+    assert [tuple(sorted(p)) for p in pairs(route)] == [(2, 3), (1, 3)]
+    assert_allclose(route[0].position_m, make_gate(FIVE_2D, 2, 3, 1.0).gmp_m, atol=1e-12)
+    flight = fly_route(start, sdir, 10.0, route, FIVE_2D)
+    assert flight.reached and flight.min_clearance_m > 0.0
+    assert abs(math.degrees(flight.final_heading_error_rad)) < 1.0
+
+
+def test_3d_two_obstacles_goes_through_their_gmp():
+    # GIVEN the paper's 3D two-obstacle map (speed 10, heading 20 pitch 20; destination
+    # (15,45,25) heading 45 pitch 45)
+    start, sdir = (0.0, 0.0, 0.0), heading(20, 20)
+    dest, ddir = (15.0, 45.0, 25.0), heading(45, 45)
+    # WHEN the route is planned
+    route = plan_route(start, sdir, dest, ddir, TWO_3D, PARAMS, speed_m_s=10.0)
+    # THEN it is their one gate, at the GMP of the vector form, and the fly-out is clear
+    assert len(route) == 2 and sorted(pairs(route)[0]) == [0, 1]
+    assert_allclose(route[0].position_m, make_gate(TWO_3D, 0, 1, 1.0).gmp_m, atol=1e-12)
+    flight = fly_route(start, sdir, 10.0, route, TWO_3D)
+    assert flight.reached and flight.min_clearance_m > 0.0
+
+
+def test_3d_eight_obstacles_route_keeps_clearance_at_a_fine_step_too():
+    # GIVEN the paper's 3D eight-obstacle map (Table 4, speed 5)
+    start, sdir = (0.0, 0.0, 0.0), heading(20, 20)
+    dest, ddir = (47.0, 47.0, 33.0), heading(45, 45)
+    # WHEN the route is planned
+    report = plan(start, sdir, dest, ddir, EIGHT_3D, PARAMS, speed_m_s=5.0)
+    # THEN it passes at least one gate and flying it, at the planner's step and at a 5x finer
+    # one, reaches the destination outside every obstacle
+    assert len(report.gates) >= 1
+    assert report.candidates[-1].outcome == ACCEPTED
+    for dt in (None, 0.01):
+        flight = fly_route(start, sdir, 5.0, report.waypoints, EIGHT_3D, dt_s=dt)
+        assert flight.reached and flight.min_clearance_m > 0.0
+        assert abs(math.degrees(flight.final_pitch_error_rad)) < 1.0
+
+
+def test_no_obstacle_or_clear_line_means_no_gate():
+    # GIVEN a map whose obstacles are far from the line to the destination
+    far = [Obstacle((50.0, -40.0), 3.0), Obstacle((60.0, -40.0), 3.0)]
+    for obstacles in ([], far):
+        # WHEN planned
+        route = plan_route(
+            (0.0, 0.0), (1.0, 0.0), (40.0, 0.0), (1.0, 0.0), obstacles, PARAMS, speed_m_s=8.0
+        )
+        # THEN only the destination is flown
+        assert route == (Waypoint((40.0, 0.0), (1.0, 0.0)),)
+
+
+def test_gate_narrower_than_the_vehicle_is_never_used():
+    # GIVEN the two-obstacle map whose gap (1.198 m) is narrower than a 1.5 m wide vehicle
+    start, sdir, dest, ddir = (0.0, 0.0), heading(90), (25.0, 45.0), heading(0)
+    # WHEN planned for that vehicle
+    try:
+        route = plan_route(start, sdir, dest, ddir, TWO_2D, PARAMS, speed_m_s=10.0, min_gap_m=1.5)
+    except NoRouteError as err:
+        # THEN either there is no route, and the message names the narrow gap ...
+        assert "1-2" in str(err)
+        return
+    # ... or the route goes around, not through the gap, and is clear
+    assert (0, 1) not in pairs(route)
+    assert fly_route(start, sdir, 10.0, route, TWO_2D).min_clearance_m > 0.0
+
+
+def test_walled_off_destination_raises_no_route_naming_the_wall():
+    # GIVEN a destination inside a ring of overlapping obstacles
+    ring = [
+        Obstacle((30.0 + 8.0 * math.cos(a), 30.0 + 8.0 * math.sin(a)), 2.5)
+        for a in np.linspace(0.0, 2.0 * math.pi, 12, endpoint=False)
+    ]
+    # WHEN planned
+    with pytest.raises(NoRouteError) as info:
+        plan_route((0.0, 0.0), (1.0, 0.0), (30.0, 30.0), (1.0, 0.0), ring, PARAMS, speed_m_s=10.0)
+    # THEN the message says so and names ring obstacles and their too-narrow gaps
+    message = str(info.value)
+    assert message.startswith("no route to the destination")
+    assert "obstacle" in message and "too narrow" in message
+    assert info.value.report is not None and info.value.report.candidates
+
+
+def test_start_or_destination_inside_an_obstacle_is_a_no_route_error():
+    # GIVEN an obstacle over the start, then over the destination
+    ob = [Obstacle((0.0, 0.0), 2.0)]
+    # WHEN planned / THEN a NoRouteError names which end and which obstacle
+    with pytest.raises(NoRouteError, match=r"start .* inside obstacle 1"):
+        plan_route((0.5, 0.0), (1.0, 0.0), (30.0, 0.0), (1.0, 0.0), ob, PARAMS, speed_m_s=5.0)
+    with pytest.raises(NoRouteError, match=r"destination .* inside obstacle 1"):
+        plan_route((-30.0, 0.0), (1.0, 0.0), (0.0, 1.0), (1.0, 0.0), ob, PARAMS, speed_m_s=5.0)
+
+
+@pytest.mark.parametrize(
+    ("start", "destination", "obstacles", "speed", "match"),
+    [
+        ((0.0, math.nan), (10.0, 0.0), [], 5.0, "start_position_m must be finite"),
+        ((0.0, 0.0), (10.0, 0.0, 1.0), [], 5.0, "destination_m must have 2 components"),
+        ((0.0, 0.0), (10.0, 0.0), [Obstacle((5.0, 5.0, 5.0), 1.0)], 5.0, "obstacle 1 has 3"),
+        ((0.0, 0.0), (10.0, 0.0), [], 0.0, "speed_m_s must be a positive"),
+    ],
+)
+def test_malformed_input_is_a_plain_value_error(start, destination, obstacles, speed, match):
+    # GIVEN malformed input / WHEN planned / THEN a ValueError that is not a NoRouteError
+    with pytest.raises(ValueError, match=match) as info:
+        plan_route(start, (1.0, 0.0), destination, (1.0, 0.0), obstacles, PARAMS, speed_m_s=speed)
+    assert not isinstance(info.value, NoRouteError)
+
+
+def test_candidate_gates_drop_pairs_with_an_obstacle_in_between():
+    # GIVEN three obstacles in a row with 4 m gaps
+    row = [Obstacle((0.0, 0.0), 1.0), Obstacle((6.0, 0.0), 1.0), Obstacle((12.0, 0.0), 1.0)]
+    # WHEN the candidate gates are computed
+    gates = candidate_gates(row)
+    # THEN the neighbours are gates and the outer pair (with the middle one in its gap) is not
+    assert sorted((g.i, g.j) for g in gates) == [(0, 1), (1, 2)]
+    # and a gap too narrow for the vehicle is no gate
+    assert sorted((g.i, g.j) for g in candidate_gates(row, min_gap_m=4.5)) == []
+
+
+def test_report_lists_what_was_tried():
+    # GIVEN the five-obstacle map / WHEN planned with the report
+    report = plan(
+        (0.0, 0.0), heading(90), (35.0, 35.0), heading(0), FIVE_2D, PARAMS, speed_m_s=10.0
+    )
+    # THEN the report shows the rejected candidates before the accepted one, the closed pairs
+    # (1-5 and 2-3 are narrower than 1 m) and a positive clearance
+    outcomes = [c.outcome for c in report.candidates]
+    assert outcomes[-1] == ACCEPTED and ACCEPTED not in outcomes[:-1]
+    assert len(outcomes) > 1 and report.flyouts >= 1
+    assert {(0, 4), (1, 2)} <= set(report.closed_pairs)
+    assert report.min_clearance_m > 0.1
+    lengths = [c.length_m for c in report.candidates]
+    assert lengths == sorted(lengths)  # shortest first
