@@ -1,0 +1,1461 @@
+"""The built-in vehicle: a PX4 or ArduPilot Copter stand-in as a pure state machine (sans-I/O).
+
+Messages and the time go in, messages come out:
+
+    vehicle = Vehicle(Autopilot.ARDUPILOT, config, now_s=0.0)
+    outs = vehicle.handle(msg, now_s, link=0)   # a decoded MAVLink message from link 0
+    outs += vehicle.tick(now_s)                 # advance physics, failsafes, streams
+
+Each `Out` carries a pymavlink message and the link it goes to (None: every link). No sockets,
+no clocks, no logging here: `sitl.server` owns those. Per-flavor differences are looked up in
+`sitl.flavors`; the autopilot-side controllers are in `sitl.control`, the physics in
+`sitl.dynamics`.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import random
+from dataclasses import dataclass, field
+
+from pymavlink.dialects.v20 import common as mavlink2
+
+from genex_companion.mavlink.autopilot import (
+    ACC_IGNORE_BITS,
+    FORCE_SET_BIT,
+    POS_IGNORE_BITS,
+    VEL_IGNORE_BITS,
+    YAW_IGNORE_BIT,
+    YAW_RATE_IGNORE_BIT,
+    Autopilot,
+    UnknownModeError,
+    custom_mode_for,
+    mode_from_set_mode_params,
+)
+
+from . import control
+from .config import FenceCircle, VehicleConfig
+from .dynamics import BodyState, ConstantSpeed, Multirotor, wrap_pi
+from .flavors import (
+    ATTITUDE,
+    AUTOPILOT_VERSION,
+    EXTENDED_SYS_STATE,
+    FLAVORS,
+    GLOBAL_POSITION_INT,
+    GPS_GLOBAL_ORIGIN,
+    HOME_POSITION,
+    LOCAL_POSITION_NED,
+    ODOMETRY,
+    POSITION_TARGET_LOCAL_NED,
+    STREAMABLE,
+    SYS_STATUS,
+    SYSTEM_TIME,
+)
+from .params import ParamStore, from_wire, wire_value
+
+M = mavlink2
+Msg = mavlink2.MAVLink_message
+
+EARTH_RADIUS_M = 6378137.0
+MAX_STREAM_HZ = 100.0
+FORCE_MAGIC = 21196.0  # COMPONENT_ARM_DISARM param2: force arm/disarm
+
+_SENSORS = (
+    M.MAV_SYS_STATUS_SENSOR_3D_GYRO
+    | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL
+    | M.MAV_SYS_STATUS_SENSOR_3D_MAG
+    | M.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
+    | M.MAV_SYS_STATUS_SENSOR_GPS
+    | M.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL
+    | M.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
+    | M.MAV_SYS_STATUS_SENSOR_YAW_POSITION
+    | M.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
+    | M.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL
+    | M.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
+    | M.MAV_SYS_STATUS_AHRS
+    | M.MAV_SYS_STATUS_SENSOR_BATTERY
+    | M.MAV_SYS_STATUS_PREARM_CHECK
+)
+_NEEDS_EKF = M.MAV_SYS_STATUS_SENSOR_GPS | M.MAV_SYS_STATUS_AHRS | M.MAV_SYS_STATUS_PREARM_CHECK
+
+# REQUEST_DATA_STREAM groups (ArduPilot's SRx_ streams), for MAVProxy-style clients.
+_DATA_STREAMS = {
+    M.MAV_DATA_STREAM_EXTENDED_STATUS: (SYS_STATUS, EXTENDED_SYS_STATE),
+    M.MAV_DATA_STREAM_POSITION: (LOCAL_POSITION_NED, GLOBAL_POSITION_INT),
+    M.MAV_DATA_STREAM_EXTRA1: (ATTITUDE,),
+}
+_DATA_STREAMS[M.MAV_DATA_STREAM_ALL] = tuple(x for v in _DATA_STREAMS.values() for x in v)
+
+
+@dataclass(frozen=True)
+class Out:
+    """One outgoing message: `link` None means every link; `raw` forwards bytes unchanged."""
+
+    msg: Msg | None
+    link: int | None = None
+    raw: bytes | None = None
+    exclude_link: int | None = None
+
+
+@dataclass(frozen=True)
+class Setpoint:
+    """A parsed SET_POSITION_TARGET_LOCAL_NED in absolute local NED (None: group ignored)."""
+
+    pos_ned_m: tuple[float, float, float] | None
+    vel_ned_m_s: tuple[float, float, float] | None
+    acc_ned_m_s2: tuple[float, float, float] | None
+    yaw_rad: float | None
+    yaw_rate_rad_s: float | None
+    received_s: float
+
+
+@dataclass
+class FenceItem:
+    command: int
+    param1: float
+    lat_e7: int
+    lon_e7: int
+    frame: int = M.MAV_FRAME_GLOBAL
+
+
+@dataclass
+class _Upload:
+    link: int
+    sysid: int
+    compid: int
+    count: int
+    items: list[FenceItem] = field(default_factory=list)
+    last_request_s: float = 0.0
+    retries: int = 0
+
+
+@dataclass
+class _Ctrl:
+    """What the autopilot's controllers are doing."""
+
+    kind: str = "idle"  # idle, hold, setpoint, takeoff, land, rtl, manual
+    hold_pos: tuple[float, float, float] | None = None  # None while braking
+    takeoff_alt_m: float = 0.0
+    takeoff_cmd_s: float = 0.0
+    takeoff_xy: tuple[float, float] = (0.0, 0.0)
+    phase: str = ""
+    yaw_target_rad: float | None = None
+
+
+class Vehicle:
+    """A PX4 or ArduPilot multirotor: MAVLink in, MAVLink out, time passed in."""
+
+    def __init__(
+        self,
+        autopilot: Autopilot,
+        config: VehicleConfig,
+        *,
+        now_s: float,
+        unix_time_offset_s: float = 0.0,
+    ) -> None:
+        self.autopilot = autopilot
+        self.flavor = FLAVORS[autopilot]
+        self.cfg = config
+        self.fcfg = config.flavor(autopilot)
+        self.params = ParamStore(self.flavor.params, self.fcfg.params)
+        self.boot_s = now_s
+        self.unix_offset_s = unix_time_offset_s
+        self.sim_s = now_s
+        self.dt_s = 1.0 / config.physics_rate_hz
+        heading = math.radians(config.heading_deg)
+        self.body = BodyState(yaw_rad=wrap_pi(heading))
+        self.model = Multirotor(config.multirotor, self.body)
+        self.cspeed: ConstantSpeed | None = None
+        if config.model != "multirotor":
+            dims = 2 if config.model.endswith("2d") else 3
+            self.cspeed = ConstantSpeed(self.body, config.constant_speed_m_s, dims)
+        self.cspeed_active = False
+        self.rng = random.Random(config.noise.seed)
+        self.mode = self.flavor.boot_mode
+        self.armed = False
+        self.failsafe = False
+        self.ctrl = _Ctrl()
+        self.setpoint: Setpoint | None = None
+        self.last_setpoint_s = -math.inf
+        self.stream_start_s = -math.inf  # PX4: start of the current > 2 Hz setpoint stream
+        self.setpoints_dropped = 0
+        self.ekf_ready = False
+        self.home = (config.home.lat_deg, config.home.lon_deg, config.home.alt_m)
+        self.home_local = (0.0, 0.0, 0.0)
+        self.origin = self.home
+        self.landed_state = M.MAV_LANDED_STATE_ON_GROUND
+        self.flown = False
+        self.ground_since_s = now_s
+        self.touchdown_s: float | None = None
+        self.last_pos_ctrl_s = -math.inf
+        self.prev_demand = (0.0, 0.0, 0.0)
+        self.streams: dict[int, dict[int, list[float]]] = {}
+        self.next_heartbeat_s = now_s + (1.0 if autopilot is Autopilot.ARDUPILOT else 0.0)
+        self.next_timesync_s = now_s + 10.0
+        self.fence: list[FenceItem] = [self._fence_item(c) for c in config.fence]
+        self.upload: _Upload | None = None
+        self.pending: list[Out] = []
+        self.events: list[str] = []  # for the runner's log (mode changes, failsafes)
+        self._sync_fence_param()
+
+    # ----------------------------------------------------------------- time and links
+    def time_boot_ms(self, now_s: float) -> int:
+        return max(0, int((now_s - self.boot_s) * 1000.0))
+
+    def time_usec(self, now_s: float) -> int:
+        return max(0, int((now_s - self.boot_s) * 1e6))
+
+    def add_link(self, link: int) -> None:
+        """Declare a link; it gets the flavor's default streams (PX4: LOCAL_POSITION_NED ...)."""
+        if link in self.streams:
+            return
+        self.streams[link] = {
+            mid: [1.0 / hz, self.sim_s] for mid, hz in self.flavor.default_streams_hz.items()
+        }
+
+    # ----------------------------------------------------------------- main entry points
+    def handle(self, msg: Msg, now_s: float, link: int = 0) -> list[Out]:
+        """React to one decoded message from `link`. Never raises on odd content."""
+        self.add_link(link)
+        out: list[Out] = []
+        kind = msg.get_type()
+        handler = getattr(self, "_on_" + kind.lower(), None)
+        if handler is not None:
+            # A field value the spec allows but we cannot use (NaN index, huge id...): ignore.
+            with contextlib.suppress(ValueError, TypeError, OverflowError, IndexError, KeyError):
+                handler(msg, now_s, link, out)
+        out.extend(self.pending)
+        self.pending.clear()
+        return out
+
+    def tick(self, now_s: float) -> list[Out]:
+        """Advance the physics and the rules to now_s; emit due heartbeats and streams."""
+        while self.sim_s + self.dt_s <= now_s + 1e-9:
+            self.sim_s += self.dt_s
+            self._rules(self.sim_s)
+            self._physics(self.sim_s)
+        out = list(self.pending)
+        self.pending.clear()
+        if now_s >= self.next_heartbeat_s:
+            out.append(Out(self._heartbeat(now_s)))
+            self.next_heartbeat_s += 1.0
+            if self.next_heartbeat_s < now_s:
+                self.next_heartbeat_s = now_s + 1.0
+        if self.autopilot is Autopilot.ARDUPILOT and now_s >= self.next_timesync_s:
+            out.append(Out(M.MAVLink_timesync_message(0, int((now_s - self.boot_s) * 1e9))))
+            self.next_timesync_s += 10.0
+        for link, table in self.streams.items():
+            for mid, entry in table.items():
+                interval, due = entry
+                if now_s < due:
+                    continue
+                entry[1] = due + interval if due + interval > now_s else now_s + interval
+                m = self._build(mid, now_s)
+                if m is not None:
+                    out.append(Out(m, link))
+        self._upload_retry(now_s, out)
+        return out
+
+    def truth_row(self) -> tuple:
+        s = self.body
+        return (
+            round(self.sim_s - self.boot_s, 4),
+            s.north_m,
+            s.east_m,
+            s.down_m,
+            s.vn_m_s,
+            s.ve_m_s,
+            s.vd_m_s,
+            self.mode,
+            int(self.armed),
+        )
+
+    # ----------------------------------------------------------------- small helpers
+    @property
+    def airborne(self) -> bool:
+        return not self.body.on_ground
+
+    def _text(self, severity: int, text: str, link: int | None = None) -> None:
+        self.pending.append(Out(M.MAVLink_statustext_message(severity, text.encode()[:50]), link))
+
+    def _ack(self, out: list[Out], msg: Msg, link: int, command: int, result: int) -> None:
+        ack = M.MAVLink_command_ack_message(
+            command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent()
+        )
+        out.append(Out(ack, link))
+
+    def _p(self, name: str) -> float:
+        return self.params[name]
+
+    def limits(self) -> control.Limits:
+        """The autopilot's controller limits from its live parameters."""
+        if self.autopilot is Autopilot.ARDUPILOT:
+            return control.Limits(
+                accel_h_m_s2=self._p("WPNAV_ACCEL") / 100.0,
+                accel_z_m_s2=self._p("WPNAV_ACCEL_Z") / 100.0,
+                speed_h_m_s=self._p("WPNAV_SPEED") / 100.0,
+                speed_up_m_s=self._p("WPNAV_SPEED_UP") / 100.0,
+                speed_dn_m_s=self._p("WPNAV_SPEED_DN") / 100.0,
+                jerk_m_s3=self._p("PSC_JERK_XY"),
+                tilt_max_rad=math.radians(self._p("ANGLE_MAX") / 100.0),
+                yaw_rate_max_rad_s=math.radians(70.0),
+            )
+        return control.Limits(
+            accel_h_m_s2=self._p("MPC_ACC_HOR_MAX"),
+            accel_z_m_s2=self._p("MPC_ACC_UP_MAX"),
+            speed_h_m_s=self._p("MPC_XY_VEL_MAX"),
+            speed_up_m_s=self._p("MPC_Z_VEL_MAX_UP"),
+            speed_dn_m_s=self._p("MPC_Z_VEL_MAX_DN"),
+            jerk_m_s3=self._p("MPC_JERK_MAX"),
+            tilt_max_rad=math.radians(self._p("MPC_TILTMAX_AIR")),
+            yaw_rate_max_rad_s=math.radians(self._p("MPC_YAWRAUTO_MAX")),
+        )
+
+    # ----------------------------------------------------------------- HEARTBEAT, streams
+    def _booting(self, now_s: float) -> bool:
+        return now_s - self.boot_s < self.flavor.boot_status_s
+
+    def _heartbeat(self, now_s: float) -> Msg:
+        booting = self._booting(now_s)
+        pos_ctrl = now_s - self.last_pos_ctrl_s < 0.2
+        base = self.flavor.base_mode(self.mode, self.armed, pos_ctrl, booting)
+        if booting:
+            status = M.MAV_STATE_BOOT
+        elif self.autopilot is Autopilot.PX4:
+            if self.armed:
+                status = M.MAV_STATE_CRITICAL if self.failsafe else M.MAV_STATE_ACTIVE
+            else:
+                status = M.MAV_STATE_STANDBY
+        else:
+            status = M.MAV_STATE_ACTIVE if self.armed and self.airborne else M.MAV_STATE_STANDBY
+            if self.armed and self.landed_state == M.MAV_LANDED_STATE_TAKEOFF and self.airborne:
+                status = M.MAV_STATE_ACTIVE
+        return M.MAVLink_heartbeat_message(
+            M.MAV_TYPE_QUADROTOR,
+            self.autopilot.mav_autopilot,
+            base,
+            custom_mode_for(self.autopilot, self.mode),
+            status,
+            3,
+        )
+
+    def _latlon(self, north_m: float, east_m: float) -> tuple[float, float]:
+        lat0, lon0, _ = self.origin
+        lat = lat0 + math.degrees(north_m / EARTH_RADIUS_M)
+        lon = lon0 + math.degrees(east_m / (EARTH_RADIUS_M * math.cos(math.radians(lat0))))
+        return lat, lon
+
+    def _local_from_latlon(self, lat: float, lon: float) -> tuple[float, float]:
+        lat0, lon0, _ = self.origin
+        north = math.radians(lat - lat0) * EARTH_RADIUS_M
+        east = math.radians(lon - lon0) * EARTH_RADIUS_M * math.cos(math.radians(lat0))
+        return north, east
+
+    def _noisy(self) -> tuple[tuple[float, ...], tuple[float, ...], tuple[float, ...]]:
+        s, n = self.body, self.cfg.noise
+        pos, vel = [s.north_m, s.east_m, s.down_m], [s.vn_m_s, s.ve_m_s, s.vd_m_s]
+        att = [s.roll_rad, s.pitch_rad, s.yaw_rad]
+        if n.enabled:
+            pos = [x + self.rng.gauss(0.0, n.position_std_m) for x in pos]
+            vel = [x + self.rng.gauss(0.0, n.velocity_std_m_s) for x in vel]
+            att = [x + self.rng.gauss(0.0, n.attitude_std_rad) for x in att]
+            att[2] = wrap_pi(att[2])
+        return tuple(pos), tuple(vel), tuple(att)
+
+    def _build(self, mid: int, now_s: float) -> Msg | None:
+        s = self.body
+        ms = self.time_boot_ms(now_s)
+        if mid == HEARTBEAT_ID:
+            return self._heartbeat(now_s)
+        if mid == LOCAL_POSITION_NED:
+            if not self.ekf_ready and self.autopilot is Autopilot.ARDUPILOT:
+                return None  # ArduCopter sends it only once the EKF uses GPS (trace)
+            pos, vel, _ = self._noisy()
+            return M.MAVLink_local_position_ned_message(ms, *pos, *vel)
+        if mid == ATTITUDE:
+            _, _, att = self._noisy()
+            return M.MAVLink_attitude_message(
+                ms, *att, s.roll_rate_rad_s, s.pitch_rate_rad_s, s.yaw_rate_rad_s
+            )
+        if mid == GLOBAL_POSITION_INT:
+            pos, vel, att = self._noisy()
+            lat, lon = self._latlon(pos[0], pos[1])
+            if not self.ekf_ready:
+                lat = lon = 0.0
+            alt_amsl = self.origin[2] - pos[2]
+            rel = (self.home[2] - alt_amsl) * -1.0
+            hdg = int(math.degrees(att[2]) % 360.0 * 100) % 36000
+            return M.MAVLink_global_position_int_message(
+                ms,
+                int(lat * 1e7),
+                int(lon * 1e7),
+                int(alt_amsl * 1000),
+                int(rel * 1000),
+                _i16(vel[0] * 100),
+                _i16(vel[1] * 100),
+                _i16(vel[2] * 100),
+                hdg,
+            )
+        if mid == SYS_STATUS:
+            health = (
+                _SENSORS if self._armable_now(now_s) else _SENSORS & ~M.MAV_SYS_STATUS_PREARM_CHECK
+            )
+            if not self.ekf_ready:
+                health &= ~_NEEDS_EKF
+            return M.MAVLink_sys_status_message(
+                _SENSORS,
+                _SENSORS,
+                health,
+                200,
+                12600,
+                500 if self.armed else 0,
+                95,
+                0,
+                0,
+                0,
+                0,
+                0,
+                0,
+                0,
+                0,
+                0,
+            )
+        if mid == EXTENDED_SYS_STATE:
+            return M.MAVLink_extended_sys_state_message(
+                M.MAV_VTOL_STATE_UNDEFINED, self.landed_state
+            )
+        if mid == HOME_POSITION:
+            if not self.ekf_ready:
+                return None
+            lat, lon, alt = self.home
+            return M.MAVLink_home_position_message(
+                int(lat * 1e7),
+                int(lon * 1e7),
+                int(alt * 1000),
+                *self.home_local,
+                [1.0, 0.0, 0.0, 0.0],
+                0.0,
+                0.0,
+                0.0,
+                self.time_usec(now_s),
+            )
+        if mid == GPS_GLOBAL_ORIGIN:
+            if not self.ekf_ready:
+                return None
+            lat, lon, alt = self.origin
+            return M.MAVLink_gps_global_origin_message(
+                int(lat * 1e7), int(lon * 1e7), int(alt * 1000), self.time_usec(now_s)
+            )
+        if mid == ODOMETRY:
+            pos, vel, att = self._noisy()
+            cy, sy = math.cos(att[2]), math.sin(att[2])
+            # Velocity in the child frame (body FRD, yaw only: the tilt is small).
+            vb = (vel[0] * cy + vel[1] * sy, -vel[0] * sy + vel[1] * cy, vel[2])
+            nan = float("nan")
+            return M.MAVLink_odometry_message(
+                self.time_usec(now_s),
+                M.MAV_FRAME_LOCAL_NED,
+                M.MAV_FRAME_BODY_FRD,
+                *pos,
+                _quat(*att),
+                *vb,
+                s.roll_rate_rad_s,
+                s.pitch_rate_rad_s,
+                s.yaw_rate_rad_s,
+                [nan] * 21,
+                [nan] * 21,
+                0,
+                M.MAV_ESTIMATOR_TYPE_VIO,
+                100,
+            )
+        if mid == SYSTEM_TIME:
+            unix_us = int((now_s + self.unix_offset_s) * 1e6)
+            return M.MAVLink_system_time_message(unix_us, ms)
+        if mid == AUTOPILOT_VERSION:
+            f = self.flavor
+            return M.MAVLink_autopilot_version_message(
+                f.capabilities,
+                f.flight_sw_version,
+                0,
+                0,
+                0,
+                list(f.flight_custom_version),
+                [0] * 8,
+                [0] * 8,
+                0,
+                0,
+                0,
+                [0] * 18,
+            )
+        if mid == POSITION_TARGET_LOCAL_NED:
+            sp = self.setpoint
+            if sp is None:
+                return None
+            p = sp.pos_ned_m or (0.0, 0.0, 0.0)
+            v = sp.vel_ned_m_s or (0.0, 0.0, 0.0)
+            a = sp.acc_ned_m_s2 or (0.0, 0.0, 0.0)
+            mask = (
+                (POS_IGNORE_BITS if sp.pos_ned_m is None else 0)
+                | (VEL_IGNORE_BITS if sp.vel_ned_m_s is None else 0)
+                | (ACC_IGNORE_BITS if sp.acc_ned_m_s2 is None else 0)
+                | (YAW_IGNORE_BIT if sp.yaw_rad is None else 0)
+                | (YAW_RATE_IGNORE_BIT if sp.yaw_rate_rad_s is None else 0)
+            )
+            return M.MAVLink_position_target_local_ned_message(
+                ms,
+                M.MAV_FRAME_LOCAL_NED,
+                mask,
+                *p,
+                *v,
+                *a,
+                sp.yaw_rad or 0.0,
+                sp.yaw_rate_rad_s or 0.0,
+            )
+        return None
+
+    # ----------------------------------------------------------------- rules (per physics step)
+    def _armable_now(self, now_s: float, mode: str | None = None) -> bool:
+        return self._arm_refusal(now_s, mode or self.mode) is None
+
+    def _arm_refusal(self, now_s: float, mode: str) -> str | None:
+        """The STATUSTEXT of the first failing arming check, or None when arming is allowed."""
+        f, up_s = self.flavor, now_s - self.boot_s
+        ap = self.autopilot is Autopilot.ARDUPILOT
+        if ap and self._p("ARMING_CHECK") == 0:
+            return None
+        if up_s < self.fcfg.attitude_ready_s:
+            return (
+                "Arm: AHRS: EKF3 still initialising"
+                if ap
+                else ("Arming denied: Resolve system health failures first")
+            )
+        if not f.mode_allows_arming(mode):
+            return "Arm: Mode not armable" if ap else "Arming denied: mode not armable"
+        if f.needs_position(mode) and not self.ekf_ready:
+            return (
+                "Arm: Need Position Estimate"
+                if ap
+                else ("Preflight Fail: No valid global position")
+            )
+        if not ap and mode == "OFFBOARD" and not self._offboard_available(now_s):
+            return "Arming denied: offboard signal lost"
+        return None
+
+    def _offboard_available(self, now_s: float) -> bool:
+        """PX4: setpoints have streamed at > 2 Hz for at least 1 s and are still coming."""
+        return now_s - self.last_setpoint_s <= 0.5 and now_s - self.stream_start_s >= 1.0
+
+    def _rules(self, now_s: float) -> None:
+        if self.flavor.position_controlled(self.mode):
+            self.last_pos_ctrl_s = now_s  # HEARTBEAT GUIDED_ENABLED lags a mode change (trace)
+        if not self.ekf_ready and now_s - self.boot_s >= self.fcfg.ekf_ready_s:
+            self.ekf_ready = True
+            self._home_set(now_s, text="EKF3 IMU0 is using GPS" if self._ap else None)
+        if self.armed and self.mode == self.flavor.offboard_mode:
+            self._setpoint_loss(now_s)
+        self._ground_rules(now_s)
+
+    @property
+    def _ap(self) -> bool:
+        return self.autopilot is Autopilot.ARDUPILOT
+
+    def _home_set(self, now_s: float, text: str | None) -> None:
+        if text:
+            self._text(M.MAV_SEVERITY_INFO, text)
+        for mid in (HOME_POSITION, GPS_GLOBAL_ORIGIN) if self._ap else (HOME_POSITION,):
+            m = self._build(mid, now_s)
+            if m is not None:
+                self.pending.append(Out(m))
+
+    def _setpoint_loss(self, now_s: float) -> None:
+        if self._ap:
+            sp = self.setpoint
+            if (
+                self.ctrl.kind == "setpoint"
+                and sp is not None
+                and now_s - sp.received_s > self._p("GUID_TIMEOUT")
+                and (sp.vel_ned_m_s is not None or sp.acc_ned_m_s2 is not None)
+            ):
+                if sp.pos_ned_m is None:
+                    self._start_hold()  # GUIDED stays; velocity/accel targets zeroed: brake
+                else:
+                    self.setpoint = Setpoint(sp.pos_ned_m, None, None, sp.yaw_rad, None, now_s)
+                self.events.append("GUID_TIMEOUT: no setpoint, stopping")
+        elif now_s - self.last_setpoint_s > self._p("COM_OF_LOSS_T"):
+            self.failsafe = True
+            self._enter_mode(self.flavor.hold_mode, now_s)
+            self._text(M.MAV_SEVERITY_CRITICAL, "Failsafe activated: no offboard signal, Hold")
+            self.events.append("offboard loss: failsafe to AUTO.LOITER")
+
+    def _ground_rules(self, now_s: float) -> None:
+        s = self.body
+        if not self.armed:
+            self.landed_state = (
+                M.MAV_LANDED_STATE_ON_GROUND if s.on_ground else M.MAV_LANDED_STATE_IN_AIR
+            )
+            return
+        if not s.on_ground:
+            self.flown = True
+            self.ground_since_s = now_s
+            self.touchdown_s = None
+            if self.ctrl.kind == "land" or (self.ctrl.kind == "rtl" and self.ctrl.phase == "land"):
+                self.landed_state = M.MAV_LANDED_STATE_LANDING
+            elif self.ctrl.kind == "takeoff":
+                self.landed_state = M.MAV_LANDED_STATE_TAKEOFF
+            else:
+                self.landed_state = M.MAV_LANDED_STATE_IN_AIR
+            return
+        # On the ground and armed.
+        if self.touchdown_s is None and self.flown:
+            self.touchdown_s = now_s
+            if self._ap:
+                speed = s.touchdown_speed_m_s
+                self._text(M.MAV_SEVERITY_INFO, f"SIM Hit ground at {speed:.6f} m/s")
+        if self.ctrl.kind == "takeoff":
+            spool_end = self.ctrl.takeoff_cmd_s + self.fcfg.takeoff_spool_s
+            if now_s >= spool_end - 0.1:
+                self.landed_state = M.MAV_LANDED_STATE_TAKEOFF
+            return
+        landing = self.ctrl.kind == "land" or (
+            self.ctrl.kind == "rtl" and self.ctrl.phase == "land"
+        )
+        if landing or self.flown:
+            delay = self._p("COM_DISARM_LAND") if not self._ap else 2.1
+            if not self._ap or landing:
+                pass
+            else:
+                delay = self._p("DISARM_DELAY")
+        else:
+            delay = self._p("COM_DISARM_PRFLT") if not self._ap else self._p("DISARM_DELAY")
+        since = self.touchdown_s if self.touchdown_s is not None else self.ground_since_s
+        if delay > 0 and now_s - since >= delay:
+            self._disarm(now_s, reason="auto")
+            self.landed_state = M.MAV_LANDED_STATE_ON_GROUND
+
+    # ----------------------------------------------------------------- physics + controllers
+    def _physics(self, now_s: float) -> None:
+        lim = self.limits()
+        demand, yaw_rate, motors = self._demand(now_s, lim)
+        if self.cspeed is not None and self.cspeed_active:
+            self.cspeed.step(self.dt_s, demand)
+            return
+        self.prev_demand = demand
+        self.model.step(
+            self.dt_s,
+            demand,
+            yaw_rate,
+            motors_on=motors,
+            tilt_max_rad=lim.tilt_max_rad,
+            wind_ned_m_s=self.cfg.wind_ned_m_s,
+        )
+
+    def _demand(
+        self, now_s: float, lim: control.Limits
+    ) -> tuple[tuple[float, float, float], float, bool]:
+        """The autopilot's acceleration demand (NED, gravity excluded), yaw rate, motors on."""
+        s, c = self.body, self.ctrl
+        if not self.armed:
+            return (0.0, 0.0, 0.0), 0.0, False
+        pos = (s.north_m, s.east_m, s.down_m)
+        vel = (s.vn_m_s, s.ve_m_s, s.vd_m_s)
+        yaw_rate = 0.0
+        if c.kind == "setpoint" and self.setpoint is not None:
+            demand, yaw_rate = self._setpoint_demand(now_s, lim, pos, vel)
+        elif c.kind == "takeoff":
+            if now_s < c.takeoff_cmd_s + self.fcfg.takeoff_spool_s:
+                return (0.0, 0.0, 0.0), 0.0, True
+            target = (c.takeoff_xy[0], c.takeoff_xy[1], -c.takeoff_alt_m)
+            up = lim.speed_up_m_s if self._ap else self._p("MPC_TKO_SPEED")
+            demand = control.position_demand(
+                target, None, pos, vel, lim, self.prev_demand, self.dt_s, speed_up_m_s=up
+            )
+            if -s.down_m >= c.takeoff_alt_m - 0.1:
+                self._takeoff_done(now_s)
+        elif c.kind == "land" or (c.kind == "rtl" and c.phase == "land"):
+            demand = self._land_demand(lim, pos, vel)
+        elif c.kind == "rtl":
+            demand = self._rtl_demand(now_s, lim, pos, vel)
+        elif c.kind == "hold":
+            if c.hold_pos is None:
+                demand = control.velocity_demand(
+                    (0.0, 0.0, 0.0), None, vel, lim, self.prev_demand, self.dt_s
+                )
+                if math.hypot(vel[0], vel[1]) < 0.2 and abs(vel[2]) < 0.3:
+                    c.hold_pos = pos
+            else:
+                target = c.hold_pos
+                if self._throttle_low() and self.mode in ("LOITER", "POSHOLD"):
+                    # SITL default RC: throttle stick low, LOITER descends at pilot speed.
+                    target = (target[0], target[1], pos[2] + 5.0)
+                    c.hold_pos = (c.hold_pos[0], c.hold_pos[1], pos[2])
+                demand = control.position_demand(
+                    target,
+                    None,
+                    pos,
+                    vel,
+                    lim,
+                    self.prev_demand,
+                    self.dt_s,
+                    speed_dn_m_s=self._pilot_dn(),
+                )
+        elif c.kind == "manual":
+            vz = self._pilot_dn() if self._throttle_low() else 0.0
+            demand = (0.0, 0.0, 3.0 * (vz - vel[2]))
+            if s.on_ground and self._throttle_low():
+                demand = (0.0, 0.0, 0.0)
+        else:
+            demand = (0.0, 0.0, 0.0)
+        if c.kind != "setpoint" or (
+            self.setpoint and self.setpoint.yaw_rad is None and self.setpoint.yaw_rate_rad_s is None
+        ):
+            yaw_rate = self._auto_yaw(lim, vel) if c.kind != "setpoint" or self._ap else 0.0
+        if c.kind == "setpoint" and self.setpoint is not None:
+            if self.setpoint.yaw_rad is not None:
+                err = wrap_pi(self.setpoint.yaw_rad - s.yaw_rad)
+                yaw_rate = max(-lim.yaw_rate_max_rad_s, min(lim.yaw_rate_max_rad_s, 2.5 * err))
+            elif self.setpoint.yaw_rate_rad_s is not None:
+                yaw_rate = max(
+                    -lim.yaw_rate_max_rad_s,
+                    min(lim.yaw_rate_max_rad_s, self.setpoint.yaw_rate_rad_s),
+                )
+        return demand, yaw_rate, True
+
+    def _throttle_low(self) -> bool:
+        return self._ap and self.fcfg.rc_throttle == "low"
+
+    def _pilot_dn(self) -> float:
+        if not self._ap:
+            return self._p("MPC_Z_VEL_MAX_DN")
+        dn = self._p("PILOT_SPEED_DN") or self._p("PILOT_SPEED_UP")
+        return dn / 100.0
+
+    def _auto_yaw(self, lim: control.Limits, vel: tuple[float, float, float]) -> float:
+        """ArduPilot WP_YAW_BEHAVIOR 2: face the direction of travel; PX4 holds its heading."""
+        if not self._ap or self._p("WP_YAW_BEHAVIOR") == 0 or self.body.on_ground:
+            return 0.0
+        if math.hypot(vel[0], vel[1]) < 1.0:
+            return 0.0
+        err = wrap_pi(math.atan2(vel[1], vel[0]) - self.body.yaw_rad)
+        return max(-lim.yaw_rate_max_rad_s, min(lim.yaw_rate_max_rad_s, 1.5 * err))
+
+    def _setpoint_demand(self, now_s, lim, pos, vel):
+        sp = self.setpoint
+        assert sp is not None
+        if sp.pos_ned_m is not None:
+            if self.cspeed_active:
+                self._stop_cspeed()
+            return control.position_demand(
+                sp.pos_ned_m,
+                sp.vel_ned_m_s,
+                pos,
+                vel,
+                lim,
+                self.prev_demand,
+                self.dt_s,
+                accel_ff=sp.acc_ned_m_s2,
+            ), 0.0
+        if sp.vel_ned_m_s is not None:
+            if self.cspeed_active:
+                self._stop_cspeed()
+            return control.velocity_demand(
+                sp.vel_ned_m_s, sp.acc_ned_m_s2, vel, lim, self.prev_demand, self.dt_s
+            ), 0.0
+        acc = sp.acc_ned_m_s2 or (0.0, 0.0, 0.0)
+        if self.cspeed is not None and not self.cspeed_active and self.airborne:
+            self.cspeed.start()
+            self.cspeed_active = True
+        return acc, 0.0
+
+    def _stop_cspeed(self) -> None:
+        self.cspeed_active = False
+        s = self.body
+        self.model.reset_lag((0.0, 0.0, 0.0))
+        s.on_ground = s.down_m >= 0.0
+
+    def _land_demand(self, lim, pos, vel):
+        c = self.ctrl
+        if c.hold_pos is None:
+            c.hold_pos = pos
+        alt = -pos[2]
+        if self._ap:
+            if alt > self._p("LAND_ALT_LOW") / 100.0:
+                speed = (self._p("LAND_SPEED_HIGH") or self._p("WPNAV_SPEED_DN")) / 100.0
+            else:
+                speed = self._p("LAND_SPEED") / 100.0
+        else:
+            speed = self._p("MPC_LAND_SPEED")
+        h = control.position_demand(
+            (c.hold_pos[0], c.hold_pos[1], pos[2]), None, pos, vel, lim, self.prev_demand, self.dt_s
+        )
+        az = control.clamp(2.0 * (speed - vel[2]), -lim.accel_z_m_s2, lim.accel_z_m_s2)
+        return (h[0], h[1], az)
+
+    def _rtl_demand(self, now_s, lim, pos, vel):
+        c = self.ctrl
+        rtl_alt = (self._p("RTL_ALT") / 100.0) if self._ap else self._p("RTL_RETURN_ALT")
+        alt = max(rtl_alt, c.takeoff_alt_m)
+        hn, he, _ = self.home_local
+        if c.phase == "climb":
+            target = (
+                pos[0] if c.hold_pos is None else c.hold_pos[0],
+                pos[1] if c.hold_pos is None else c.hold_pos[1],
+                -alt,
+            )
+            if c.hold_pos is None:
+                c.hold_pos = pos
+            if -pos[2] >= alt - 0.3:
+                c.phase = "return"
+        else:
+            target = (hn, he, -alt)
+            if math.hypot(pos[0] - hn, pos[1] - he) < 1.0 and math.hypot(vel[0], vel[1]) < 0.5:
+                c.phase, c.hold_pos = "land", (hn, he, pos[2])
+                self.landed_state = M.MAV_LANDED_STATE_LANDING
+        return control.position_demand(target, None, pos, vel, lim, self.prev_demand, self.dt_s)
+
+    def _takeoff_done(self, now_s: float) -> None:
+        c = self.ctrl
+        target = (c.takeoff_xy[0], c.takeoff_xy[1], -c.takeoff_alt_m)
+        self.landed_state = M.MAV_LANDED_STATE_IN_AIR
+        if self.flavor.takeoff_mode is not None and self.mode == self.flavor.takeoff_mode:
+            self._enter_mode(self.flavor.hold_mode, now_s)  # PX4: AUTO.TAKEOFF -> AUTO.LOITER
+        else:
+            self.ctrl = _Ctrl(kind="hold", hold_pos=target)
+        if self.ctrl.kind == "hold":
+            self.ctrl.hold_pos = target
+
+    # ----------------------------------------------------------------- modes and arming
+    def _start_hold(self) -> None:
+        self.ctrl = _Ctrl(kind="hold")
+        if self.cspeed_active:
+            self._stop_cspeed()
+
+    def _enter_mode(self, mode: str, now_s: float) -> None:
+        """Switch mode (already validated) and set up its controller."""
+        prev = self.mode
+        self.mode = mode
+        f = self.flavor
+        if mode == f.offboard_mode:
+            if self._ap:
+                self._start_hold() if self.airborne else self._set_ctrl("idle")
+            else:
+                self._set_ctrl("setpoint")
+        elif mode in (f.land_mode,):
+            self._set_ctrl("land")
+        elif mode == f.rtl_mode:
+            self._set_ctrl("rtl")
+            self.ctrl.phase = "climb"
+        elif f.takeoff_mode is not None and mode == f.takeoff_mode:
+            self._start_takeoff(now_s, self._p("MIS_TAKEOFF_ALT"))
+        elif f.position_controlled(mode):
+            self._start_hold()
+        else:
+            self._set_ctrl("manual")
+        if mode != prev:
+            self.events.append(f"mode {prev} -> {mode}")
+            if f.extra_heartbeat_on_mode_change:
+                self.pending.append(Out(self._heartbeat(now_s)))
+
+    def _set_ctrl(self, kind: str) -> None:
+        self.ctrl = _Ctrl(kind=kind)
+        if kind != "setpoint" and self.cspeed_active:
+            self._stop_cspeed()
+
+    def _start_takeoff(self, now_s: float, alt_m: float) -> None:
+        s = self.body
+        self.ctrl = _Ctrl(
+            kind="takeoff",
+            takeoff_alt_m=max(alt_m, 0.5),
+            takeoff_cmd_s=now_s,
+            takeoff_xy=(s.north_m, s.east_m),
+        )
+        if self.airborne:
+            self.ctrl.takeoff_cmd_s = now_s - self.fcfg.takeoff_spool_s
+
+    def _request_mode(self, mode: str, now_s: float) -> str | None:
+        """Validate and enter a mode; returns the refusal text or None when done."""
+        ap = self._ap
+        if self.armed and self.flavor.needs_position(mode) and not self.ekf_ready:
+            return (
+                f"Mode change to {mode} failed: requires position"
+                if ap
+                else (f"Switching to {mode} is currently not available")
+            )
+        if not ap and mode == "OFFBOARD" and not self._offboard_available(now_s):
+            return "Switching to Offboard is currently not available"
+        if not ap and mode in ("AUTO.MISSION",):
+            return "Switching to Mission is currently not available"
+        if ap and mode in ("AUTO", "SMART_RTL") and self.armed:
+            return f"Mode change to {mode} failed: no mission"
+        self.failsafe = False
+        self._enter_mode(mode, now_s)
+        return None
+
+    def _arm(self, now_s: float, force: bool) -> tuple[int, str | None]:
+        if self.armed:
+            return M.MAV_RESULT_ACCEPTED, None
+        refusal = None if force else self._arm_refusal(now_s, self.mode)
+        if refusal is not None:
+            return self.flavor.arm_refused_result, refusal
+        self.armed = True
+        self.flown = False
+        self.ground_since_s = now_s
+        self.touchdown_s = None
+        self.events.append("armed")
+        self._text(
+            M.MAV_SEVERITY_INFO, "Arming motors" if self._ap else "Armed by external command"
+        )
+        if self.ekf_ready:  # home is reset at arming (both autopilots)
+            s = self.body
+            lat, lon = self._latlon(s.north_m, s.east_m)
+            self.home = (lat, lon, self.origin[2] - s.down_m)
+            self.home_local = (s.north_m, s.east_m, s.down_m)
+            self._home_set(now_s, text=None)
+        self._enter_mode(self.mode, now_s)  # re-initialise the mode's controller
+        return M.MAV_RESULT_ACCEPTED, None
+
+    def _disarm(self, now_s: float, reason: str) -> None:
+        self.armed = False
+        self.failsafe = False
+        self.ctrl = _Ctrl()
+        if self.cspeed_active:
+            self._stop_cspeed()
+        self.events.append(f"disarmed ({reason})")
+        self._text(
+            M.MAV_SEVERITY_INFO,
+            "Disarming motors"
+            if self._ap
+            else (
+                "Disarmed by auto-disarm on land"
+                if reason == "auto"
+                else "Disarmed by external command"
+            ),
+        )
+
+    # ----------------------------------------------------------------- message handlers
+    def _for_us(self, msg: Msg) -> bool:
+        ts = getattr(msg, "target_system", 0)
+        tc = getattr(msg, "target_component", 0)
+        return ts in (0, 1) and tc in (0, 1)
+
+    def _on_heartbeat(self, msg, now_s, link, out) -> None:
+        # ArduPilot routes other systems' HEARTBEATs to its other links (the GCS's, per trace).
+        if self._ap and msg.get_srcSystem() != 1 and len(self.streams) > 1:
+            out.append(Out(None, None, raw=bytes(msg.get_msgbuf()), exclude_link=link))
+
+    def _on_command_long(self, msg, now_s, link, out) -> None:
+        if not self._for_us(msg):
+            return
+        params = (
+            msg.param1,
+            msg.param2,
+            msg.param3,
+            msg.param4,
+            msg.param5,
+            msg.param6,
+            msg.param7,
+        )
+        self._command(msg, msg.command, params, now_s, link, out)
+
+    def _on_command_int(self, msg, now_s, link, out) -> None:
+        if not self._for_us(msg):
+            return
+        params = (msg.param1, msg.param2, msg.param3, msg.param4, float(msg.x), float(msg.y), msg.z)
+        self._command(msg, msg.command, params, now_s, link, out)
+
+    def _command(self, msg, cmd: int, p: tuple[float, ...], now_s, link, out) -> None:
+        ack = lambda result: self._ack(out, msg, link, cmd, result)  # noqa: E731
+        accepted, ap = M.MAV_RESULT_ACCEPTED, self._ap
+        if cmd == M.MAV_CMD_COMPONENT_ARM_DISARM:
+            force = math.isclose(_f(p[1]), FORCE_MAGIC)
+            if _f(p[0]) == 1.0:
+                result, text = self._arm(now_s, force)
+                ack(result)
+                if text:
+                    self._text(M.MAV_SEVERITY_CRITICAL, text, link if ap else None)
+            elif _f(p[0]) == 0.0:
+                if not self.armed:
+                    ack(accepted)
+                elif self.airborne and not force:
+                    ack(self.flavor.arm_refused_result)
+                    self._text(
+                        M.MAV_SEVERITY_CRITICAL,
+                        "Disarm: vehicle is flying" if ap else "Disarming denied: not landed",
+                    )
+                else:
+                    self._disarm(now_s, "command")
+                    ack(accepted)
+            else:
+                ack(M.MAV_RESULT_DENIED)
+        elif cmd == M.MAV_CMD_DO_SET_MODE:
+            try:
+                mode = mode_from_set_mode_params(self.autopilot, _f(p[0]), _f(p[1]), p[2])
+            except (UnknownModeError, ValueError, OverflowError):
+                ack(M.MAV_RESULT_DENIED if not ap else M.MAV_RESULT_FAILED)
+                return
+            refusal = self._request_mode(mode, now_s)
+            ack(accepted if refusal is None else self.flavor.mode_refused_result)
+            if refusal:
+                self._text(M.MAV_SEVERITY_WARNING if ap else M.MAV_SEVERITY_CRITICAL, refusal, link)
+        elif cmd == M.MAV_CMD_NAV_TAKEOFF:
+            self._cmd_takeoff(p, now_s, link, ack)
+        elif cmd == M.MAV_CMD_NAV_LAND:
+            refusal = self._request_mode(self.flavor.land_mode, now_s)
+            ack(accepted if refusal is None else M.MAV_RESULT_FAILED)
+        elif cmd == M.MAV_CMD_NAV_RETURN_TO_LAUNCH:
+            refusal = self._request_mode(self.flavor.rtl_mode, now_s)
+            ack(accepted if refusal is None else M.MAV_RESULT_FAILED)
+        elif cmd == M.MAV_CMD_SET_MESSAGE_INTERVAL:
+            self._cmd_interval(p, now_s, link, ack)
+        elif cmd == M.MAV_CMD_REQUEST_MESSAGE:
+            self._cmd_request_message(int(_f(p[0])), now_s, link, ack, out)
+        elif cmd == M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
+            ack(accepted)
+            out.append(Out(self._build(AUTOPILOT_VERSION, now_s), link))
+        elif cmd == M.MAV_CMD_GET_HOME_POSITION:
+            ack(accepted)
+            m = self._build(HOME_POSITION, now_s)
+            if m is not None:
+                out.append(Out(m, link))
+        else:
+            ack(M.MAV_RESULT_UNSUPPORTED)
+
+    def _cmd_takeoff(self, p, now_s, link, ack) -> None:
+        if self._ap:
+            # Copter do_user_takeoff: GUIDED (or a takeoff-capable mode), armed, still landed.
+            alt = _f(p[6])
+            ok = self.mode == "GUIDED" and self.armed and not self.airborne and alt > 0
+            if not ok:
+                ack(M.MAV_RESULT_FAILED)
+                return
+            self._start_takeoff(now_s, alt)
+            ack(M.MAV_RESULT_ACCEPTED)
+            return
+        # PX4: param7 is the AMSL altitude (NaN: MIS_TAKEOFF_ALT above home).
+        alt_amsl = p[6]
+        if alt_amsl is None or not math.isfinite(alt_amsl):
+            rel = self._p("MIS_TAKEOFF_ALT")
+        else:
+            rel = alt_amsl - self.home[2]
+        if not self.ekf_ready:
+            ack(M.MAV_RESULT_TEMPORARILY_REJECTED)
+            return
+        self.failsafe = False
+        self._enter_mode("AUTO.TAKEOFF", now_s)
+        self._start_takeoff(now_s, max(rel, 1.0))
+        ack(M.MAV_RESULT_ACCEPTED)
+
+    def _cmd_interval(self, p, now_s, link, ack) -> None:
+        mid, interval_us = int(_f(p[0])), _f(p[1])
+        if mid not in STREAMABLE or mid in self.flavor.denied_streams:
+            ack(M.MAV_RESULT_DENIED)
+            if self._ap:
+                self._text(M.MAV_SEVERITY_INFO, f"No ap_message for mavlink id ({mid})", link)
+            return
+        table = self.streams.setdefault(link, {})
+        if interval_us < 0:
+            table.pop(mid, None)
+        else:
+            if interval_us == 0:
+                hz = self.flavor.default_rate_hz.get(mid, 1.0)
+                if hz <= 0:
+                    table.pop(mid, None)
+                    ack(M.MAV_RESULT_ACCEPTED)
+                    return
+                interval_s = 1.0 / hz
+            else:
+                interval_s = max(interval_us / 1e6, 1.0 / MAX_STREAM_HZ)
+            table[mid] = [interval_s, now_s]
+        ack(M.MAV_RESULT_ACCEPTED)
+
+    def _cmd_request_message(self, mid, now_s, link, ack, out) -> None:
+        if mid == AUTOPILOT_VERSION or (
+            mid in STREAMABLE and mid not in self.flavor.denied_streams
+        ):
+            ack(M.MAV_RESULT_ACCEPTED)
+            m = self._build(mid, now_s)
+            if m is not None:  # HOME_POSITION before home is set: accepted, nothing sent (trace)
+                out.append(Out(m, link))
+            return
+        if mid == 0:
+            ack(M.MAV_RESULT_ACCEPTED)
+            out.append(Out(self._heartbeat(now_s), link))
+            return
+        ack(M.MAV_RESULT_DENIED)
+        if self._ap:
+            self._text(M.MAV_SEVERITY_INFO, f"No ap_message for mavlink id ({mid})", link)
+
+    def _on_request_data_stream(self, msg, now_s, link, out) -> None:
+        if not self._for_us(msg) or msg.req_stream_id not in _DATA_STREAMS:
+            return
+        table = self.streams.setdefault(link, {})
+        for mid in _DATA_STREAMS[msg.req_stream_id]:
+            if msg.start_stop == 0 or msg.req_message_rate == 0:
+                table.pop(mid, None)
+            else:
+                table[mid] = [1.0 / min(msg.req_message_rate, MAX_STREAM_HZ), now_s]
+
+    def _on_set_position_target_local_ned(self, msg, now_s, link, out) -> None:
+        if msg.target_system not in (0, 1):
+            return
+        sp = self._parse_setpoint(msg, now_s)
+        f = self.flavor
+        if sp is None:
+            self.setpoints_dropped += 1
+            if (
+                f.bad_setpoint_stops
+                and self.mode == f.offboard_mode
+                and self.airborne
+                and self.armed
+            ):
+                self._start_hold()  # ArduPilot: GUIDED re-inits to a stop; no ACK (trace)
+            return
+        if not self._ap and now_s - self.last_setpoint_s > 0.5:
+            self.stream_start_s = now_s
+        self.last_setpoint_s = now_s
+        if self.mode != f.offboard_mode or not self.armed:
+            if not self._ap:
+                self.setpoint = sp  # PX4 keeps the latest for when OFFBOARD engages
+            return
+        if f.setpoints_need_airborne and not self.airborne:
+            return  # ArduPilot: ignored on the ground (use NAV_TAKEOFF)
+        self.setpoint = sp
+        if self.ctrl.kind != "setpoint":
+            self.ctrl = _Ctrl(kind="setpoint")
+
+    def _parse_setpoint(self, msg, now_s: float) -> Setpoint | None:
+        """Apply the flavor's frame and type_mask rules; None means rejected."""
+        f, mask, frame = self.flavor, msg.type_mask, msg.coordinate_frame
+        if frame not in f.accepted_frames or mask & FORCE_SET_BIT:
+            return None
+        groups = []
+        for bits, vals in (
+            (POS_IGNORE_BITS, (msg.x, msg.y, msg.z)),
+            (VEL_IGNORE_BITS, (msg.vx, msg.vy, msg.vz)),
+            (ACC_IGNORE_BITS, (msg.afx, msg.afy, msg.afz)),
+        ):
+            used = mask & bits
+            if used == bits:
+                groups.append(None)
+            elif used == 0:
+                if not all(math.isfinite(v) for v in vals):
+                    return None  # NaN in a used field: never a wrong setpoint
+                groups.append(tuple(float(v) for v in vals))
+            else:
+                # Partial group: ArduPilot drops the whole group; PX4 drops the message.
+                if not self._ap:
+                    return None
+                groups.append(None)
+        pos, vel, acc = groups
+        if pos is None and vel is None and acc is None:
+            return None
+        s = self.body
+        if frame in (M.MAV_FRAME_BODY_NED, M.MAV_FRAME_BODY_OFFSET_NED):
+            cy, sy = math.cos(s.yaw_rad), math.sin(s.yaw_rad)
+            rot = lambda v: (v[0] * cy - v[1] * sy, v[0] * sy + v[1] * cy, v[2])  # noqa: E731
+            vel = rot(vel) if vel else None
+            acc = rot(acc) if acc else None
+            if pos:
+                r = rot(pos)
+                pos = (s.north_m + r[0], s.east_m + r[1], s.down_m + r[2])
+        elif frame == M.MAV_FRAME_LOCAL_OFFSET_NED and pos:
+            pos = (s.north_m + pos[0], s.east_m + pos[1], s.down_m + pos[2])
+        yaw = None if mask & YAW_IGNORE_BIT or not math.isfinite(msg.yaw) else float(msg.yaw)
+        yaw_rate = (
+            None
+            if mask & YAW_RATE_IGNORE_BIT or not math.isfinite(msg.yaw_rate)
+            else float(msg.yaw_rate)
+        )
+        return Setpoint(pos, vel, acc, yaw, yaw_rate, now_s)
+
+    # parameters
+    def _param_value(self, name: str, index: int) -> Msg:
+        spec = self.params.specs[name]
+        value = wire_value(self.params[name], spec.mav_type, bytewise=self.flavor.params_bytewise)
+        return M.MAVLink_param_value_message(
+            name.encode(), value, spec.mav_type, len(self.params.names), index
+        )
+
+    def _on_param_request_read(self, msg, now_s, link, out) -> None:
+        if not self._for_us(msg):
+            return
+        name = _name(msg.param_id)
+        if msg.param_index >= 0:
+            if msg.param_index >= len(self.params.names):
+                return
+            name = self.params.names[msg.param_index]
+        if name not in self.params:
+            return  # no reply at all (ArduCopter 4.7, per trace)
+        index = 65535 if self._ap and msg.param_index < 0 else self.params.names.index(name)
+        out.append(Out(self._param_value(name, index), link))
+
+    def _on_param_request_list(self, msg, now_s, link, out) -> None:
+        if not self._for_us(msg):
+            return
+        for i, name in enumerate(self.params.names):
+            out.append(Out(self._param_value(name, i), link))
+
+    def _on_param_set(self, msg, now_s, link, out) -> None:
+        if not self._for_us(msg):
+            return
+        name = _name(msg.param_id)
+        if name not in self.params or name in ("MAV_SYSID", "MAV_SYS_ID", "FENCE_TOTAL"):
+            if name in self.params:  # read-only here: answer with the unchanged value
+                out.append(Out(self._param_value(name, self.params.names.index(name)), link))
+            return
+        spec = self.params.specs[name]
+        value = from_wire(msg.param_value, spec.mav_type, bytewise=self.flavor.params_bytewise)
+        self.params.set(name, value)
+        # Both autopilots broadcast the new value on every link.
+        out.append(Out(self._param_value(name, self.params.names.index(name))))
+
+    # fence (mission protocol, mission_type FENCE)
+    @staticmethod
+    def _fence_item(c: FenceCircle) -> FenceItem:
+        cmd = (
+            M.MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION
+            if c.inclusion
+            else M.MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION
+        )
+        return FenceItem(cmd, c.radius_m, round(c.lat_deg * 1e7), round(c.lon_deg * 1e7))
+
+    def fence_circles(self) -> list[FenceCircle]:
+        return [
+            FenceCircle(
+                it.lat_e7 / 1e7,
+                it.lon_e7 / 1e7,
+                it.param1,
+                it.command == M.MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION,
+            )
+            for it in self.fence
+            if it.command
+            in (M.MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION, M.MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION)
+        ]
+
+    def _sync_fence_param(self) -> None:
+        if "FENCE_TOTAL" in self.params:
+            self.params.values["FENCE_TOTAL"] = float(len(self.fence))
+
+    def _mission_ack(self, out, link, sysid, compid, result, mtype) -> None:
+        out.append(Out(M.MAVLink_mission_ack_message(sysid, compid, result, mtype), link))
+
+    def _on_mission_request_list(self, msg, now_s, link, out) -> None:
+        if not self._for_us(msg):
+            return
+        count = len(self.fence) if msg.mission_type == M.MAV_MISSION_TYPE_FENCE else 0
+        out.append(
+            Out(
+                M.MAVLink_mission_count_message(
+                    msg.get_srcSystem(), msg.get_srcComponent(), count, msg.mission_type
+                ),
+                link,
+            )
+        )
+
+    def _on_mission_request_int(self, msg, now_s, link, out) -> None:
+        if not self._for_us(msg):
+            return
+        src, comp = msg.get_srcSystem(), msg.get_srcComponent()
+        if msg.mission_type != M.MAV_MISSION_TYPE_FENCE or not 0 <= msg.seq < len(self.fence):
+            self._mission_ack(
+                out, link, src, comp, M.MAV_MISSION_INVALID_SEQUENCE, msg.mission_type
+            )
+            return
+        it = self.fence[msg.seq]
+        out.append(
+            Out(
+                M.MAVLink_mission_item_int_message(
+                    src,
+                    comp,
+                    msg.seq,
+                    it.frame,
+                    it.command,
+                    0,
+                    0,
+                    it.param1,
+                    0.0,
+                    0.0,
+                    0.0,
+                    it.lat_e7,
+                    it.lon_e7,
+                    0.0,
+                    M.MAV_MISSION_TYPE_FENCE,
+                ),
+                link,
+            )
+        )
+
+    _on_mission_request = _on_mission_request_int  # deprecated float variant: answer with INT
+
+    def _on_mission_count(self, msg, now_s, link, out) -> None:
+        if not self._for_us(msg):
+            return
+        src, comp = msg.get_srcSystem(), msg.get_srcComponent()
+        if msg.mission_type != M.MAV_MISSION_TYPE_FENCE:
+            self._mission_ack(out, link, src, comp, M.MAV_MISSION_UNSUPPORTED, msg.mission_type)
+            return
+        if msg.count == 0:
+            self.fence, self.upload = [], None
+            self._sync_fence_param()
+            self._mission_ack(out, link, src, comp, M.MAV_MISSION_ACCEPTED, msg.mission_type)
+            return
+        if msg.count > 100:
+            self._mission_ack(out, link, src, comp, M.MAV_MISSION_NO_SPACE, msg.mission_type)
+            return
+        self.upload = _Upload(link, src, comp, msg.count, last_request_s=now_s)
+        out.append(
+            Out(M.MAVLink_mission_request_int_message(src, comp, 0, M.MAV_MISSION_TYPE_FENCE), link)
+        )
+
+    def _on_mission_item_int(self, msg, now_s, link, out) -> None:
+        if not self._for_us(msg):
+            return
+        up = self.upload
+        src, comp = msg.get_srcSystem(), msg.get_srcComponent()
+        if up is None or msg.mission_type != M.MAV_MISSION_TYPE_FENCE:
+            self._mission_ack(out, link, src, comp, M.MAV_MISSION_DENIED, msg.mission_type)
+            return
+        if msg.seq != len(up.items):
+            out.append(
+                Out(
+                    M.MAVLink_mission_request_int_message(
+                        src, comp, len(up.items), M.MAV_MISSION_TYPE_FENCE
+                    ),
+                    link,
+                )
+            )
+            return
+        error = _fence_item_error(msg)
+        if error is not None:
+            self.upload = None
+            self._mission_ack(out, link, src, comp, error, M.MAV_MISSION_TYPE_FENCE)
+            return
+        lat_e7, lon_e7 = int(msg.x), int(msg.y)
+        if msg.get_type() == "MISSION_ITEM":  # float degrees
+            lat_e7, lon_e7 = round(msg.x * 1e7), round(msg.y * 1e7)
+        up.items.append(FenceItem(msg.command, float(msg.param1), lat_e7, lon_e7))
+        up.last_request_s, up.retries = now_s, 0
+        if len(up.items) == up.count:
+            self.fence, self.upload = up.items, None
+            self._sync_fence_param()
+            self.events.append(f"fence uploaded: {len(self.fence)} items")
+            self._mission_ack(
+                out, link, src, comp, M.MAV_MISSION_ACCEPTED, M.MAV_MISSION_TYPE_FENCE
+            )
+        else:
+            out.append(
+                Out(
+                    M.MAVLink_mission_request_int_message(
+                        src, comp, len(up.items), M.MAV_MISSION_TYPE_FENCE
+                    ),
+                    link,
+                )
+            )
+
+    _on_mission_item = _on_mission_item_int
+
+    def _on_mission_clear_all(self, msg, now_s, link, out) -> None:
+        if not self._for_us(msg):
+            return
+        src, comp = msg.get_srcSystem(), msg.get_srcComponent()
+        if msg.mission_type == M.MAV_MISSION_TYPE_FENCE:
+            self.fence = []
+            self._sync_fence_param()
+        self._mission_ack(out, link, src, comp, M.MAV_MISSION_ACCEPTED, msg.mission_type)
+
+    def _upload_retry(self, now_s: float, out: list[Out]) -> None:
+        up = self.upload
+        if up is None or now_s - up.last_request_s < 1.5:
+            return
+        if up.retries >= 5:
+            self.upload = None
+            self._mission_ack(
+                out,
+                up.link,
+                up.sysid,
+                up.compid,
+                M.MAV_MISSION_OPERATION_CANCELLED,
+                M.MAV_MISSION_TYPE_FENCE,
+            )
+            return
+        up.retries += 1
+        up.last_request_s = now_s
+        out.append(
+            Out(
+                M.MAVLink_mission_request_int_message(
+                    up.sysid, up.compid, len(up.items), M.MAV_MISSION_TYPE_FENCE
+                ),
+                up.link,
+            )
+        )
+
+    # misc
+    def _on_ping(self, msg, now_s, link, out) -> None:
+        if msg.target_system == 0:
+            out.append(
+                Out(
+                    M.MAVLink_ping_message(
+                        msg.time_usec, msg.seq, msg.get_srcSystem(), msg.get_srcComponent()
+                    ),
+                    link,
+                )
+            )
+
+    def _on_timesync(self, msg, now_s, link, out) -> None:
+        if msg.tc1 == 0:
+            out.append(
+                Out(M.MAVLink_timesync_message(int((now_s - self.boot_s) * 1e9), msg.ts1), link)
+            )
+
+
+HEARTBEAT_ID = 0
+
+
+def _fence_item_error(msg) -> int | None:
+    if msg.command not in (
+        M.MAV_CMD_NAV_FENCE_RETURN_POINT,
+        M.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION,
+        M.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION,
+        M.MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION,
+        M.MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION,
+    ):
+        return M.MAV_MISSION_UNSUPPORTED
+    circle = msg.command in (
+        M.MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION,
+        M.MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION,
+    )
+    if circle and not (math.isfinite(msg.param1) and msg.param1 > 0):
+        return M.MAV_MISSION_INVALID_PARAM1
+    scale = 1.0 if msg.get_type() == "MISSION_ITEM" else 1e-7
+    if not (math.isfinite(msg.x) and -90 <= msg.x * scale <= 90):
+        return M.MAV_MISSION_INVALID_PARAM5_X
+    if not (math.isfinite(msg.y) and -180 <= msg.y * scale <= 180):
+        return M.MAV_MISSION_INVALID_PARAM6_Y
+    return None
+
+
+def _f(value: float) -> float:
+    """A command parameter as a float, NaN replaced by 0 (PX4 sends NaN for unused params)."""
+    return 0.0 if value is None or value != value else float(value)
+
+
+def _name(param_id) -> str:
+    if isinstance(param_id, bytes):
+        param_id = param_id.decode(errors="replace")
+    return str(param_id).split("\x00", 1)[0]
+
+
+def _i16(x: float) -> int:
+    return int(max(-32768, min(32767, round(x))))
+
+
+def _quat(roll: float, pitch: float, yaw: float) -> list[float]:
+    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
+    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
+    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
+    return [
+        cr * cp * cy + sr * sp * sy,
+        sr * cp * cy - cr * sp * sy,
+        cr * sp * cy + sr * cp * sy,
+        cr * cp * sy - sr * sp * cy,
+    ]
