@@ -1,0 +1,82 @@
+# genex-companion daemon configuration (`genex-companion run --config FILE`).
+# Every key is optional: a missing key keeps the default written here. Units are in the names.
+# Validated at start-up (genex_companion/runtime/config.py): a bad value stops the daemon with
+# one line naming this file, the key and what was expected. Behaviour: docs/daemon.md,
+# faults: docs/safety.md.
+
+connection:
+  # pymavlink/MAVProxy-style URL. PX4 SITL: udpin:0.0.0.0:14540; ArduPilot SITL:
+  # tcp:127.0.0.1:5760; a flight controller on USB: serial:/dev/ttyACM0:921600.
+  url: udpin:0.0.0.0:14540
+  system_id: 1               # our MAVLink system id (the autopilot's, as companions use)
+  component_id: 191          # our component id (MAV_COMP_ID_ONBOARD_COMPUTER range)
+  target_system_id: 1        # the autopilot we fly; telemetry from any other id is rejected
+  target_component_id: 1
+  heartbeat_period_s: 1.0    # our HEARTBEAT (MAV_TYPE_ONBOARD_CONTROLLER)
+  link_timeout_s: 3.0        # no autopilot HEARTBEAT for this long = link lost
+  reconnect_period_s: 1.0    # wait between reconnection attempts (tcp, serial)
+  signing_key_hex: null      # 64 hex digits: sign MAVLink 2 traffic with this 32-byte key
+
+engage:
+  # operator: wait until the pilot arms and switches to OFFBOARD (PX4) / GUIDED (ArduPilot),
+  #           then fly. The default for real vehicles.
+  # auto:     arm, take off and switch mode by itself (SITL, CI). Happens once per process:
+  #           after a link loss or any stop the daemon only accepts an operator engagement.
+  mode: operator
+  prestream_s: 1.5           # PX4: setpoints streamed before OFFBOARD is asked for (needs > 1 s)
+  timeout_s: 60.0            # give up an auto engagement after this long (arming refused, ...)
+  command_timeout_s: 1.0     # wait this long for a COMMAND_ACK ...
+  command_retries: 3         # ... and resend this many times
+  arm_retry_period_s: 2.0    # pre-arm checks failing: try arming again this often
+
+tick:
+  rate_hz: 50.0              # the guidance tick (sustainable at 200 Hz)
+  spin_s: 0.0012             # wake this early and spin to the deadline (asyncio timers are
+                             # 1 ms granular); 0 = no spin, ~0.5 ms more jitter, less CPU
+  status_period_s: 1.0       # periodic status log line
+
+telemetry:
+  rate_hz: 0.0               # LOCAL_POSITION_NED rate asked for; 0 = the tick rate
+  stale_s: 0.5               # a state older than this is absent: the vehicle is told to hold
+  max_position_jump_m: 1.0   # a sample further than this from the previous one's prediction ...
+  max_velocity_jump_m_s: 1.5 # ... or a velocity change this much beyond what ...
+  max_accel_m_s2: 12.0       # ... this acceleration explains is rejected (and counted)
+
+vehicle:
+  # The real limits of the airframe (ArduCopter at ANGLE_MAX 30 deg saturates near 4 m/s^2).
+  max_accel_horizontal_m_s2: 4.0
+  max_accel_vertical_m_s2: 2.5
+  max_speed_m_s: 10.0        # cruise speed never above this
+
+speed:
+  # With t_go = R/V a GENEX path does not depend on the speed, its command scales with V^2.
+  # fit:    fly at the fastest speed whose fly-out peak command fits the budget (logged as
+  #         speed_limited when slower than the mission's start.speed_m_s).
+  # refuse: exit 2 with that speed when the mission's own speed does not fit.
+  policy: fit
+  guidance_accel_budget_m_s2: 2.0  # peak GENEX + barrier command the fit allows; the rest of
+                                   # the limit is left to speed hold, altitude hold, switching
+  min_speed_m_s: 0.5         # refuse a mission that fits only below this speed
+
+control:
+  speed_hold_gain_1_s: 1.0   # tangential a = k (V_cruise - |v|)
+  altitude_kp_1_s2: 1.0      # 2D missions: a_z = kp (altitude - z) - kd v_z
+  altitude_kd_1_s: 1.6
+  accelerate_m_s2: 1.5       # speed-up from hover along the start direction
+  cross_track_kp_1_s2: 1.0   # speed-up: PD toward the start line
+  cross_track_kd_1_s: 1.6
+  handover_speed_fraction: 0.9  # GENEX blends in from this fraction of the cruise speed ...
+  handover_blend_s: 0.5      # ... over this long (no jump in the command)
+  clearance_margin_m: 0.2    # the planned route and the speed-up line keep this from obstacles
+  reach_tolerance_m: 1.0     # destination reached when passed within this (docs/daemon.md)
+
+takeoff:
+  min_altitude_m: 3.0        # 3D missions take off to max(start z, this); 2D: altitude_m
+  climb_speed_m_s: 1.5       # PX4 climbs with velocity setpoints at this rate
+  altitude_tolerance_m: 0.3  # airborne within this of the target
+  timeout_s: 40.0            # give up (and hold) when the climb takes longer
+
+brake:
+  stop_speed_m_s: 0.2        # at the destination: velocity-zero setpoints until slower than
+  settle_s: 0.5              # this for this long (or timeout_s), then the hold mode
+  timeout_s: 10.0

@@ -1,0 +1,327 @@
+"""The daemon's configuration: `config/companion.yaml`, validated once into frozen dataclasses.
+
+Every tunable of the runtime lives here with its unit in its name; the YAML file documents each
+one. A bad file gives one ConfigError naming the file, the field and what was expected.
+Sections: connection, engage, tick, telemetry, vehicle, speed, control, takeoff, brake, logging.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from collections.abc import Mapping
+from dataclasses import dataclass, field, fields, replace
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+DEFAULT_CONFIG_PATH = Path(__file__).resolve().parents[2] / "config" / "companion.yaml"
+ENGAGE_MODES = ("auto", "operator")
+SPEED_POLICIES = ("fit", "refuse")
+
+
+class ConfigError(ValueError):
+    """A configuration that cannot be used; str() names the file, the field and the expectation."""
+
+
+@dataclass(frozen=True)
+class ConnectionConfig:
+    """MAVLink link and identities.
+
+    url: pymavlink-style URL (udpin:0.0.0.0:14540, tcp:127.0.0.1:5760, serial:/dev/ttyACM0:921600).
+    system_id / component_id: our own ids (191 = MAV_COMP_ID_ONBOARD_COMPUTER... range).
+    target_system_id / target_component_id: the autopilot we fly; telemetry from anyone else is
+    rejected and counted.
+    heartbeat_period_s: our HEARTBEAT period. link_timeout_s: no autopilot HEARTBEAT for this
+    long = link lost. reconnect_period_s: wait between reconnection attempts.
+    signing_key_hex: 64 hex digits (32 bytes) to sign MAVLink 2 traffic, or null.
+    """
+
+    url: str = "udpin:0.0.0.0:14540"
+    system_id: int = 1
+    component_id: int = 191
+    target_system_id: int = 1
+    target_component_id: int = 1
+    heartbeat_period_s: float = 1.0
+    link_timeout_s: float = 3.0
+    reconnect_period_s: float = 1.0
+    signing_key_hex: str | None = None
+
+    @property
+    def signing_key(self) -> bytes | None:
+        return bytes.fromhex(self.signing_key_hex) if self.signing_key_hex else None
+
+
+@dataclass(frozen=True)
+class EngageConfig:
+    """mode: auto (arm, take off, switch mode, fly: SITL/CI) or operator (wait for the pilot).
+    prestream_s: PX4 setpoint stream before OFFBOARD is asked for (PX4 needs > 1 s at > 2 Hz).
+    timeout_s: give up an auto engagement (arming refused, no ack) after this long.
+    command_timeout_s / command_retries: wait for a COMMAND_ACK, resend this many times.
+    arm_retry_period_s: resend a refused arm (pre-arm checks still failing) this often.
+    """
+
+    mode: str = "operator"
+    prestream_s: float = 1.5
+    timeout_s: float = 60.0
+    command_timeout_s: float = 1.0
+    command_retries: int = 3
+    arm_retry_period_s: float = 2.0
+
+
+@dataclass(frozen=True)
+class TickConfig:
+    """rate_hz: the fixed guidance tick (50 default, 200 sustainable). spin_s: the tick wakes this
+    much early and spins to its deadline (asyncio timers have 1 ms granularity); 0 disables.
+    status_period_s: periodic status log."""
+
+    rate_hz: float = 50.0
+    spin_s: float = 0.0012
+    status_period_s: float = 1.0
+
+    @property
+    def period_s(self) -> float:
+        return 1.0 / self.rate_hz
+
+
+@dataclass(frozen=True)
+class TelemetryConfig:
+    """rate_hz: LOCAL_POSITION_NED / ATTITUDE rate asked for with SET_MESSAGE_INTERVAL (0 = the
+    tick rate). stale_s: a state older than this counts as absent. max_position_jump_m /
+    max_velocity_jump_m_s: allowed deviation of a sample from the prediction of the previous one
+    (beyond what max_accel_m_s2 explains). max_accel_m_s2: bound on real acceleration."""
+
+    rate_hz: float = 0.0
+    stale_s: float = 0.5
+    max_position_jump_m: float = 1.0
+    max_velocity_jump_m_s: float = 1.5
+    max_accel_m_s2: float = 12.0
+
+
+@dataclass(frozen=True)
+class VehicleLimits:
+    """The vehicle's real limits (a multirotor: ~4 m/s² horizontally at a 30° lean, see the
+    ArduCopter trace). Commands are saturated to max_accel_horizontal_m_s2 /
+    max_accel_vertical_m_s2; max_speed_m_s caps the cruise speed."""
+
+    max_accel_horizontal_m_s2: float = 4.0
+    max_accel_vertical_m_s2: float = 2.5
+    max_speed_m_s: float = 10.0
+
+
+@dataclass(frozen=True)
+class SpeedConfig:
+    """policy: fit (fly at the speed where the mission fits the limits, logged) or refuse (exit 2
+    with that number when the mission's own speed does not fit). guidance_accel_budget_m_s2:
+    peak GENEX+barrier command allowed by the fit (the rest of the limit is left to speed hold,
+    altitude hold and the switching spikes). min_speed_m_s: refuse below this cruise speed."""
+
+    policy: str = "fit"
+    guidance_accel_budget_m_s2: float = 2.0
+    min_speed_m_s: float = 0.5
+
+
+@dataclass(frozen=True)
+class ControlConfig:
+    """Per-tick terms added to the GENEX normal command.
+
+    speed_hold_gain_1_s: tangential a = k (V_cruise - |v|). altitude_kp_1_s2 / altitude_kd_1_s:
+    2D altitude hold a_z = kp (h - z) - kd v_z. accelerate_m_s2: the speed-up from hover.
+    cross_track_kp_1_s2 / cross_track_kd_1_s: keep the speed-up on its line.
+    handover_speed_fraction: GENEX starts blending in at this fraction of cruise speed.
+    handover_blend_s: the blend from the speed-up command to GENEX (no jump in the command).
+    clearance_margin_m: route and speed-up line keep this from every obstacle surface.
+    reach_tolerance_m: the destination counts as reached when passed at most this far away
+    (docs/daemon.md derives it from the multirotor's dynamics).
+    """
+
+    speed_hold_gain_1_s: float = 1.0
+    altitude_kp_1_s2: float = 1.0
+    altitude_kd_1_s: float = 1.6
+    accelerate_m_s2: float = 1.5
+    cross_track_kp_1_s2: float = 1.0
+    cross_track_kd_1_s: float = 1.6
+    handover_speed_fraction: float = 0.9
+    handover_blend_s: float = 0.5
+    clearance_margin_m: float = 0.2
+    reach_tolerance_m: float = 1.0
+
+
+@dataclass(frozen=True)
+class TakeoffConfig:
+    """min_altitude_m: 3D missions start from the ground in the paper; the vehicle takes off to
+    max(start z, this). climb_speed_m_s: PX4 climbs with velocity setpoints at this rate.
+    altitude_tolerance_m: airborne when within this of the target. timeout_s: give up."""
+
+    min_altitude_m: float = 3.0
+    climb_speed_m_s: float = 1.5
+    altitude_tolerance_m: float = 0.3
+    timeout_s: float = 40.0
+
+
+@dataclass(frozen=True)
+class BrakeConfig:
+    """At the destination: velocity-zero setpoints until slower than stop_speed_m_s for settle_s
+    (or timeout_s), then the flavor's hold mode and the stream stops."""
+
+    stop_speed_m_s: float = 0.2
+    settle_s: float = 0.5
+    timeout_s: float = 10.0
+
+
+@dataclass(frozen=True)
+class CompanionConfig:
+    connection: ConnectionConfig = field(default_factory=ConnectionConfig)
+    engage: EngageConfig = field(default_factory=EngageConfig)
+    tick: TickConfig = field(default_factory=TickConfig)
+    telemetry: TelemetryConfig = field(default_factory=TelemetryConfig)
+    vehicle: VehicleLimits = field(default_factory=VehicleLimits)
+    speed: SpeedConfig = field(default_factory=SpeedConfig)
+    control: ControlConfig = field(default_factory=ControlConfig)
+    takeoff: TakeoffConfig = field(default_factory=TakeoffConfig)
+    brake: BrakeConfig = field(default_factory=BrakeConfig)
+    source: str = field(default="<defaults>", compare=False)
+
+    def with_overrides(
+        self, *, url: str | None = None, engage: str | None = None, rate_hz: float | None = None
+    ) -> CompanionConfig:
+        """The command line's --connect / --engage / --rate-hz applied on top of the file."""
+        cfg = self
+        if url is not None:
+            cfg = replace(cfg, connection=replace(cfg.connection, url=url))
+        if engage is not None:
+            if engage not in ENGAGE_MODES:
+                raise ConfigError(f"--engage: expected one of {', '.join(ENGAGE_MODES)}")
+            cfg = replace(cfg, engage=replace(cfg.engage, mode=engage))
+        if rate_hz is not None:
+            if not (math.isfinite(rate_hz) and 1.0 <= rate_hz <= 1000.0):
+                raise ConfigError("--rate-hz: expected a rate between 1 and 1000 Hz")
+            cfg = replace(cfg, tick=replace(cfg.tick, rate_hz=rate_hz))
+        return cfg
+
+
+_SECTIONS: dict[str, type] = {
+    "connection": ConnectionConfig,
+    "engage": EngageConfig,
+    "tick": TickConfig,
+    "telemetry": TelemetryConfig,
+    "vehicle": VehicleLimits,
+    "speed": SpeedConfig,
+    "control": ControlConfig,
+    "takeoff": TakeoffConfig,
+    "brake": BrakeConfig,
+}
+
+# (section.field) -> (test, what was expected). Numbers are also checked finite.
+_POSITIVE = "a number > 0"
+_NONNEG = "a number >= 0"
+_RULES: dict[str, tuple[Any, str]] = {
+    "connection.system_id": (lambda v: 1 <= v <= 255, "an integer 1-255"),
+    "connection.component_id": (lambda v: 1 <= v <= 255, "an integer 1-255"),
+    "connection.target_system_id": (lambda v: 1 <= v <= 255, "an integer 1-255"),
+    "connection.target_component_id": (lambda v: 1 <= v <= 255, "an integer 1-255"),
+    "engage.mode": (lambda v: v in ENGAGE_MODES, f"one of {', '.join(ENGAGE_MODES)}"),
+    "engage.command_retries": (lambda v: v >= 0, "an integer >= 0"),
+    "tick.rate_hz": (lambda v: 1.0 <= v <= 1000.0, "a rate between 1 and 1000 Hz"),
+    "tick.spin_s": (lambda v: 0.0 <= v <= 0.005, "a number between 0 and 0.005"),
+    "telemetry.rate_hz": (lambda v: 0.0 <= v <= 1000.0, "a rate between 0 and 1000 Hz"),
+    "speed.policy": (lambda v: v in SPEED_POLICIES, f"one of {', '.join(SPEED_POLICIES)}"),
+    "control.handover_speed_fraction": (lambda v: 0.3 <= v <= 1.0, "a fraction in [0.3, 1]"),
+    "control.clearance_margin_m": (lambda v: v >= 0.0, _NONNEG),
+    "control.handover_blend_s": (lambda v: v >= 0.0, _NONNEG),
+    "takeoff.min_altitude_m": (lambda v: v >= 1.0, "a height >= 1 m"),
+}
+
+
+def _check_signing_key(value: Any) -> bool:
+    return value is None or (isinstance(value, str) and re.fullmatch(r"[0-9a-fA-F]{64}", value))
+
+
+def _expected_type(default: Any, name: str) -> type | tuple[type, ...]:
+    if name == "signing_key_hex":
+        return (str, type(None))
+    if isinstance(default, bool):
+        return bool
+    if isinstance(default, int):
+        return int
+    if isinstance(default, float):
+        return (int, float)
+    return type(default)
+
+
+def parse_config(data: Any, source: str = "<config>") -> CompanionConfig:
+    """Validate an already-parsed mapping (missing keys keep their documented defaults)."""
+
+    def fail(fld: str, expected: str, got: Any = None, show: bool = True) -> None:
+        tail = f", got {got!r}" if show else ""
+        raise ConfigError(f"{source}: {fld}: expected {expected}{tail}")
+
+    if data is None:
+        data = {}
+    if not isinstance(data, Mapping):
+        fail("(top level)", "a mapping of sections", data)
+    sections: dict[str, Any] = {}
+    for name, value in data.items():
+        if name not in _SECTIONS:
+            fail(str(name), f"a known section (one of: {', '.join(_SECTIONS)})", show=False)
+        cls = _SECTIONS[name]
+        if value is None:
+            value = {}
+        if not isinstance(value, Mapping):
+            fail(name, "a mapping (key: value)", value)
+        defaults = cls()
+        known = {f.name for f in fields(cls)}
+        values: dict[str, Any] = {}
+        for key, v in value.items():
+            fld = f"{name}.{key}"
+            if key not in known:
+                fail(fld, f"a known key (one of: {', '.join(sorted(known))})", show=False)
+            default = getattr(defaults, key)
+            want = _expected_type(default, key)
+            if isinstance(v, bool) and want is not bool:
+                fail(fld, "a number" if want is not str else "a string", v)
+            if not isinstance(v, want):
+                kind = {int: "an integer", bool: "true or false", str: "a string"}.get(
+                    want if isinstance(want, type) else None, "a number"
+                )
+                if key == "signing_key_hex":
+                    kind = "64 hex digits or null"
+                fail(fld, kind, v)
+            if isinstance(v, float | int) and not isinstance(v, bool):
+                if not math.isfinite(v):
+                    fail(fld, "a finite number", v)
+                if isinstance(default, float):
+                    v = float(v)
+            rule = _RULES.get(fld)
+            if rule is not None:
+                if not rule[0](v):
+                    fail(fld, rule[1], v)
+            elif isinstance(v, float) and not v > 0.0:
+                fail(fld, _POSITIVE, v)
+            if key == "signing_key_hex" and not _check_signing_key(v):
+                fail(fld, "64 hex digits or null", "<hidden>", show=False)
+            values[key] = v
+        sections[name] = cls(**values)
+    return CompanionConfig(**sections, source=source)
+
+
+def load_config(path: str | Path | None = None) -> CompanionConfig:
+    """Read and validate a config file (default: config/companion.yaml; built-in defaults when
+    that file is absent). Raises ConfigError."""
+    if path is None:
+        if not DEFAULT_CONFIG_PATH.exists():
+            return CompanionConfig()
+        path = DEFAULT_CONFIG_PATH
+    source = str(path)
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ConfigError(f"{source}: cannot read the file ({exc.strerror or exc})") from None
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f" at line {mark.line + 1}" if mark else ""
+        raise ConfigError(f"{source}: (file): expected valid YAML{where}") from None
+    return parse_config(data, source)

@@ -1,0 +1,354 @@
+"""The per-tick flight logic: (phase, time, trusted state) in, setpoint and event out (pure).
+
+Math frame inside (x east, y north, z up); setpoints leave in NED through genex_companion.frames.
+
+- TAKING_OFF: climb at takeoff.climb_speed_m_s with velocity setpoints (PX4; ArduPilot climbs on
+  its own NAV_TAKEOFF and the runtime sends nothing); AIRBORNE within the altitude tolerance.
+- ACCELERATING: from hover along the start direction: a = min(accelerate, k (V - v·d)) along d,
+  a PD term toward the line, the altitude hold. From `handover_speed_fraction` of V the command
+  is blended linearly into the GUIDING command over `handover_blend_s`: no jump at the handover.
+- GUIDING: GENEX + barrier normal command (core.guidance) + tangential speed hold
+  k (V - |v|) v̂ + (2D) altitude hold kp (h - z) - kd v_z. Saturation keeps the normal part first
+  (it steers) and gives the speed hold what is left of the horizontal / vertical limits.
+- BRAKING: velocity zero (type_mask 3527) until at rest.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from genex_companion import frames
+from genex_companion.core.geometry import clearance_m, heading_pitch_rad, wrap_angle_rad
+from genex_companion.core.guidance import Guidance, GuidanceCommand
+from genex_companion.mavlink.autopilot import TYPE_MASK_ACCEL_ONLY, TYPE_MASK_VELOCITY_ONLY
+from genex_companion.mission import Mission
+from genex_companion.runtime.config import CompanionConfig
+from genex_companion.runtime.flightplan import FlightPlan
+from genex_companion.runtime.statemachine import Event, State
+from genex_companion.runtime.telemetry import VehicleState
+
+Vec3 = tuple[float, float, float]
+
+
+@dataclass(frozen=True, slots=True)
+class Setpoint:
+    """One SET_POSITION_TARGET_LOCAL_NED: accel_only (m/s², type_mask 3135) or velocity_only
+    (m/s, 3527); value_ned in NED (x north, y east, z down), all three axes always set."""
+
+    kind: str
+    value_ned: Vec3
+
+    @property
+    def type_mask(self) -> int:
+        return TYPE_MASK_ACCEL_ONLY if self.kind == "accel" else TYPE_MASK_VELOCITY_ONLY
+
+    @classmethod
+    def accel_enu(cls, a_enu: Vec3) -> Setpoint:
+        n = frames.enu_to_ned(np.asarray(a_enu, dtype=float))
+        return cls("accel", (float(n[0]), float(n[1]), float(n[2])))
+
+    @classmethod
+    def velocity_enu(cls, v_enu: Vec3) -> Setpoint:
+        n = frames.enu_to_ned(np.asarray(v_enu, dtype=float))
+        return cls("velocity", (float(n[0]), float(n[1]), float(n[2])))
+
+
+HOLD_SETPOINT = Setpoint("velocity", (0.0, 0.0, 0.0))
+
+
+@dataclass(frozen=True, slots=True)
+class TickResult:
+    """setpoint: what to send (None: nothing). event/reason: for the state machine (or None).
+    command: the guidance output of this tick (None outside GUIDING / the blend).
+    accel_enu_m_s2: the final acceleration command (math frame) when setpoint is accel."""
+
+    setpoint: Setpoint | None
+    event: Event | None = None
+    reason: str = ""
+    command: GuidanceCommand | None = None
+    accel_enu_m_s2: Vec3 | None = None
+
+
+@dataclass
+class FlightRecord:
+    """What the flight did, for the status lines and the end summary (math frame)."""
+
+    accelerating_started_s: float | None = None
+    guiding_started_s: float | None = None
+    arrived_s: float | None = None
+    min_clearance_m: float = math.inf
+    miss_distance_m: float = math.inf
+    final_heading_error_deg: float | None = None
+    final_pitch_error_deg: float | None = None
+    peak_accel_m_s2: float = 0.0
+    saturated_ticks: int = 0
+    ticks: int = 0
+    waypoint_index: int = 0
+    range_m: float = math.nan
+    last_position_m: Vec3 | None = None
+    reached_at_s: list[float | None] = field(default_factory=list)
+
+
+def saturate(normal: Vec3, extra: Vec3, max_h: float, max_v: float) -> tuple[Vec3, bool]:
+    """normal + s·extra with the largest s in [0, 1] inside the limits, normal clipped first.
+
+    max_h bounds the horizontal norm, max_v the vertical magnitude [m/s²]. Returns the command
+    and whether anything was clipped.
+    """
+    nx, ny, nz = normal
+    clipped = False
+    h = math.hypot(nx, ny)
+    if h > max_h:
+        nx, ny = nx * max_h / h, ny * max_h / h
+        clipped = True
+    if abs(nz) > max_v:
+        nz = math.copysign(max_v, nz)
+        clipped = True
+    ex, ey, ez = extra
+    s = 1.0
+    # |(nx + s ex, ny + s ey)| <= max_h: quadratic a s² + b s + c <= 0
+    a = ex * ex + ey * ey
+    if a > 0.0:
+        b = 2.0 * (nx * ex + ny * ey)
+        c = nx * nx + ny * ny - max_h * max_h
+        if a + b + c > 0.0:  # s = 1 does not fit
+            disc = max(b * b - 4.0 * a * c, 0.0)
+            s = min(s, max(0.0, (-b + math.sqrt(disc)) / (2.0 * a)))
+            clipped = True
+    if ez != 0.0:
+        bound = (max_v - nz) / ez if ez > 0.0 else (-max_v - nz) / ez
+        if bound < s:
+            s = max(0.0, bound)
+            clipped = True
+    return (nx + s * ex, ny + s * ey, nz + s * ez), clipped
+
+
+class FlightController:
+    """Per-tick logic for one engagement. Only `step` changes it; time is passed in."""
+
+    def __init__(self, mission: Mission, plan: FlightPlan, cfg: CompanionConfig) -> None:
+        self.mission = mission
+        self.plan = plan
+        self.cfg = cfg
+        self.guidance = Guidance(plan.waypoints, mission.obstacles, plan.guidance)
+        self.record = FlightRecord(reached_at_s=[None] * len(plan.waypoints))
+        d = plan.direction
+        self._dir3: Vec3 = (d[0], d[1], 0.0) if plan.dim == 2 else (d[0], d[1], d[2])
+        self._line_origin: Vec3 | None = None
+        self._blend_start_s: float | None = None
+        self._rest_since_s: float | None = None
+        self._phase_start: dict[State, float] = {}
+        self._prev_pos: Vec3 | None = None
+
+    # --- per phase -------------------------------------------------------------------------
+
+    def step(self, phase: State, now_s: float, state: VehicleState) -> TickResult:
+        """The setpoint for `phase` at now_s [s] from a trusted state (math frame)."""
+        self._phase_start.setdefault(phase, now_s)
+        self._track(state)
+        if phase is State.TAKING_OFF:
+            return self._takeoff(state)
+        if phase is State.ACCELERATING:
+            return self._accelerate(now_s, state)
+        if phase is State.GUIDING:
+            return self._guide(now_s, state)
+        if phase is State.BRAKING:
+            return self._brake(now_s, state)
+        return TickResult(HOLD_SETPOINT)
+
+    def _takeoff(self, state: VehicleState) -> TickResult:
+        c = self.cfg.takeoff
+        err = self.plan.takeoff_altitude_m - state.position_m[2]
+        if abs(err) <= c.altitude_tolerance_m and abs(state.velocity_m_s[2]) < 0.5:
+            return TickResult(
+                HOLD_SETPOINT,
+                Event.AIRBORNE,
+                f"at {state.position_m[2]:.1f} m (target {self.plan.takeoff_altitude_m:.1f} m)",
+            )
+        vz = max(-c.climb_speed_m_s, min(c.climb_speed_m_s, 1.0 * err))
+        return TickResult(Setpoint.velocity_enu((0.0, 0.0, vz)))
+
+    def _accelerate(self, now_s: float, state: VehicleState) -> TickResult:
+        c = self.cfg.control
+        lim = self.cfg.vehicle
+        if self._line_origin is None:
+            self._line_origin = state.position_m
+            self.record.accelerating_started_s = now_s
+        o, u, p, v = self._line_origin, self._dir3, state.position_m, state.velocity_m_s
+        e = tuple(pi - oi for pi, oi in zip(p, o, strict=True))
+        along_e = sum(x * y for x, y in zip(e, u, strict=True))
+        along_v = sum(x * y for x, y in zip(v, u, strict=True))
+        perp_e = [x - along_e * y for x, y in zip(e, u, strict=True)]
+        perp_v = [x - along_v * y for x, y in zip(v, u, strict=True)]
+        speed = self.plan.cruise_speed_m_s
+        a_along = max(
+            -c.accelerate_m_s2, min(c.accelerate_m_s2, c.speed_hold_gain_1_s * (speed - along_v))
+        )
+        lateral = [
+            -c.cross_track_kp_1_s2 * pe - c.cross_track_kd_1_s * pv
+            for pe, pv in zip(perp_e, perp_v, strict=True)
+        ]
+        if self.plan.dim == 2:
+            lateral[2] = self._altitude_hold(state)
+        a_acc, clipped = saturate(
+            tuple(lateral),
+            tuple(a_along * x for x in u),
+            lim.max_accel_horizontal_m_s2,
+            lim.max_accel_vertical_m_s2,
+        )
+        if self._blend_start_s is None and along_v >= c.handover_speed_fraction * speed:
+            self._blend_start_s = now_s
+        if self._blend_start_s is None:
+            return self._accel_result(a_acc, clipped, None)
+        w = 1.0 if c.handover_blend_s <= 0.0 else (now_s - self._blend_start_s) / c.handover_blend_s
+        a_gen, gclipped, cmd = self._guided_accel(now_s, state)
+        if w >= 1.0 or cmd.complete:
+            self.record.guiding_started_s = now_s
+            return TickResult(
+                Setpoint.accel_enu(a_gen),
+                Event.AT_SPEED,
+                f"{along_v:.2f} m/s along the start direction, GENEX in control",
+                cmd,
+                a_gen,
+            )
+        w = max(0.0, w)
+        a = tuple((1.0 - w) * x + w * y for x, y in zip(a_acc, a_gen, strict=True))
+        return self._accel_result(a, clipped or gclipped, cmd)
+
+    def _guide(self, now_s: float, state: VehicleState) -> TickResult:
+        a, clipped, cmd = self._guided_accel(now_s, state)
+        if cmd.complete:
+            self._arrive(now_s, state)
+            return TickResult(
+                HOLD_SETPOINT,
+                Event.ARRIVED,
+                f"destination passed {self.record.miss_distance_m:.2f} m away",
+                cmd,
+            )
+        return self._accel_result(a, clipped, cmd)
+
+    def _brake(self, now_s: float, state: VehicleState) -> TickResult:
+        c = self.cfg.brake
+        if state.speed_m_s < c.stop_speed_m_s:
+            if self._rest_since_s is None:
+                self._rest_since_s = now_s
+            if now_s - self._rest_since_s >= c.settle_s:
+                return TickResult(
+                    HOLD_SETPOINT,
+                    Event.AT_REST,
+                    f"below {c.stop_speed_m_s:g} m/s for {c.settle_s:g} s",
+                )
+        else:
+            self._rest_since_s = None
+        if now_s - self._phase_start[State.BRAKING] > c.timeout_s:
+            return TickResult(
+                HOLD_SETPOINT,
+                Event.AT_REST,
+                f"still {state.speed_m_s:.2f} m/s after {c.timeout_s:g} s of "
+                "braking; handing over to the autopilot's hold",
+            )
+        return TickResult(HOLD_SETPOINT)
+
+    # --- pieces ----------------------------------------------------------------------------
+
+    def _altitude_hold(self, state: VehicleState) -> float:
+        c = self.cfg.control
+        alt = self.plan.altitude_m if self.plan.altitude_m is not None else state.position_m[2]
+        return (
+            c.altitude_kp_1_s2 * (alt - state.position_m[2])
+            - c.altitude_kd_1_s * (state.velocity_m_s[2])
+        )
+
+    def _guided_accel(
+        self, now_s: float, state: VehicleState
+    ) -> tuple[Vec3, bool, GuidanceCommand]:
+        c = self.cfg.control
+        lim = self.cfg.vehicle
+        speed_ref = self.plan.cruise_speed_m_s
+        p, v = state.position_m, state.velocity_m_s
+        prev_index = self.guidance.waypoint_index
+        if self.plan.dim == 2:
+            cmd = self.guidance.step(now_s, (p[0], p[1]), (v[0], v[1]))
+            an = cmd.accel_m_s2
+            normal: Vec3 = (an[0], an[1], 0.0)
+            sp = math.hypot(v[0], v[1])
+            uh = (v[0] / sp, v[1] / sp) if sp > 0.1 else (self._dir3[0], self._dir3[1])
+            at = c.speed_hold_gain_1_s * (speed_ref - sp)
+            extra: Vec3 = (at * uh[0], at * uh[1], 0.0)
+            normal = (normal[0], normal[1], self._altitude_hold(state))
+        else:
+            cmd = self.guidance.step(now_s, p, v)
+            an = cmd.accel_m_s2
+            normal = (an[0], an[1], an[2])
+            sp = math.hypot(*v)
+            u = tuple(x / sp for x in v) if sp > 0.1 else self._dir3
+            at = c.speed_hold_gain_1_s * (speed_ref - sp)
+            extra = (at * u[0], at * u[1], at * u[2])
+        a, clipped = saturate(
+            normal, extra, lim.max_accel_horizontal_m_s2, lim.max_accel_vertical_m_s2
+        )
+        if cmd.switched:
+            for i in range(prev_index, min(cmd.waypoint_index, len(self.record.reached_at_s))):
+                self.record.reached_at_s[i] = now_s
+        self.record.waypoint_index = cmd.waypoint_index
+        self.record.range_m = cmd.range_m
+        return a, clipped or cmd.saturated, cmd
+
+    def _accel_result(self, a: Vec3, clipped: bool, cmd: GuidanceCommand | None) -> TickResult:
+        rec = self.record
+        rec.ticks += 1
+        rec.saturated_ticks += int(clipped)
+        rec.peak_accel_m_s2 = max(rec.peak_accel_m_s2, math.hypot(*a))
+        return TickResult(Setpoint.accel_enu(a), command=cmd, accel_enu_m_s2=a)
+
+    def _track(self, state: VehicleState) -> None:
+        """Clearance and closest approach to the destination, from every trusted state."""
+        dim = self.plan.dim
+        p = state.position_m
+        pd = p[:dim]
+        rec = self.record
+        rec.min_clearance_m = min(rec.min_clearance_m, clearance_m(pd, self.mission.obstacles))
+        rec.last_position_m = p
+        if self.guidance.waypoint_index >= len(self.plan.waypoints) - 1 and rec.arrived_s is None:
+            dest = self.plan.waypoints[-1].position_m
+            prev = self._prev_pos[:dim] if self._prev_pos is not None else pd
+            rec.miss_distance_m = min(rec.miss_distance_m, _segment_distance(dest, prev, pd))
+        self._prev_pos = p
+
+    def _arrive(self, now_s: float, state: VehicleState) -> None:
+        rec = self.record
+        rec.arrived_s = now_s
+        dest_dir = self.plan.waypoints[-1].direction
+        v = state.velocity_m_s[: self.plan.dim]
+        h, pch = heading_pitch_rad(v)
+        fh, fp = heading_pitch_rad(dest_dir)
+        rec.final_heading_error_deg = math.degrees(wrap_angle_rad(h - fh))
+        if self.plan.dim == 3:
+            rec.final_pitch_error_deg = math.degrees(pch - fp)
+
+    @property
+    def distance_to_go_m(self) -> float:
+        """Range to the current waypoint plus the remaining legs [m]."""
+        rec = self.record
+        wps = self.plan.waypoints
+        k = min(rec.waypoint_index, len(wps))
+        if k >= len(wps) or rec.last_position_m is None:
+            return 0.0
+        total = math.dist(rec.last_position_m[: self.plan.dim], wps[k].position_m)
+        for a, b in zip(wps[k:], wps[k + 1 :], strict=False):
+            total += math.dist(a.position_m, b.position_m)
+        return total
+
+
+def _segment_distance(point, a, b) -> float:
+    ab = [y - x for x, y in zip(a, b, strict=True)]
+    den = sum(x * x for x in ab)
+    s = 0.0
+    if den > 0.0:
+        s = sum((pt - x) * d for pt, x, d in zip(point, a, ab, strict=True)) / den
+        s = max(0.0, min(1.0, s))
+    closest = [x + s * d for x, d in zip(a, ab, strict=True)]
+    return math.dist(point, closest)

@@ -1,0 +1,210 @@
+"""From a mission and the vehicle's live position to a flight the vehicle can fly (pure).
+
+The flight starts where the vehicle is, not at the file's `start`: it takes off there, speeds up
+from hover along the mission's start direction, and hands over to GENEX at the handover point;
+the route (the gates) is planned from that point. Then the cruise speed is fitted to the limits:
+with t_go = R/V the GENEX path does not depend on the speed and the command scales with V², so
+the speed at which the fly-out's peak command equals `guidance_accel_budget_m_s2` is the fastest
+speed that never saturates through a gate (core/simulator.speed_for_accel_limit). Policy `fit`
+flies at min(mission speed, that speed, max speed); policy `refuse` stops with that number when
+the mission's own speed is faster.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from genex_companion.core.gates import gate_final_direction
+from genex_companion.core.geometry import clearance_m
+from genex_companion.core.guidance import GuidanceParams, Waypoint
+from genex_companion.core.planner import NoRouteError, plan_route
+from genex_companion.core.simulator import fly, speed_for_accel_limit
+from genex_companion.mission import Mission
+from genex_companion.runtime.config import CompanionConfig
+
+
+class FlightPlanError(ValueError):
+    """The mission cannot be flown from here within the limits; the message says why."""
+
+
+@dataclass(frozen=True)
+class FlightPlan:
+    """What the daemon flies (math frame: x east, y north, z up).
+
+    dim: 2 or 3 (the mission's). start_position_m: where the speed-up starts (3 components, at
+    the takeoff altitude). direction: unit start direction (dim components). handover_position_m:
+    where GENEX is planned to take over (dim). waypoints: GMPs then the destination.
+    altitude_m: the height a 2D mission is held at (None in 3D). takeoff_altitude_m [m].
+    cruise_speed_m_s: flown speed; mission_speed_m_s: the file's; fitted_speed_m_s: where the
+    fly-out peak equals the budget (inf: no limit binds). predicted_peak_accel_m_s2: fly-out
+    peak of the GENEX+barrier command at the cruise speed. gates: obstacle pairs (1-based).
+    """
+
+    dim: int
+    start_position_m: tuple[float, float, float]
+    direction: tuple[float, ...]
+    handover_position_m: tuple[float, ...]
+    waypoints: tuple[Waypoint, ...]
+    altitude_m: float | None
+    takeoff_altitude_m: float
+    cruise_speed_m_s: float
+    mission_speed_m_s: float
+    fitted_speed_m_s: float
+    predicted_peak_accel_m_s2: float
+    predicted_min_clearance_m: float
+    gates: tuple[tuple[int, int], ...]
+    guidance: GuidanceParams
+    speed_limited: bool
+
+
+def takeoff_altitude_m(mission: Mission, cfg: CompanionConfig) -> float:
+    """2D: the mission's altitude_m. 3D: the start's z, raised to takeoff.min_altitude_m (the
+    paper's 3D scenarios start on the ground)."""
+    if mission.dim == 2:
+        return max(mission.altitude_m, cfg.takeoff.min_altitude_m)
+    return max(mission.start.position_m[2], cfg.takeoff.min_altitude_m)
+
+
+def handover_distance_m(speed_m_s: float, cfg: CompanionConfig) -> float:
+    """Distance flown from hover to the end of the handover blend at `speed_m_s` [m]."""
+    c = cfg.control
+    v_h = c.handover_speed_fraction * speed_m_s
+    return v_h * v_h / (2.0 * c.accelerate_m_s2) + v_h * c.handover_blend_s
+
+
+def _forced_waypoints(mission: Mission, start: Sequence[float]) -> tuple[Waypoint, ...]:
+    gates = mission.route or ()
+    points = [tuple(start), *(g.gmp_m for g in gates), mission.destination.position_m]
+    wps = [
+        Waypoint(g.gmp_m, gate_final_direction(g, points[k], points[k + 2]), g)
+        for k, g in enumerate(gates)
+    ]
+    wps.append(Waypoint(mission.destination.position_m, mission.destination.direction))
+    return tuple(wps)
+
+
+def prepare_flight(
+    mission: Mission, live_position_m: Sequence[float], cfg: CompanionConfig
+) -> FlightPlan:
+    """Plan the flight from the vehicle's live horizontal position (math frame, 3 components).
+
+    Raises FlightPlanError (no route, the speed-up line hits an obstacle, the mission does not
+    fit the limits and the policy is `refuse`, or the fitted speed is below speed.min_speed_m_s).
+    """
+    dim = mission.dim
+    alt = takeoff_altitude_m(mission, cfg)
+    p0 = (float(live_position_m[0]), float(live_position_m[1]), alt)
+    d = mission.start.direction
+    params = dataclasses.replace(
+        mission.guidance, accel_limit_m_s2=cfg.vehicle.max_accel_horizontal_m_s2
+    )
+    budget = cfg.speed.guidance_accel_budget_m_s2
+    mission_speed = mission.start.speed_m_s
+    speed = min(mission_speed, cfg.vehicle.max_speed_m_s)
+    margin = cfg.control.clearance_margin_m
+    # Routes are planned and checked unsaturated: the speed fit is what keeps them in the limits.
+    unsat = dataclasses.replace(params, accel_limit_m_s2=math.inf)
+    fitted = math.inf
+    waypoints: tuple[Waypoint, ...] = ()
+    handover: tuple[float, ...] = ()
+    for it in range(5):
+        # First pass from p0 itself: a speed guess that keeps the speed-up short.
+        s = handover_distance_m(speed, cfg) if it else 0.0
+        handover = tuple(p + s * u for p, u in zip(p0[:dim], d, strict=False))
+        _check_line(p0[:dim], handover, mission, margin)
+        try:
+            if mission.route is not None:
+                waypoints = _forced_waypoints(mission, handover)
+            else:
+                waypoints = plan_route(
+                    handover,
+                    d,
+                    mission.destination.position_m,
+                    mission.destination.direction,
+                    mission.obstacles,
+                    unsat,
+                    speed_m_s=speed,
+                    min_gap_m=mission.vehicle.min_gap_m,
+                    clearance_margin_m=margin,
+                )
+        except NoRouteError as exc:
+            raise FlightPlanError(f"no route from the vehicle's position: {exc}") from None
+        fitted = speed_for_accel_limit(
+            handover,
+            tuple(speed * u for u in d),
+            waypoints,
+            mission.obstacles,
+            params,
+            accel_limit_m_s2=budget,
+        )
+        if it and speed <= fitted * 1.001:
+            break
+        if speed <= fitted * 1.001:
+            continue
+        if cfg.speed.policy == "refuse":
+            raise FlightPlanError(
+                f"the mission's speed {mission_speed:.2f} m/s does not fit the vehicle's limits: "
+                f"its peak guidance command would exceed {budget:g} m/s² above "
+                f"{fitted:.2f} m/s (speed.policy: refuse; set start.speed_m_s <= {fitted:.2f} "
+                f"or speed.policy: fit)"
+            )
+        speed = fitted
+    else:
+        speed = min(speed, fitted)
+    if speed < cfg.speed.min_speed_m_s:
+        raise FlightPlanError(
+            f"the mission fits the vehicle's limits only at {speed:.2f} m/s, below "
+            f"speed.min_speed_m_s = {cfg.speed.min_speed_m_s:g} m/s"
+        )
+    check = fly(
+        handover,
+        tuple(speed * u for u in d),
+        waypoints,
+        mission.obstacles,
+        unsat,
+        dt_s=0.02 / max(speed, 1.0),
+    )
+    if not check.reached or check.min_clearance_m <= 0.0:
+        raise FlightPlanError(
+            f"the route from the vehicle's position does not reach the destination clear of the "
+            f"obstacles (fly-out: reached={check.reached}, "
+            f"min clearance {check.min_clearance_m:.2f} m)"
+        )
+    gates = tuple((w.gate.i + 1, w.gate.j + 1) for w in waypoints if w.gate is not None)
+    return FlightPlan(
+        dim=dim,
+        start_position_m=p0,
+        direction=tuple(d),
+        handover_position_m=handover,
+        waypoints=waypoints,
+        altitude_m=alt if dim == 2 else None,
+        takeoff_altitude_m=alt,
+        cruise_speed_m_s=speed,
+        mission_speed_m_s=mission_speed,
+        fitted_speed_m_s=fitted,
+        predicted_peak_accel_m_s2=check.peak_accel_m_s2,
+        predicted_min_clearance_m=check.min_clearance_m,
+        gates=gates,
+        guidance=params,
+        speed_limited=speed < mission_speed,
+    )
+
+
+def _check_line(a: Sequence[float], b: Sequence[float], mission: Mission, margin: float) -> None:
+    """The straight speed-up from a to b keeps more than `margin` from every obstacle."""
+    for k in range(21):
+        s = k / 20.0
+        p = tuple(x + s * (y - x) for x, y in zip(a, b, strict=True))
+        if clearance_m(p, mission.obstacles) <= margin:
+            raise FlightPlanError(
+                f"the speed-up from the vehicle's position {_fmt(a)} along the start direction "
+                f"to {_fmt(b)} passes within {margin:g} m of an obstacle; move the vehicle or "
+                "change start.heading_deg"
+            )
+
+
+def _fmt(p: Sequence[float]) -> str:
+    return "(" + ", ".join(f"{x:.1f}" for x in p) + ")"
