@@ -123,6 +123,7 @@ _BARRIER_KEYS = {
     "safety_radius_m": "barrier_safety_radius_m", "mu": "barrier_mu",
     "d_min_m": "barrier_d_min_m", "closing_weight": "barrier_closing_weight",
     "closing_ramp": "barrier_closing_ramp",
+    "reference_speed_m_s": "barrier_reference_speed_m_s",
     "tie_sin": "barrier_tie_sin", "literal_eq22": "literal_eq22",
 }  # fmt: skip
 
@@ -336,6 +337,8 @@ def _guidance(P: _Parser, top: Mapping[str, Any]) -> GuidanceParams:
                 if not isinstance(value, str):
                     P.fail(fld, "a string", value)
                 values[fname] = value
+            elif fname == "barrier_reference_speed_m_s" and value is None:
+                values[fname] = None  # no speed scaling
             elif fname == "accel_limit_m_s2":
                 if isinstance(value, bool) or not isinstance(value, int | float) or not (
                     value > 0

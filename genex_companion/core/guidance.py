@@ -32,7 +32,11 @@ class GuidanceParams:
     obstacle may override. barrier_tie_sin: inside the cone of half-angle asin(this) around
     the velocity the projected barrier push is raised to this fraction of its magnitude
     (an obstacle dead ahead needs a turn, and the projection alone vanishes there).
-    literal_eq22: use the paper's eq. 22 as printed (comparison only; broken, see barrier.py).
+    barrier_reference_speed_m_s: the barrier push is scaled by (V / this)², so that it bends
+    the path the same way at any speed, as GENEX does (its command scales with V², the turn
+    radius is V²/a); the paper's gains (eq. 23) are for its 10 m/s. None: no scaling.
+    literal_eq22: use the paper's eq. 22 as printed (comparison only; broken, see barrier.py;
+    not speed-scaled).
     """
 
     n: float = 1.0
@@ -50,6 +54,7 @@ class GuidanceParams:
     barrier_d_min_m: float = 0.05
     barrier_closing_weight: bool = True
     barrier_closing_ramp: float = 0.25
+    barrier_reference_speed_m_s: float | None = 10.0
     barrier_tie_sin: float = 0.25
     literal_eq22: bool = False
 
@@ -68,6 +73,9 @@ class GuidanceParams:
             ("barrier_mu", self.barrier_mu >= 0.0, "a number >= 0"),
             ("barrier_d_min_m", self.barrier_d_min_m > 0.0, "a number > 0"),
             ("barrier_closing_ramp", 0.0 < self.barrier_closing_ramp <= 1.0, "a number in (0, 1]"),
+            ("barrier_reference_speed_m_s",
+             self.barrier_reference_speed_m_s is None or self.barrier_reference_speed_m_s > 0.0,
+             "a speed > 0 or null"),
             ("barrier_tie_sin", 0.0 <= self.barrier_tie_sin <= 1.0, "a number in [0, 1]"),
         )
         for name, ok, expected in checks:
@@ -305,6 +313,10 @@ class Guidance:
                     bx += mag * dx
                     by += mag * dy
                     bz += mag * dz
+                v_ref = p.barrier_reference_speed_m_s
+                if v_ref is not None:
+                    k = (speed / v_ref) ** 2  # same path bend at any speed (see params)
+                    bx, by, bz = bx * k, by * k, bz * k
             b_mag = sqrt(bx * bx + by * by + bz * bz)
             if b_mag > 0.0:
                 sb = bx * ux + by * uy + bz * uz

@@ -240,10 +240,11 @@ def speed_for_accel_limit(
     (default: params.accel_limit_m_s2), flying from the direction of start_velocity_m_s.
 
     With T = R/V (and the path-corrected T, whose factor depends on angles only) the GENEX path
-    does not depend on V and the command scales with V², so V = V0 sqrt(limit / peak(V0)) with
-    the command unsaturated. The barrier term does not scale that way, and the T floor and the
-    switching radius are in seconds and metres, so the estimate is refined by re-flying a few
-    times; the returned speed's fly-out peak is <= the limit (within 0.5 %).
+    does not depend on V and the command scales with V²; the barrier is speed-scaled the same way
+    (GuidanceParams.barrier_reference_speed_m_s). So V = V0 sqrt(limit / peak(V0)), with the
+    command unsaturated. The T floor, the switching thresholds and an unscaled barrier break the
+    scaling a little, so the estimate is refined by re-flying (at most `iterations` fly-outs);
+    the returned speed's fly-out peak is <= the limit (within 0.5 %).
     """
     limit = params.accel_limit_m_s2 if accel_limit_m_s2 is None else accel_limit_m_s2
     if not limit > 0.0:

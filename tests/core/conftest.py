@@ -27,7 +27,8 @@ def flown_missions():
     for name in PAPER_MISSIONS:
         m = load_mission(mission_path(name))
         wps, _ = plan_waypoints(m, m.guidance)
+        sim = m.simulation
         f = fly(m.start.position_m, m.start.velocity_m_s, wps, m.obstacles, m.guidance,
-                dt_s=m.simulation.dt_s, reach_tolerance_m=m.simulation.reach_tolerance_m)  # fmt: skip
+                dt_s=sim.dt_s, reach_tolerance_m=sim.reach_tolerance_m)  # fmt: skip
         out[name] = (m, wps, f)
     return out

@@ -19,6 +19,8 @@ from genex_companion.core.genex import (
 )
 from genex_companion.core.geometry import Obstacle
 
+PAPER_OBS = (Obstacle((20.0, 27.0), 5.0), Obstacle((10.0, 25.0), 4.0))
+
 
 @pytest.mark.parametrize(
     ("n", "k1", "k2"), [(0, 6.0, -2.0), (1, 12.0, -6.0), (2, 20.0, -12.0), (3, 30.0, -20.0)]
@@ -79,13 +81,18 @@ def test_los_angles_2d_signs():
     assert (th0, thf, cphi) == pytest.approx((a, a, -1.0))
 
 
-def test_path_corrected_t_go_predicts_the_paper_first_leg(flown_missions):
-    # GIVEN the paper's first leg (start -> GMP, flown with n = 1, T = R/V at 10 m/s)
-    _, wps, flight = flown_missions["paper-2d-two"]
-    flown_s = flight.reached_at_s[0]
-    start = (0.0, 0.0)
+@pytest.mark.parametrize("mode", ["range_over_speed", "path_corrected"])
+def test_path_corrected_t_go_predicts_the_paper_first_leg(mode):
+    # GIVEN the paper's first leg (start -> GMP at 10 m/s, n = 1), flown with either t_go
+    from genex_companion.core.guidance import GuidanceParams, waypoints_through_gates
+    from genex_companion.core.simulator import fly
+
+    gate = make_gate(PAPER_OBS, 0, 1, 0.8)
+    wps = waypoints_through_gates((0.0, 0.0), [gate], (25.0, 45.0), (1.0, 0.0))
+    flown_s = fly((0.0, 0.0), (0.0, 10.0), wps, PAPER_OBS, GuidanceParams(t_go_mode=mode),
+                  dt_s=0.002).reached_at_s[0]  # fmt: skip
     gmp = wps[0].position_m
-    rng = math.dist(start, gmp)
+    rng = math.hypot(*gmp)
     los = tuple(g / rng for g in gmp)
     # WHEN the time-to-go is estimated at the start
     plain = time_to_go_s(rng, 10.0)
@@ -105,11 +112,11 @@ def test_paper_timing_with_n1_at_5_m_s():
     from genex_companion.core.guidance import GuidanceParams, waypoints_through_gates
     from genex_companion.core.simulator import fly
 
-    obs = (Obstacle((20.0, 27.0), 5.0), Obstacle((10.0, 25.0), 4.0))
-    gate = make_gate(obs, 0, 1, 0.8)
+    gate = make_gate(PAPER_OBS, 0, 1, 0.8)
     wps = waypoints_through_gates((0.0, 0.0), [gate], (25.0, 45.0), (1.0, 0.0))
     assert wps[0].direction == pytest.approx(gate_final_direction(gate, (0, 0), (25, 45)))
     # WHEN flown with the default n = 1 and T = R/V
-    f = fly((0.0, 0.0), (0.0, 5.0), wps, obs, GuidanceParams(), dt_s=0.002)
+    params = GuidanceParams(t_go_mode="range_over_speed")
+    f = fly((0.0, 0.0), (0.0, 5.0), wps, PAPER_OBS, params, dt_s=0.002)
     # THEN the GMP is passed at the paper's 6.31 s (within 0.05 s)
     assert f.reached_at_s[0] == pytest.approx(6.31, abs=0.05)
