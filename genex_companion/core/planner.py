@@ -30,6 +30,7 @@ Obstacles are numbered from 1 in messages (their order in the mission), from 0 i
 from __future__ import annotations
 
 import heapq
+import itertools
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -51,10 +52,10 @@ _DEST = -2
 CORRIDOR_M = 5.0
 # Failed fly-outs, or candidates, after which the planner checks (once; the answer is kept)
 # whether the map is walled off.
-WALL_CHECK_AFTER = 3
-WALL_CHECK_CANDIDATES = 50
+WALL_CHECK_AFTER = 8
+WALL_CHECK_CANDIDATES = 400
 # Grid cells per axis of that check (2D, 3D).
-WALL_GRID_CELLS = {2: 160, 3: 40}
+WALL_GRID_CELLS = {2: 100, 3: 32}
 
 # Default passability threshold (vehicle width + margin) when the caller has none [m].
 DEFAULT_MIN_GAP_M = 1.0
@@ -388,6 +389,7 @@ class _Search:
         self._crossings: dict[tuple[int, int], list[int]] = {}
         self._legs: dict[tuple, tuple[np.ndarray, int]] = {}
         self._dead: dict[tuple, int] = {}
+        self._dist: dict[tuple[int, int], float] = {}
         self._states: dict[tuple, tuple[tuple[np.ndarray, np.ndarray], float]] = {}
         self.flyouts = 0
         self.exhausted = False
@@ -452,7 +454,17 @@ class _Search:
         return out
 
     def length(self, route: tuple[int, ...]) -> float:
-        return float(np.linalg.norm(np.diff(self.points(route), axis=0), axis=1).sum())
+        """Path length through the route's nodes [m]."""
+        nodes = (_START, *route, _DEST)
+        total = 0.0
+        for a, b in itertools.pairwise(nodes):
+            d = self._dist.get((a, b))
+            if d is None:
+                d = self._dist[(a, b)] = float(
+                    np.linalg.norm(self.node_position(b) - self.node_position(a))
+                )
+            total += d
+        return total
 
     def waypoints(self, route: tuple[int, ...]) -> tuple[Waypoint, ...]:
         pts = [tuple(float(x) for x in p) for p in self.points(route)]
@@ -478,6 +490,7 @@ class _Search:
         # Routes only the prediction rejected: flown, shortest first, if nothing else works
         # (the prediction is a screen, the fly-out is the judge).
         screened_out: list[tuple[float, int, tuple[int, ...]]] = []
+        expanded: set[tuple] = set()
         while queue:
             if len(self.candidates) >= max_candidates or self.flyouts >= max_flyouts:
                 self.exhausted = True
@@ -486,14 +499,13 @@ class _Search:
             if late and walled_off():
                 break
             length, order, route = heapq.heappop(queue)
-            wps = self.waypoints(route)
             hit = self.failed_leg(route)
             if hit is not None:
                 self.record(route, length, LEG_FAILED, hit)
             else:
-                hit = self.predicted_hit(route, wps)
+                hit = self.predicted_hit(route)
                 if hit is None:
-                    accepted, hit = self.judge(route, length, wps)
+                    accepted, hit = self.judge(route, length, self.waypoints(route))
                     if accepted is not None:
                         return route, accepted
                 else:
@@ -502,6 +514,13 @@ class _Search:
             if hit is None:
                 continue
             leg, obstacle = hit
+            # Routes that fail on the same leg with the same rest of the route differ only in
+            # how they got there; the shortest (popped first) stands for all of them.
+            nodes = (_START, *route, _DEST)
+            key = (nodes[leg - 1] if leg else None, nodes[leg:])
+            if key in expanded:
+                continue
+            expanded.add(key)
             options = [
                 *self.cluster_gates.get(int(self.cluster_of[obstacle]), ()),
                 *self.detours_for(route, leg, obstacle),
@@ -632,9 +651,7 @@ class _Search:
             dtype=float,
         )
 
-    def predicted_hit(
-        self, route: tuple[int, ...], wps: tuple[Waypoint, ...]
-    ) -> tuple[int, int] | None:
+    def predicted_hit(self, route: tuple[int, ...]) -> tuple[int, int] | None:
         """(leg, obstacle) of the first point of the Hermite-predicted path inside an obstacle."""
         nodes = (_START, *route, _DEST)
         for leg in range(len(nodes) - 1):
