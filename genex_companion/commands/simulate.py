@@ -88,7 +88,8 @@ def run(args: argparse.Namespace) -> int:
     try:
         waypoints, route_source = plan_waypoints(mission, params)
     except NoRouteError as exc:
-        _error(f"{mission.source}: obstacles: no route to the destination: {exc}")
+        _error(f"{mission.source}: obstacles: expected a passable way to the destination, "
+               f"found {exc}")  # fmt: skip
         return 2
     flight = fly(mission.start.position_m, mission.start.velocity_m_s, waypoints,
                  mission.obstacles, params, dt_s=dt_s, t_max_s=mission.simulation.t_max_s,
