@@ -88,13 +88,70 @@ def bench(count: int, repeats: int, dim: int, maps: int) -> dict:
     }
 
 
+def paper_maps() -> dict:
+    """The paper's four maps: (start, start_dir, speed, destination, destination_dir, obstacles)."""
+    from genex_companion.core.geometry import direction_from_angles
+
+    def d2(deg):
+        return direction_from_angles(2, math.radians(deg))
+
+    def d3(deg, pitch_deg):
+        return direction_from_angles(3, math.radians(deg), math.radians(pitch_deg))
+
+    two = [Obstacle((20.0, 27.0), 5.0), Obstacle((10.0, 25.0), 4.0)]
+    five = [*two, Obstacle((15.0, 10.0), 11.0), Obstacle((-7.0, 20.0), 7.0)]
+    five.append(Obstacle((30.0, 25.0), 5.0))
+    eight = [
+        Obstacle((float(x), float(y), float(z)), float(r))
+        for x, y, z, r in zip(
+            (38, 0, 20, 12, 23, 22, 33, 44),
+            (38, 20, 10, 28, 24, 23, 33, 44),
+            (33, 15, 0, 20, 10, 28, 17, 20),
+            (7, 7, 10, 8, 6, 7, 7, 5),
+            strict=True,
+        )
+    ]
+    three_d_two = [Obstacle((20.0, 30.0, 20.0), 7.0), Obstacle((5.0, 15.0, 10.0), 5.0)]
+    return {
+        "paper-2d-two": ((0.0, 0.0), d2(90), 10.0, (25.0, 45.0), d2(0), two),
+        "paper-2d-five": ((0.0, 0.0), d2(90), 10.0, (35.0, 35.0), d2(0), five),
+        "paper-3d-two": ((0.0,) * 3, d3(20, 20), 10.0, (15.0, 45.0, 25.0), d3(45, 45), three_d_two),
+        "paper-3d-eight": ((0.0,) * 3, d3(20, 20), 5.0, (47.0, 47.0, 33.0), d3(45, 45), eight),
+    }
+
+
+def paper(repeats: int) -> None:
+    """Route, clearance and planner time on the paper's maps (obstacles numbered from 1)."""
+    params = GuidanceParams()
+    for name, (start, sdir, speed, dest, ddir, obstacles) in paper_maps().items():
+        times = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            report = plan(start, sdir, dest, ddir, obstacles, params, speed_m_s=speed)
+            times.append((time.perf_counter() - t0) * 1e3)
+        route = []
+        for wp in report.waypoints[:-1]:
+            g = wp.gate
+            where = "(" + ", ".join(f"{x:.2f}" for x in wp.position_m) + ")"
+            route.append(f"{g.i + 1}-{g.j + 1} {where}" if g else f"detour {where}")
+        print(
+            f"{name}: {' -> '.join(route) or 'straight'}; clearance "
+            f"{report.min_clearance_m:.2f} m; {len(report.candidates)} candidates, "
+            f"{report.flyouts} flown; median {statistics.median(times):.1f} ms"
+        )
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=3, help="timed runs per map")
     parser.add_argument("--maps", type=int, default=10, help="seeded maps per size")
     parser.add_argument("--dim", type=int, choices=(2, 3), default=2)
     parser.add_argument("--counts", type=int, nargs="+", default=[10, 100, 1000])
+    parser.add_argument("--paper", action="store_true", help="the paper's maps instead")
     args = parser.parse_args(argv)
+    if args.paper:
+        paper(args.repeats)
+        return 0
     print(f"planner benchmark, {args.dim}D, {args.maps} maps x {args.repeats} runs per size")
     print(
         f"{'obstacles':>9} {'median ms':>10} {'max ms':>8} {'maps':>5} {'gates':>6} {'flyouts':>8}"

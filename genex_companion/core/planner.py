@@ -50,6 +50,10 @@ _DEST = -2
 # Obstacles farther than this plus their barrier zone from the predicted path are left out of
 # the fly-out (checked afterwards, see fly_out) [m].
 CORRIDOR_M = 5.0
+# The predicted path must keep this clearance for a route to be flown (it screens) [m].
+PREDICTION_MARGIN_M = 0.0
+# Added to a route's length per detour point when ranking: the paper's GMPs come first [m].
+DETOUR_PENALTY_M = 5.0
 # Failed fly-outs, or candidates, after which the planner checks (once; the answer is kept)
 # whether the map is walled off.
 WALL_CHECK_AFTER = 8
@@ -164,7 +168,7 @@ def plan(
     *,
     speed_m_s: float,
     min_gap_m: float = DEFAULT_MIN_GAP_M,
-    clearance_margin_m: float = 0.1,
+    clearance_margin_m: float = 0.2,
     flyout_step_m: float = 0.25,
     neighbours: int | None = None,
     max_candidates: int = 2000,
@@ -453,6 +457,10 @@ class _Search:
                 out.append(node)
         return out
 
+    def rank(self, route: tuple[int, ...]) -> float:
+        """Search order: path length plus DETOUR_PENALTY_M per detour (GMPs first) [m]."""
+        return self.length(route) + DETOUR_PENALTY_M * sum(g >= self.n_gates for g in route)
+
     def length(self, route: tuple[int, ...]) -> float:
         """Path length through the route's nodes [m]."""
         nodes = (_START, *route, _DEST)
@@ -484,7 +492,7 @@ class _Search:
         after WALL_CHECK_AFTER failed fly-outs or WALL_CHECK_CANDIDATES candidates (it caches its
         answer), to stop early on a walled-off map."""
         first = self.complete(())
-        queue: list[tuple[float, int, tuple[int, ...]]] = [(self.length(first), 0, first)]
+        queue: list[tuple[float, int, tuple[int, ...]]] = [(self.rank(first), 0, first)]
         seen = {first}
         counter = 1
         # Routes only the prediction rejected: flown, shortest first, if nothing else works
@@ -498,7 +506,8 @@ class _Search:
             late = self.flyouts >= WALL_CHECK_AFTER or len(self.candidates) >= WALL_CHECK_CANDIDATES
             if late and walled_off():
                 break
-            length, order, route = heapq.heappop(queue)
+            _, order, route = heapq.heappop(queue)
+            length = self.length(route)
             hit = self.failed_leg(route)
             if hit is not None:
                 self.record(route, length, LEG_FAILED, hit)
@@ -510,7 +519,7 @@ class _Search:
                         return route, accepted
                 else:
                     self.record(route, length, PREDICTED_HIT, hit)
-                    screened_out.append((length, order, route))
+                    screened_out.append((self.rank(route), order, route))
             if hit is None:
                 continue
             leg, obstacle = hit
@@ -532,10 +541,13 @@ class _Search:
                 if child in seen:
                     continue
                 seen.add(child)
-                heapq.heappush(queue, (self.length(child), counter, child))
+                heapq.heappush(queue, (self.rank(child), counter, child))
                 counter += 1
-        for length, _, route in sorted(screened_out):
-            if self.flyouts >= max_flyouts or walled_off():
+        for _, _, route in sorted(screened_out):
+            length = self.length(route)
+            if walled_off():
+                break
+            if self.flyouts >= max_flyouts:
                 self.exhausted = True
                 break
             accepted, _ = self.judge(route, length, self.waypoints(route))
@@ -685,7 +697,7 @@ class _Search:
         obstacle = -1
         if self.centres.shape[0]:
             surface = _surface(path, self.centres, self.radii)
-            inside = np.nonzero(surface.min(axis=1) < 0.0)[0]
+            inside = np.nonzero(surface.min(axis=1) < PREDICTION_MARGIN_M)[0]
             if inside.size:
                 obstacle = int(np.argmin(surface[inside[0]]))
         self._legs[key] = (path, obstacle)

@@ -13,6 +13,7 @@ from genex_companion.core.geometry import Obstacle, direction_from_angles
 from genex_companion.core.guidance import GuidanceParams, Waypoint
 from genex_companion.core.planner import (
     ACCEPTED,
+    DETOUR_PENALTY_M,
     NoRouteError,
     candidate_gates,
     plan,
@@ -199,6 +200,24 @@ def test_malformed_input_is_a_plain_value_error(start, destination, obstacles, s
     assert not isinstance(info.value, NoRouteError)
 
 
+def test_lone_obstacle_is_passed_by_a_detour_point():
+    # GIVEN one large obstacle across the line, heading straight at it (no pair, so no gate),
+    # where flying straight goes inside it
+    ob = [Obstacle((20.0, 0.0), 6.0)]
+    dest = Waypoint((40.0, 0.0), (1.0, 0.0))
+    assert fly_route((0.0, 0.0), (1.0, 0.0), 8.0, (dest,), ob).min_clearance_m < 0.0
+    # WHEN planned
+    report = plan((0.0, 0.0), (1.0, 0.0), (40.0, 0.0), (1.0, 0.0), ob, PARAMS, speed_m_s=8.0)
+    route = report.waypoints
+    # THEN a detour point (no gate) beside the obstacle is flown first, and the fly-out is clear
+    assert len(route) == 2 and route[-1] == dest
+    assert route[0].gate is None and report.gates == ()
+    assert report.candidates[-1].obstacle_pairs == ((0, 0),)
+    assert abs(route[0].position_m[1]) > ob[0].radius_m
+    flight = fly_route((0.0, 0.0), (1.0, 0.0), 8.0, route, ob)
+    assert flight.reached and flight.min_clearance_m > 0.0
+
+
 def test_candidate_gates_drop_pairs_with_an_obstacle_in_between():
     # GIVEN three obstacles in a row with 4 m gaps
     row = [Obstacle((0.0, 0.0), 1.0), Obstacle((6.0, 0.0), 1.0), Obstacle((12.0, 0.0), 1.0)]
@@ -221,6 +240,10 @@ def test_report_lists_what_was_tried():
     assert outcomes[-1] == ACCEPTED and ACCEPTED not in outcomes[:-1]
     assert len(outcomes) > 1 and report.flyouts >= 1
     assert {(0, 4), (1, 2)} <= set(report.closed_pairs)
-    assert report.min_clearance_m > 0.1
-    lengths = [c.length_m for c in report.candidates]
-    assert lengths == sorted(lengths)  # shortest first
+    assert report.min_clearance_m > 0.2  # the default clearance margin
+    # shortest first, a detour point (pair (k, k)) counting DETOUR_PENALTY_M more
+    ranks = [
+        c.length_m + DETOUR_PENALTY_M * sum(i == j for i, j in c.obstacle_pairs)
+        for c in report.candidates
+    ]
+    assert ranks == sorted(ranks)
