@@ -15,7 +15,8 @@ heading_deg: 0.0                 # initial heading, from north, clockwise
 physics_rate_hz: 200.0           # fixed integration step of the dynamics
 
 multirotor:
-  accel_lag_s: 0.17              # first-order lag on the acceleration demand (trace: 0.17 s)
+  accel_lag_s: 0.05              # first-order lag of the thrust (ArduPilot adds PSC_JERK_XY
+                                 #   shaping: together 0.17 s intercept as in the trace)
   drag_linear_per_s: 0.3         # drag accel = k1*v + k2*v*|v| on the air-relative velocity
   drag_quadratic_per_m: 0.03     #   (fitted to the ArduCopter trace's tilt-vs-speed and the
                                  #    4 m/s^2 saturation at ANGLE_MAX 30 deg)
@@ -42,7 +43,7 @@ ardupilot:
   ekf_ready_s: 4.0               # "EKF3 IMU0 is using GPS": the real SITL took 42 s (trace);
                                  #   short here so CI does not wait (deliberate difference)
   attitude_ready_s: 2.0          # STABILIZE armable (real SITL: ~23 s)
-  takeoff_spool_s: 2.8           # NAV_TAKEOFF to lift-off (trace: 2.8 s)
+  takeoff_spool_s: 2.4           # NAV_TAKEOFF to climb start (trace: lift-off at 2.9 s)
   rc_throttle: center            # "low" = the SITL's default RC (LOITER sinks at 2.5 m/s, trace);
                                  #   "center" = a pilot's sticks centred (holds altitude)
   params: {}                     # e.g. {GUID_TIMEOUT: 3.0, ANGLE_MAX: 3000, WPNAV_ACCEL: 250}

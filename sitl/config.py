@@ -77,7 +77,7 @@ class VehicleConfig:
     physics_rate_hz: float = 200.0
     px4: FlavorConfig = FlavorConfig(ekf_ready_s=1.0, attitude_ready_s=0.5, takeoff_spool_s=0.5)
     ardupilot: FlavorConfig = FlavorConfig(
-        ekf_ready_s=4.0, attitude_ready_s=2.0, takeoff_spool_s=2.8
+        ekf_ready_s=4.0, attitude_ready_s=2.0, takeoff_spool_s=2.4
     )
     fence: tuple[FenceCircle, ...] = ()
 

@@ -8,6 +8,7 @@ by a jerk limit. The output is the acceleration demand the dynamics follow.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -16,13 +17,14 @@ Vec3 = tuple[float, float, float]
 VEL_GAIN_H_PER_S = 2.0
 VEL_GAIN_Z_PER_S = 3.0
 POS_GAIN_H_PER_S = 1.0
-POS_GAIN_Z_PER_S = 1.0
+POS_GAIN_Z_PER_S = 1.5
 
 
 @dataclass(frozen=True)
 class Limits:
     accel_h_m_s2: float
     accel_z_m_s2: float
+    decel_z_m_s2: float  # the vertical position shaping's planned deceleration
     speed_h_m_s: float
     speed_up_m_s: float
     speed_dn_m_s: float
@@ -52,7 +54,7 @@ def _limit_h(x: float, y: float, limit: float) -> tuple[float, float]:
     return x, y
 
 
-def _slew(target: Vec3, prev: Vec3, max_step: float) -> Vec3:
+def slew(target: Vec3, prev: Vec3, max_step: float) -> Vec3:
     dx, dy, dz = (t - p for t, p in zip(target, prev, strict=True))
     n = math.sqrt(dx * dx + dy * dy + dz * dz)
     if n > max_step > 0:
@@ -72,7 +74,7 @@ def velocity_demand(
     ae = VEL_GAIN_H_PER_S * (ve - vel[1]) + ff[1]
     an, ae = _limit_h(an, ae, lim.accel_h_m_s2)
     ad = clamp(VEL_GAIN_Z_PER_S * (vd - vel[2]) + ff[2], -lim.accel_z_m_s2, lim.accel_z_m_s2)
-    return _slew((an, ae, ad), prev_demand, lim.jerk_m_s3 * dt_s)
+    return slew((an, ae, ad), prev_demand, lim.jerk_m_s3 * dt_s)
 
 
 def position_demand(
@@ -96,17 +98,8 @@ def position_demand(
     vn, ve = (en / dist * speed, ee / dist * speed) if dist > 1e-6 else (0.0, 0.0)
     up = lim.speed_up_m_s if speed_up_m_s is None else speed_up_m_s
     dn = lim.speed_dn_m_s if speed_dn_m_s is None else speed_dn_m_s
-    vd = clamp(sqrt_controller(ed, POS_GAIN_Z_PER_S, lim.accel_z_m_s2), -up, dn)
+    vd = clamp(sqrt_controller(ed, POS_GAIN_Z_PER_S, lim.decel_z_m_s2), -up, dn)
     if vel_ff is not None:
         vn, ve, vd = vn + vel_ff[0], ve + vel_ff[1], vd + vel_ff[2]
-    lim2 = Limits(
-        lim.accel_h_m_s2,
-        lim.accel_z_m_s2,
-        lim.speed_h_m_s,
-        up,
-        dn,
-        lim.jerk_m_s3,
-        lim.tilt_max_rad,
-        lim.yaw_rate_max_rad_s,
-    )
+    lim2 = dataclasses.replace(lim, speed_up_m_s=up, speed_dn_m_s=dn)
     return velocity_demand((vn, ve, vd), accel_ff, vel, lim2, prev_demand, dt_s)

@@ -29,13 +29,14 @@ G_M_S2 = 9.80665
 class MultirotorParams:
     """Physical model constants (the autopilot's limits come from its parameters)."""
 
-    accel_lag_s: float = 0.17  # first-order lag on the accel demand (trace intercept 0.17 s)
+    accel_lag_s: float = 0.05  # first-order lag of the thrust response
     drag_linear_per_s: float = 0.3  # drag accel = k1·v + k2·v·|v| (air-relative)
     drag_quadratic_per_m: float = 0.03
     drag_comp_lag_s: float = 0.1  # how fast the autopilot's loops pick up a drag change
     climb_accel_max_m_s2: float = 8.0  # thrust headroom above hover
     descent_accel_max_m_s2: float = 8.0  # below hover thrust (never more than g)
     yaw_accel_max_rad_s2: float = 6.0
+    tilt_rate_max_rad_s: float = 2.0  # attitude rate limit when tilting
 
 
 @dataclass
@@ -73,6 +74,8 @@ class Multirotor:
         self.s = state or BodyState()
         self._lag = [0.0, 0.0, 0.0]  # lagged demand
         self._comp = [0.0, 0.0, 0.0]  # drag the autopilot has learned to cancel
+        self._thrust_h = (0.0, 0.0)  # horizontal thrust actually produced (tilt)
+        self.achieved_demand = (0.0, 0.0, 0.0)  # the part of the demand the thrust delivers
 
     def reset_lag(self, accel_ned: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> None:
         self._lag = list(accel_ned)
@@ -100,6 +103,7 @@ class Multirotor:
         if not motors_on:
             self._comp = [0.0, 0.0, 0.0]
             thrust = [0.0, 0.0, 0.0]
+            self._thrust_h = (0.0, 0.0)
             net = [drag[0], drag[1], G_M_S2 + drag[2]]
         else:
             beta = min(1.0, dt_s / p.drag_comp_lag_s) if p.drag_comp_lag_s > 0 else 1.0
@@ -114,6 +118,15 @@ class Multirotor:
             h = math.hypot(tn, te)
             if h > h_max > 0:
                 tn, te = tn * h_max / h, te * h_max / h
+            # The attitude controller tilts at a limited rate (ArduPilot input shaping).
+            pn, pe = self._thrust_h
+            tan_now = math.hypot(pn, pe) / lift
+            step = lift * (1.0 + tan_now * tan_now) * p.tilt_rate_max_rad_s * dt_s
+            dn, de = tn - pn, te - pe
+            dh = math.hypot(dn, de)
+            if dh > step > 0:
+                tn, te = pn + dn * step / dh, pe + de * step / dh
+            self._thrust_h = (tn, te)
             thrust = [tn, te, td]
             net = [tn + drag[0], te + drag[1], td + drag[2]]
         if s.on_ground:
@@ -135,6 +148,11 @@ class Multirotor:
             s.on_ground = True
             s.down_m = 0.0
             s.vn_m_s = s.ve_m_s = s.vd_m_s = 0.0
+        self.achieved_demand = (
+            thrust[0] - self._comp[0],
+            thrust[1] - self._comp[1],
+            thrust[2] - self._comp[2],
+        )
         self._attitude(thrust, dt_s, yaw_rate_demand_rad_s)
 
     def _attitude(self, thrust: list[float], dt_s: float, yaw_rate_demand: float) -> None:

@@ -85,6 +85,7 @@ class Flavor:
     arm_refused_result: int
     mode_refused_result: int
     boot_status_s: float  # HEARTBEAT system_status BOOT for this long
+    jerk_limits_accel_setpoints: bool  # ArduCopter shapes accel targets; PX4 passes them on
 
     def base_mode(self, mode: str, armed: bool, position_control: bool, booting: bool) -> int:
         """HEARTBEAT.base_mode, built the way the flavor builds it."""
@@ -165,6 +166,7 @@ ARDUPILOT = Flavor(
     arm_refused_result=M.MAV_RESULT_FAILED,
     mode_refused_result=M.MAV_RESULT_FAILED,
     boot_status_s=2.0,
+    jerk_limits_accel_setpoints=True,
 )
 
 PX4 = Flavor(
@@ -213,6 +215,7 @@ PX4 = Flavor(
     arm_refused_result=M.MAV_RESULT_TEMPORARILY_REJECTED,
     mode_refused_result=M.MAV_RESULT_TEMPORARILY_REJECTED,
     boot_status_s=0.0,
+    jerk_limits_accel_setpoints=False,
 )
 
 FLAVORS = {Autopilot.PX4: PX4, Autopilot.ARDUPILOT: ARDUPILOT}

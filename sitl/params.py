@@ -46,6 +46,7 @@ ARDUPILOT_PARAMS: tuple[ParamSpec, ...] = (
     _p("WPNAV_SPEED_UP", 250.0, REAL32, 10, 1000, "cm/s", "Climb speed limit"),
     _p("WPNAV_SPEED_DN", 150.0, REAL32, 10, 500, "cm/s", "Descent speed limit"),
     _p("PSC_JERK_XY", 5.0, REAL32, 1, 20, "m/s/s/s", "Horizontal jerk limit"),
+    _p("PILOT_ACCEL_Z", 250.0, REAL32, 50, 500, "cm/s/s", "Pilot vertical acceleration"),
     _p("PILOT_SPEED_UP", 250.0, REAL32, 50, 500, "cm/s", "Pilot climb rate"),
     _p("PILOT_SPEED_DN", 0.0, REAL32, 0, 500, "cm/s", "Pilot descent rate (0: PILOT_SPEED_UP)"),
     _p("LAND_SPEED", 50.0, REAL32, 30, 200, "cm/s", "Final landing descent rate"),

@@ -36,7 +36,7 @@ from genex_companion.mavlink.autopilot import (
 
 from . import control
 from .config import FenceCircle, VehicleConfig
-from .dynamics import BodyState, ConstantSpeed, Multirotor, wrap_pi
+from .dynamics import G_M_S2, BodyState, ConstantSpeed, Multirotor, wrap_pi
 from .flavors import (
     ATTITUDE,
     AUTOPILOT_VERSION,
@@ -293,7 +293,8 @@ class Vehicle:
         if self.autopilot is Autopilot.ARDUPILOT:
             return control.Limits(
                 accel_h_m_s2=self._p("WPNAV_ACCEL") / 100.0,
-                accel_z_m_s2=self._p("WPNAV_ACCEL_Z") / 100.0,
+                accel_z_m_s2=self._p("PILOT_ACCEL_Z") / 100.0,
+                decel_z_m_s2=0.6 * self._p("WPNAV_ACCEL_Z") / 100.0,
                 speed_h_m_s=self._p("WPNAV_SPEED") / 100.0,
                 speed_up_m_s=self._p("WPNAV_SPEED_UP") / 100.0,
                 speed_dn_m_s=self._p("WPNAV_SPEED_DN") / 100.0,
@@ -304,6 +305,7 @@ class Vehicle:
         return control.Limits(
             accel_h_m_s2=self._p("MPC_ACC_HOR_MAX"),
             accel_z_m_s2=self._p("MPC_ACC_UP_MAX"),
+            decel_z_m_s2=0.5 * self._p("MPC_ACC_DOWN_MAX"),
             speed_h_m_s=self._p("MPC_XY_VEL_MAX"),
             speed_up_m_s=self._p("MPC_Z_VEL_MAX_UP"),
             speed_dn_m_s=self._p("MPC_Z_VEL_MAX_DN"),
@@ -328,9 +330,9 @@ class Vehicle:
             else:
                 status = M.MAV_STATE_STANDBY
         else:
-            status = M.MAV_STATE_ACTIVE if self.armed and self.airborne else M.MAV_STATE_STANDBY
-            if self.armed and self.landed_state == M.MAV_LANDED_STATE_TAKEOFF and self.airborne:
-                status = M.MAV_STATE_ACTIVE
+            # STANDBY whenever the land detector says landed (trace), ACTIVE otherwise.
+            flying = self.armed and self.landed_state != M.MAV_LANDED_STATE_ON_GROUND
+            status = M.MAV_STATE_ACTIVE if flying else M.MAV_STATE_STANDBY
         return M.MAVLink_heartbeat_message(
             M.MAV_TYPE_QUADROTOR,
             self.autopilot.mav_autopilot,
@@ -640,7 +642,6 @@ class Vehicle:
         if self.cspeed is not None and self.cspeed_active:
             self.cspeed.step(self.dt_s, demand)
             return
-        self.prev_demand = demand
         self.model.step(
             self.dt_s,
             demand,
@@ -649,6 +650,12 @@ class Vehicle:
             tilt_max_rad=lim.tilt_max_rad,
             wind_ned_m_s=self.cfg.wind_ned_m_s,
         )
+        # Controllers slew from their last demand clipped to what the tilt limit can deliver,
+        # so leaving a saturated accel setpoint does not wind the jerk limiter up.
+        h_max = (G_M_S2 - demand[2]) * math.tan(lim.tilt_max_rad)
+        h = math.hypot(demand[0], demand[1])
+        k = h_max / h if h > h_max > 0 else 1.0
+        self.prev_demand = (demand[0] * k, demand[1] * k, demand[2]) if motors else (0.0, 0.0, 0.0)
 
     def _demand(
         self, now_s: float, lim: control.Limits
@@ -684,26 +691,16 @@ class Vehicle:
                 if math.hypot(vel[0], vel[1]) < 0.2 and abs(vel[2]) < 0.3:
                     c.hold_pos = pos
             else:
-                target = c.hold_pos
-                if self._throttle_low() and self.mode in ("LOITER", "POSHOLD"):
-                    # SITL default RC: throttle stick low, LOITER descends at pilot speed.
-                    target = (target[0], target[1], pos[2] + 5.0)
-                    c.hold_pos = (c.hold_pos[0], c.hold_pos[1], pos[2])
                 demand = control.position_demand(
-                    target,
-                    None,
-                    pos,
-                    vel,
-                    lim,
-                    self.prev_demand,
-                    self.dt_s,
-                    speed_dn_m_s=self._pilot_dn(),
+                    c.hold_pos, None, pos, vel, lim, self.prev_demand, self.dt_s
                 )
+            if self._throttle_low() and self.mode in ("LOITER", "POSHOLD"):
+                # SITL default RC: throttle stick low, LOITER descends at the pilot's rate.
+                demand = (demand[0], demand[1], self._pilot_vertical(vel, s.on_ground))
+                if c.hold_pos is not None:
+                    c.hold_pos = (c.hold_pos[0], c.hold_pos[1], pos[2])
         elif c.kind == "manual":
-            vz = self._pilot_dn() if self._throttle_low() else 0.0
-            demand = (0.0, 0.0, 3.0 * (vz - vel[2]))
-            if s.on_ground and self._throttle_low():
-                demand = (0.0, 0.0, 0.0)
+            demand = (0.0, 0.0, self._pilot_vertical(vel, s.on_ground))
         else:
             demand = (0.0, 0.0, 0.0)
         if c.kind != "setpoint" or (
@@ -723,6 +720,14 @@ class Vehicle:
 
     def _throttle_low(self) -> bool:
         return self._ap and self.fcfg.rc_throttle == "low"
+
+    def _pilot_vertical(self, vel: tuple[float, float, float], on_ground: bool) -> float:
+        """Vertical accel demand of a manual-throttle mode: hold, or sink with the stick low."""
+        if on_ground and self._throttle_low():
+            return 0.0
+        vz = self._pilot_dn() if self._throttle_low() else 0.0
+        a_max = self._p("PILOT_ACCEL_Z") / 100.0 if self._ap else self._p("MPC_ACC_DOWN_MAX")
+        return control.clamp(control.VEL_GAIN_Z_PER_S * (vz - vel[2]), -a_max, a_max)
 
     def _pilot_dn(self) -> float:
         if not self._ap:
@@ -765,6 +770,9 @@ class Vehicle:
         if self.cspeed is not None and not self.cspeed_active and self.airborne:
             self.cspeed.start()
             self.cspeed_active = True
+        if self.flavor.jerk_limits_accel_setpoints:
+            # ArduCopter shapes accel targets with PSC_JERK_XY (trace: 27 deg of tilt in 0.96 s).
+            acc = control.slew(acc, self.prev_demand, lim.jerk_m_s3 * self.dt_s)
         return acc, 0.0
 
     def _stop_cspeed(self) -> None:
@@ -835,6 +843,9 @@ class Vehicle:
         prev = self.mode
         self.mode = mode
         f = self.flavor
+        if f.position_controlled(mode):
+            # GUIDED_ENABLED shows at once on entering a position mode; it clears ~1 s late.
+            self.last_pos_ctrl_s = now_s
         if mode == f.offboard_mode:
             if self._ap:
                 self._start_hold() if self.airborne else self._set_ctrl("idle")
@@ -1119,9 +1130,11 @@ class Vehicle:
             return
         if f.setpoints_need_airborne and not self.airborne:
             return  # ArduPilot: ignored on the ground (use NAV_TAKEOFF)
-        self.setpoint = sp
+        prev, self.setpoint = self.setpoint, sp
         if self.ctrl.kind != "setpoint":
             self.ctrl = _Ctrl(kind="setpoint")
+        if prev is None or _kind(prev) != _kind(sp):
+            self.prev_demand = (0.0, 0.0, 0.0)  # a new sub-mode starts its shaping afresh
 
     def _parse_setpoint(self, msg, now_s: float) -> Setpoint | None:
         """Apply the flavor's frame and type_mask rules; None means rejected."""
@@ -1409,6 +1422,12 @@ class Vehicle:
 
 
 HEARTBEAT_ID = 0
+
+
+def _kind(sp: Setpoint) -> str:
+    if sp.pos_ned_m is not None:
+        return "pos"
+    return "vel" if sp.vel_ned_m_s is not None else "acc"
 
 
 def _fence_item_error(msg) -> int | None:
