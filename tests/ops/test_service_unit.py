@@ -156,3 +156,17 @@ def test_execstart_uses_etc_config_and_never_engages_by_itself(service):
     # ... and never overrides the engage mode: a restarted daemon waits for the operator
     assert "--engage" not in options
     assert not any(a.startswith("--engage") for a in argv)
+
+
+def test_execstart_is_a_command_line_the_daemon_accepts_and_defaults_to_operator(service):
+    # GIVEN the unit's ExecStart arguments, parsed by the real CLI
+    from genex_companion.cli import build_parser
+    from genex_companion.runtime.config import load_config
+
+    (exec_start,) = service["ExecStart"]
+    parser, _ = build_parser()
+    args = parser.parse_args(shlex.split(exec_start)[1:])
+    # THEN it runs the daemon, leaves the engage mode to the config, whose shipped default is
+    # operator: after any restart the daemon waits for the pilot
+    assert (args.command, args.engage) == ("run", None)
+    assert load_config(ROOT / "config" / "companion.yaml").engage.mode == "operator"
