@@ -15,10 +15,10 @@ $(STAMP): pyproject.toml
 	$(VENV)/bin/pip install --quiet -e '.[test]'
 	touch $(STAMP)
 
+# The daemon flies the default mission against the built-in vehicle (two processes over
+# loopback); the picture is drawn from the vehicle's ground truth (genex_companion/runtime/demo.py).
 demo: $(STAMP)
-	mkdir -p out
-	$(VENV)/bin/genex-companion simulate config/missions/paper-2d-two.yaml \
-		--plot out/demo.png --json out/demo.json --csv out/demo.csv
+	$(PY) -m genex_companion.runtime.demo --mission config/missions/paper-2d-two.yaml --out out
 
 test: $(STAMP)
 	$(VENV)/bin/ruff check .

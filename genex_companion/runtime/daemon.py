@@ -892,6 +892,16 @@ class Daemon:
             out["peak_accel_m_s2"] = _r(rec.peak_accel_m_s2)
             out["saturated_ticks"] = rec.saturated_ticks
             out["cruise_speed_m_s"] = _r(ctrl.plan.cruise_speed_m_s)
+        plan = ctrl.plan if ctrl is not None else self.plan
+        if plan is not None:
+            out["route"] = [
+                {
+                    "position_m": [round(x, 3) for x in w.position_m],
+                    "direction": [round(x, 6) for x in w.direction],
+                    "gate": [w.gate.i + 1, w.gate.j + 1] if w.gate is not None else None,
+                }
+                for w in plan.waypoints
+            ]
         out["tick_rate_hz"] = self.cfg.tick.rate_hz
         out["ticks"] = self.ticks
         out["missed_deadlines"] = self._sched.missed if self._sched is not None else 0

@@ -27,8 +27,9 @@ def free_port(kind: int = socket.SOCK_DGRAM) -> int:
         return s.getsockname()[1]
 
 
-def sitl_args(autopilot: str, port: int, truth: str | Path | None = None,
-              extra: Sequence[str] = ()) -> list[str]:  # fmt: skip
+def sitl_args(
+    autopilot: str, port: int, truth: str | Path | None = None, extra: Sequence[str] = ()
+) -> list[str]:
     """genex-sitl command line: PX4 sends to udp `port`, ArduPilot serves tcp `port`."""
     args = [PYTHON, "-m", "sitl.cli", "--autopilot", autopilot, "--quiet"]
     if autopilot == "px4":
@@ -44,10 +45,22 @@ def daemon_url(autopilot: str, port: int) -> str:
     return f"udpin:127.0.0.1:{port}" if autopilot == "px4" else f"tcp:127.0.0.1:{port}"
 
 
-def daemon_args(mission: str | Path, url: str, *, engage: str = "auto",
-                extra: Sequence[str] = ()) -> list[str]:  # fmt: skip
-    return [PYTHON, "-m", "genex_companion", "run", "--mission", str(mission),
-            "--connect", url, "--engage", engage, *extra]  # fmt: skip
+def daemon_args(
+    mission: str | Path, url: str, *, engage: str = "auto", extra: Sequence[str] = ()
+) -> list[str]:
+    return [
+        PYTHON,
+        "-m",
+        "genex_companion",
+        "run",
+        "--mission",
+        str(mission),
+        "--connect",
+        url,
+        "--engage",
+        engage,
+        *extra,
+    ]
 
 
 @dataclass
@@ -56,8 +69,14 @@ class Procs:
 
     procs: dict[str, subprocess.Popen] = field(default_factory=dict)
 
-    def start(self, name: str, args: Sequence[str], stdout=None, stderr=None,
-              cwd: str | Path | None = None) -> subprocess.Popen:  # fmt: skip
+    def start(
+        self,
+        name: str,
+        args: Sequence[str],
+        stdout=None,
+        stderr=None,
+        cwd: str | Path | None = None,
+    ) -> subprocess.Popen:
         env = dict(os.environ, PYTHONUNBUFFERED="1")
         p = subprocess.Popen(list(args), stdout=stdout, stderr=stderr, cwd=cwd, env=env)
         self.procs[name] = p
