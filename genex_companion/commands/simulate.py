@@ -17,6 +17,7 @@ import csv
 import dataclasses
 import json
 import math
+import os
 import sys
 from pathlib import Path
 
@@ -95,7 +96,7 @@ def run(args: argparse.Namespace) -> int:
                  mission.obstacles, params, dt_s=dt_s, t_max_s=mission.simulation.t_max_s,
                  reach_tolerance_m=mission.simulation.reach_tolerance_m)  # fmt: skip
     summary = summarize(mission, flight, params, route_source, dt_s)
-    print(_summary_text(summary))
+    _print_summary(_summary_text(summary))
     try:
         if args.json:
             Path(args.json).write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
@@ -111,6 +112,15 @@ def run(args: argparse.Namespace) -> int:
         _error(f"cannot write output: {exc}")
         return 1
     return 0 if summary["ok"] else 1
+
+
+def _print_summary(text: str) -> None:
+    """Print, surviving a closed pipe (`simulate ... | head`): no traceback for the user."""
+    try:
+        print(text, flush=True)
+    except BrokenPipeError:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
 
 
 def _num(x: float) -> float | None:

@@ -75,3 +75,20 @@ def test_deterministic():
     # GIVEN the same inputs WHEN stepped twice THEN the results are bit-identical
     args = ((1.0, 2.0, 3.0), (0.6, 0.8, 0.0), 7.0, (1.0, -2.0, 3.0), 0.01)
     assert spatial_step(*args) == spatial_step(*args)
+
+
+def test_scalar_steps_equal_the_generic_rk4():
+    # GIVEN the hand-written steps used by the simulator WHEN compared with rk4_step on the
+    # model functions THEN they are the same arithmetic (to rounding)
+    from genex_companion.core.kinematics import spatial_rates
+
+    pos, psi = planar_step((1.0, 2.0), 0.3, 7.0, (3.0, -4.0), 0.01)
+    u = -math.sin(0.3) * 3.0 + math.cos(0.3) * -4.0
+    ref = rk4_step(planar_rates, 0.0, (1.0, 2.0, 0.3), (7.0, u), 0.01)
+    assert (*pos, psi) == pytest.approx(ref, abs=1e-14)
+    u0 = (0.6, 0.0, 0.8)
+    p3, u3 = spatial_step((1.0, 2.0, 3.0), u0, 7.0, (1.0, -2.0, 3.0), 0.01)
+    ref3 = rk4_step(spatial_rates, 0.0, (1.0, 2.0, 3.0, *u0), (7.0, 1.0, -2.0, 3.0), 0.01)
+    n = math.hypot(*ref3[3:])
+    assert p3 == pytest.approx(ref3[:3], abs=1e-14)
+    assert u3 == pytest.approx(tuple(x / n for x in ref3[3:]), abs=1e-14)

@@ -1,0 +1,150 @@
+"""Core speed: one guidance command (GENEX + barrier + sequencing) and the offline simulator.
+
+Run: .venv/bin/python bench/bench_core.py [--repeats 5]
+
+Guidance: the states of the paper-2d-five (5 obstacles, 2D) and paper-3d-eight (8 obstacles,
+3D) flights, at 1 ms, replayed through a fresh Guidance each repeat, so every call does the
+sequencing, GENEX and the barrier loop over all obstacles; each call timed with perf_counter_ns.
+Targets (issue 2): median <= 20 us. Simulator: `fly` of a 10.0 s flight at a 1 ms step (10 000
+RK4 steps with a guidance call each), wall time; target <= 0.5 s.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import platform
+import statistics
+import sys
+import time
+from pathlib import Path
+
+if __package__ in (None, ""):
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from genex_companion.commands.simulate import plan_waypoints
+from genex_companion.core.guidance import Guidance
+from genex_companion.core.simulator import fly
+from genex_companion.mission import load_mission
+
+MISSIONS = Path(__file__).resolve().parents[1] / "config" / "missions"
+
+
+def _percentile(sorted_ns: list[int], q: float) -> float:
+    return sorted_ns[min(len(sorted_ns) - 1, int(q * len(sorted_ns)))] / 1e3
+
+
+def bench_guidance(name: str, repeats: int) -> dict:
+    m = load_mission(MISSIONS / f"{name}.yaml")
+    wps, _ = plan_waypoints(m, m.guidance)
+    f = fly(m.start.position_m, m.start.velocity_m_s, wps, m.obstacles, m.guidance, dt_s=0.001)
+    pairs = zip(f.position_m.tolist(), f.velocity_m_s.tolist(), strict=True)
+    states = [(tuple(p), tuple(v)) for p, v in pairs]
+    clock = time.perf_counter_ns
+    times: list[int] = []
+    barrier_active = 0
+    for _ in range(repeats):
+        g = Guidance(wps, m.obstacles, m.guidance)
+        step = g.step
+        for k, (p, v) in enumerate(states):
+            t0 = clock()
+            cmd = step(k * 0.001, p, v)
+            times.append(clock() - t0)
+            barrier_active += cmd.barrier_accel_m_s2 != (0.0,) * m.dim
+    times.sort()
+    return {
+        "case": f"{m.dim}D, {len(m.obstacles)} obstacles ({name})",
+        "calls": len(times),
+        "median_us": _percentile(times, 0.5),
+        "p99_us": _percentile(times, 0.99),
+        "barrier_active": barrier_active / len(times),
+    }
+
+
+def bench_simulator(name: str, repeats: int, speed_m_s: float | None = None) -> dict:
+    """Wall time of `fly` for the mission (optionally at another speed), cut at 10.0 s."""
+    m = load_mission(MISSIONS / f"{name}.yaml")
+    label = name
+    if speed_m_s is not None:
+        m = dataclasses.replace(m, start=dataclasses.replace(m.start, speed_m_s=speed_m_s))
+        label = f"{name} at {speed_m_s:g} m/s"
+    wps, _ = plan_waypoints(m, m.guidance)
+    walls = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        f = fly(m.start.position_m, m.start.velocity_m_s, wps, m.obstacles, m.guidance,
+                dt_s=0.001, t_max_s=10.0)  # fmt: skip
+        walls.append(time.perf_counter() - t0)
+    assert f.flight_time_s >= 10.0 - 1e-9, "the bench flight must last the full 10 s"
+    return {"case": f"{label}, 10.0 s at 1 ms ({len(f.t_s) - 1} steps)",
+            "median_s": statistics.median(walls), "max_s": max(walls)}  # fmt: skip
+
+
+def compare_designs() -> None:
+    """The numbers behind the defaults in docs/guidance.md: n and the t_go mode on the five
+    missions, and the final-direction envelope of each t_go mode."""
+    import math
+
+    from genex_companion.core.guidance import GuidanceParams, Waypoint
+
+    print("n and t_go mode on the shipped missions (planner route, barrier on, dt 1 ms):")
+    print(f"  {'mission':16s} {'t_go':17s} n  ok    time_s  head_err  pitch_err  clear_m  peak")
+    for name in ("paper-2d-two", "paper-2d-five", "paper-3d-two", "paper-3d-eight",
+                 "barrier-walls"):  # fmt: skip
+        m = load_mission(MISSIONS / f"{name}.yaml")
+        for mode in ("range_over_speed", "path_corrected"):
+            for n in (0.0, 1.0, 2.0):
+                p = dataclasses.replace(m.guidance, t_go_mode=mode, n=n)
+                wps, _ = plan_waypoints(m, p)
+                f = fly(m.start.position_m, m.start.velocity_m_s, wps, m.obstacles, p)
+                ok = f.reached and f.min_clearance_m > 0
+                print(f"  {name:16s} {mode:17s} {n:g}  {ok!s:5s} {f.flight_time_s:7.2f} "
+                      f"{math.degrees(f.final_heading_error_rad):8.2f} "
+                      f"{math.degrees(f.final_pitch_error_rad):9.2f} "
+                      f"{f.min_clearance_m:8.3f} {f.peak_accel_m_s2:6.1f}")  # fmt: skip
+    print("final direction at angle theta from the initial LOS (50 m ahead, 10 m/s, n = 1,")
+    print("no obstacles, no limit): final heading error [deg] / peak |a| [m/s²]")
+    for mode in ("range_over_speed", "path_corrected"):
+        cells = []
+        for th in (30, 60, 90, 120, 135, 150, 170):
+            a = math.radians(th)
+            wps = (Waypoint((50.0, 0.0), (math.cos(a), math.sin(a))),)
+            p = GuidanceParams(t_go_mode=mode, accel_limit_m_s2=math.inf)
+            f = fly((0.0, 0.0), (10.0, 0.0), wps, (), p)
+            err = math.degrees(f.final_heading_error_rad)
+            cells.append(f"{th}°: {err:.1f}/{f.peak_accel_m_s2:.0f}")
+        print(f"  {mode:17s} " + "  ".join(cells))
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--compare", action="store_true",
+                    help="print the n / t_go comparison of docs/guidance.md")  # fmt: skip
+    args = ap.parse_args(argv)
+    if args.compare:
+        compare_designs()
+        return 0
+    print(f"python {platform.python_version()} ({platform.python_implementation()}), "
+          f"{platform.machine()}")  # fmt: skip
+    print("guidance command (GENEX + barrier + sequencing):")
+    ok = True
+    for name in ("paper-2d-five", "paper-3d-eight"):
+        r = bench_guidance(name, args.repeats)
+        ok &= r["median_us"] <= 20.0
+        share = 100 * r["barrier_active"]
+        print(f"  {r['case']:42s} median {r['median_us']:6.2f} us  p99 {r['p99_us']:6.2f} us  "
+              f"({r['calls']} calls, barrier active in {share:.0f} %)")  # fmt: skip
+    print("simulator (fly):")
+    # paper-3d-eight at its 5 m/s lasts about 17 s, paper-2d-two at 5 m/s (the paper's timing)
+    # about 11.5 s: both are cut at 10 s.
+    for name, speed in (("paper-3d-eight", None), ("paper-2d-two", 5.0)):
+        r = bench_simulator(name, args.repeats, speed)
+        ok &= r["median_s"] <= 0.5
+        print(f"  {r['case']:52s} median {r['median_s']:.3f} s  max {r['max_s']:.3f} s")
+    print("targets met" if ok else "TARGET MISSED")
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
