@@ -152,8 +152,10 @@ def _sphere(ax, c, r, color, alpha):
 
 
 def _plot_3d(flight: Flight, obstacles, start, limit):
-    fig = plt.figure(figsize=(14, 7.5))
-    gs = fig.add_gridspec(2, 3, width_ratios=(1.5, 1.0, 1.0))
+    fig = plt.figure(figsize=(15, 7.5))
+    # no tight_layout: it does not handle 3D axes
+    gs = fig.add_gridspec(2, 3, width_ratios=(1.6, 1.0, 1.0), left=0.02, right=0.98,
+                          bottom=0.08, top=0.9, wspace=0.28, hspace=0.3)  # fmt: skip
     ax = fig.add_subplot(gs[:, 0], projection="3d")
     for k, ob in enumerate(obstacles):
         c = ob.center_m
@@ -168,10 +170,9 @@ def _plot_3d(flight: Flight, obstacles, start, limit):
     dest = flight.waypoints[-1].position_m
     _sphere(ax, dest, 0.8, "tab:green", 0.8)
     ax.text(*dest, " DDP", color="tab:green", fontsize=8)
-    ax.set_xlabel("x (east) [m]")
-    ax.set_ylabel("y (north) [m]")
-    ax.set_zlabel("z (up) [m]", labelpad=2)
-    ax.zaxis.set_rotate_label(False)
+    ax.set_xlabel("x east [m]")
+    ax.set_ylabel("y north [m]")
+    ax.set_zlabel("z up [m]")
     pts = np.vstack([p, *[np.asarray(o.center_m) for o in obstacles]]) if obstacles else p
     lo, hi = pts.min(axis=0), pts.max(axis=0)
     mid, half = (lo + hi) / 2, (hi - lo).max() / 2 + 5
@@ -202,5 +203,4 @@ def _plot_3d(flight: Flight, obstacles, start, limit):
         a.grid(alpha=0.3)
         a.legend(fontsize=7)
         _switch_lines(a, flight)
-    fig.tight_layout(rect=(0, 0, 1, 0.95))
     return fig
