@@ -125,8 +125,12 @@ def main(argv: list[str] | None = None) -> int:
     if args.compare:
         compare_designs()
         return 0
+    import timeit
+
+    ref_us = min(timeit.repeat("sum(range(100))", number=20000, repeat=5)) / 20000 * 1e6
     print(f"python {platform.python_version()} ({platform.python_implementation()}), "
-          f"{platform.machine()}")  # fmt: skip
+          f"{platform.machine()}; machine reference: sum(range(100)) = {ref_us:.2f} us "
+          "(compare runs on a busy or other machine with this)")  # fmt: skip
     print("guidance command (GENEX + barrier + sequencing):")
     ok = True
     for name in ("paper-2d-five", "paper-3d-eight"):

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 from genex_companion.core.barrier import barrier_accel
 from genex_companion.core.gates import Gate, gate_final_direction
-from genex_companion.core.genex import T_GO_MODES, gains, los_angles, path_length_factor
+from genex_companion.core.genex import T_GO_MODES, gains
 from genex_companion.core.geometry import Obstacle
 
 
@@ -133,8 +133,8 @@ class Guidance:
     overhead would dominate at this size.
     """
 
-    __slots__ = ("_bar", "_dim", "_index", "_k1", "_k2", "_obstacles", "_params", "_waypoints",
-                 "_wp3", "_zero")  # fmt: skip
+    __slots__ = ("_bar", "_dim", "_index", "_k1", "_k2", "_obstacles", "_params", "_pf0", "_pf1",
+                 "_pf2", "_pf3", "_waypoints", "_wp3", "_zero")  # fmt: skip
 
     def __init__(
         self,
@@ -162,6 +162,13 @@ class Guidance:
         self._obstacles = tuple(obstacles)
         self._params = params
         self._k1, self._k2 = gains(params.n)
+        # path_length_factor(n, θ0, θf, cos φ) = pf0 + pf1 θ0² - pf2 θ0 θf cos φ + pf3 θf²
+        n = params.n
+        den = 2.0 * (2.0 * n + 3.0) * (2.0 * n + 5.0)
+        self._pf0 = 1.0
+        self._pf1 = (n + 2.0) / den
+        self._pf2 = (n + 1.0) / den
+        self._pf3 = (n + 1.0) ** 2 * (n + 2.0) / den
         self._index = 0
         self._zero = (0.0,) * dim
         pad = (0.0,) if dim == 2 else ()
@@ -255,9 +262,21 @@ class Guidance:
         # --- GENEX (eq. 1), projected on the velocity normal (note §2) ---
         t_go = rng * inv_v
         if p.t_go_mode == "path_corrected":
+            # genex.los_angles + path_length_factor, written out in scalars for speed
             inv_r = 1.0 / rng
-            t_go *= path_length_factor(
-                p.n, *los_angles((rx * inv_r, ry * inv_r, rz * inv_r), (ux, uy, uz), (fx, fy, fz))
+            lx, ly, lz = rx * inv_r, ry * inv_r, rz * inv_r
+            c0 = ux * lx + uy * ly + uz * lz
+            cf = fx * lx + fy * ly + fz * lz
+            d0x, d0y, d0z = ux - c0 * lx, uy - c0 * ly, uz - c0 * lz
+            dfx, dfy, dfz = fx - cf * lx, fy - cf * ly, fz - cf * lz
+            n0 = sqrt(d0x * d0x + d0y * d0y + d0z * d0z)
+            nf = sqrt(dfx * dfx + dfy * dfy + dfz * dfz)
+            th0 = math.atan2(n0, c0)
+            thf = math.atan2(nf, cf)
+            den = n0 * nf
+            cphi = (d0x * dfx + d0y * dfy + d0z * dfz) / den if den > 1e-18 else 0.0
+            t_go *= self._pf0 + (
+                self._pf1 * th0 * th0 - self._pf2 * th0 * thf * cphi + self._pf3 * thf * thf
             )
         t = t_go if t_go > p.t_go_floor_s else p.t_go_floor_s
         k1, k2 = self._k1, self._k2

@@ -189,3 +189,21 @@ def test_reset():
     assert g.waypoint_index == 0 and not g.complete
     with pytest.raises(ValueError):
         g.reset(5)
+
+
+def test_path_corrected_t_go_is_the_genex_module_formula():
+    # GIVEN a 3D state and waypoint WHEN the guidance computes the path-corrected T (inlined)
+    from genex_companion.core.genex import time_to_go_s
+
+    wp = Waypoint((30.0, 40.0, 10.0), (0.0, 0.6, 0.8))
+    for n in (0.0, 1.0, 2.5):
+        g = Guidance((wp,), (), GuidanceParams(n=n, t_go_mode="path_corrected"))
+        v = (6.0, -2.0, 3.0)
+        cmd = g.step(0.0, (0.0, 0.0, 0.0), v)
+        # THEN it equals genex.time_to_go_s(..., "path_corrected", ...)
+        rng = math.dist(wp.position_m, (0.0, 0.0, 0.0))
+        speed = math.hypot(*v)
+        expected = time_to_go_s(rng, speed, "path_corrected", n,
+                                tuple(x / rng for x in wp.position_m),
+                                tuple(x / speed for x in v), wp.direction)  # fmt: skip
+        assert cmd.t_go_s == pytest.approx(expected, rel=1e-12)
