@@ -96,7 +96,7 @@ def read_tlog(path: str | Path, system_id: int = 1, component_id: int = 1) -> Fl
     mode, is_armed = "UNKNOWN", False
     try:
         while True:
-            m = conn.recv_match(type=("LOCAL_POSITION_NED", "HEARTBEAT"))
+            m = conn.recv_match(type=["LOCAL_POSITION_NED", "HEARTBEAT"])
             if m is None:
                 break
             if m.get_srcSystem() != system_id or m.get_srcComponent() != component_id:
