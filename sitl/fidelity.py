@@ -20,8 +20,14 @@ from pathlib import Path
 from genex_companion.mavlink.autopilot import Autopilot
 
 from .config import VehicleConfig
-from .tlog import COMPANION_TO_VEHICLE, GCS_TO_VEHICLE, VEHICLE_TO_COMPANION, VEHICLE_TO_GCS
-from .tlog import Record, read_tlog
+from .tlog import (
+    COMPANION_TO_VEHICLE,
+    GCS_TO_VEHICLE,
+    VEHICLE_TO_COMPANION,
+    VEHICLE_TO_GCS,
+    Record,
+    read_tlog,
+)
 from .vehicle import Vehicle
 
 DEFAULT_TLOG = (
@@ -80,7 +86,7 @@ def replay(records: list[Record], cfg: VehicleConfig | None = None) -> list[Even
     vehicle.add_link(1)
     out: list[Event] = []
 
-    def collect(outs, now) -> None:  # noqa: ANN001
+    def collect(outs, now) -> None:
         for o in outs:
             if o.msg is None:
                 continue
@@ -138,7 +144,7 @@ class Series:
     def window(self, t_a: float, t_b: float) -> list:
         return [(t, m) for t, m in self.lpn if t_a <= t <= t_b]
 
-    def at(self, t_s: float):  # noqa: ANN201
+    def at(self, t_s: float):
         for t, m in self.lpn:
             if t >= t_s:
                 return m
@@ -262,7 +268,7 @@ def _rate(s: Series, mtype: str, t_a: float, t_b: float) -> float:
     return n / (t_b - t_a)
 
 
-def _measure(s: Series, inputs: list[Event]) -> dict[str, float]:  # noqa: PLR0915
+def _measure(s: Series, inputs: list[Event]) -> dict[str, float]:
     seg = _segments(inputs)
     m: dict[str, float] = {}
     # Take-off: NAV_TAKEOFF to 9.5 m, altitude at +5 s, peak climb rate.
