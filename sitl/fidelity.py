@@ -50,14 +50,14 @@ def replay_config(records: list[Record]) -> tuple[VehicleConfig, float]:
     """A config reproducing the recording's boot timing; returns it and the boot time (s)."""
     t0 = records[0].t_s
     first_hb = next(
-        r.t_s for r in records
-        if r.link == VEHICLE_TO_COMPANION and r.msg.get_type() == "HEARTBEAT"
-    )  # fmt: skip
+        r.t_s for r in records if r.link == VEHICLE_TO_COMPANION and r.msg.get_type() == "HEARTBEAT"
+    )
     boot = first_hb - t0 - 1.0  # our ArduPilot flavor sends its first HEARTBEAT 1 s after boot
     gps = next(
-        r.t_s - t0 for r in records
+        r.t_s - t0
+        for r in records
         if r.msg.get_type() == "STATUSTEXT" and "is using GPS" in r.msg.text
-    )  # fmt: skip
+    )
     cfg = VehicleConfig()
     ap = replace(
         cfg.ardupilot,
@@ -70,10 +70,14 @@ def replay_config(records: list[Record]) -> tuple[VehicleConfig, float]:
     cfg = replace(
         cfg,
         ardupilot=ap,
-        home=replace(cfg.home, lat_deg=home.latitude / 1e7, lon_deg=home.longitude / 1e7,
-                     alt_m=home.altitude / 1000.0),
+        home=replace(
+            cfg.home,
+            lat_deg=home.latitude / 1e7,
+            lon_deg=home.longitude / 1e7,
+            alt_m=home.altitude / 1000.0,
+        ),
         heading_deg=353.0,
-    )  # fmt: skip
+    )
     return cfg, boot
 
 
@@ -93,8 +97,9 @@ def replay(records: list[Record], cfg: VehicleConfig | None = None) -> list[Even
             links = (0, 1) if o.link is None else (o.link,)
             for link in links:
                 if link != o.exclude_link:
-                    out.append(Event(now, VEHICLE_TO_COMPANION if link == 0 else VEHICLE_TO_GCS,
-                                     o.msg))  # fmt: skip
+                    out.append(
+                        Event(now, VEHICLE_TO_COMPANION if link == 0 else VEHICLE_TO_GCS, o.msg)
+                    )
 
     inputs = [r for r in records if r.link in (COMPANION_TO_VEHICLE, GCS_TO_VEHICLE)]
     now = boot
@@ -123,8 +128,11 @@ def trace_events(records: list[Record]) -> list[Event]:
 
 def trace_inputs(records: list[Record]) -> list[Event]:
     t0 = records[0].t_s
-    return [Event(r.t_s - t0, r.link, r.msg) for r in records
-            if r.link in (COMPANION_TO_VEHICLE, GCS_TO_VEHICLE)]  # fmt: skip
+    return [
+        Event(r.t_s - t0, r.link, r.msg)
+        for r in records
+        if r.link in (COMPANION_TO_VEHICLE, GCS_TO_VEHICLE)
+    ]
 
 
 # --------------------------------------------------------------------------- measurements
@@ -135,9 +143,13 @@ class Series:
         companion = [e for e in events if e.link == VEHICLE_TO_COMPANION]
         self.lpn = [(e.t_s, e.msg) for e in companion if e.msg.get_type() == "LOCAL_POSITION_NED"]
         self.att = [(e.t_s, e.msg) for e in companion if e.msg.get_type() == "ATTITUDE"]
-        self.hb = [(e.t_s, e.msg) for e in companion
-                   if e.msg.get_type() == "HEARTBEAT" and e.msg.get_srcSystem() in (0, 1)
-                   and e.msg.autopilot == 3]  # fmt: skip
+        self.hb = [
+            (e.t_s, e.msg)
+            for e in companion
+            if e.msg.get_type() == "HEARTBEAT"
+            and e.msg.get_srcSystem() in (0, 1)
+            and e.msg.autopilot == 3
+        ]
         self.ess = [(e.t_s, e.msg) for e in companion if e.msg.get_type() == "EXTENDED_SYS_STATE"]
         self.events = events
 
@@ -190,8 +202,15 @@ def _segments(inputs: list[Event]) -> dict[str, tuple[float, float]]:
         m = e.msg
         if m.get_type() != "SET_POSITION_TARGET_LOCAL_NED":
             continue
-        key = (m.coordinate_frame, m.type_mask, round(m.vx, 2), round(m.vy, 2), round(m.afx, 2),
-               round(m.afy, 2), round(m.yaw, 2))  # fmt: skip
+        key = (
+            m.coordinate_frame,
+            m.type_mask,
+            round(m.vx, 2),
+            round(m.vy, 2),
+            round(m.afx, 2),
+            round(m.afy, 2),
+            round(m.yaw, 2),
+        )
         if segs and segs[-1][0] == key and e.t_s - segs[-1][2] < 0.6:
             segs[-1][2] = e.t_s
         else:
@@ -206,8 +225,11 @@ def _segments(inputs: list[Event]) -> dict[str, tuple[float, float]]:
 
     first("accel_1p5", lambda k: k[:2] == (1, 3135) and k[4] == 1.5)
     first("accel_20", lambda k: k[:2] == (1, 3135) and k[4] == 20.0)
-    first("brake_zero_vel", lambda k: k[1] == 3527 and k[2:4] == (0.0, 0.0),
-          after=found.get("accel_20", (0, 0))[1])  # fmt: skip
+    first(
+        "brake_zero_vel",
+        lambda k: k[1] == 3527 and k[2:4] == (0.0, 0.0),
+        after=found.get("accel_20", (0, 0))[1],
+    )
     first("body_frame", lambda k: k[:2] == (8, 3135))
     first("vel_west", lambda k: k[1] == 3527 and k[3] == -2.0)
     first("vel_north", lambda k: k[1] == 3527 and k[2] == 2.0)
@@ -218,14 +240,22 @@ def _segments(inputs: list[Event]) -> dict[str, tuple[float, float]]:
     return found
 
 
-def _cmd_times(inputs: list[Event], command: int, p1: float | None = None,
-               p2: float | None = None, link: int | None = None) -> list[float]:  # fmt: skip
+def _cmd_times(
+    inputs: list[Event],
+    command: int,
+    p1: float | None = None,
+    p2: float | None = None,
+    link: int | None = None,
+) -> list[float]:
     return [
-        e.t_s for e in inputs
-        if e.msg.get_type() == "COMMAND_LONG" and e.msg.command == command
-        and (p1 is None or e.msg.param1 == p1) and (p2 is None or e.msg.param2 == p2)
+        e.t_s
+        for e in inputs
+        if e.msg.get_type() == "COMMAND_LONG"
+        and e.msg.command == command
+        and (p1 is None or e.msg.param1 == p1)
+        and (p2 is None or e.msg.param2 == p2)
         and (link is None or e.link == link)
-    ]  # fmt: skip
+    ]
 
 
 def _acks(inputs: list[Event], events: list[Event]) -> list[tuple[int, int, int]]:
@@ -236,8 +266,16 @@ def _acks(inputs: list[Event], events: list[Event]) -> list[tuple[int, int, int]
         if c.msg.get_type() != "COMMAND_LONG":
             continue
         want = VEHICLE_TO_COMPANION if c.link == COMPANION_TO_VEHICLE else VEHICLE_TO_GCS
-        hit = next((a for a in acks if a.link == want and a.msg.command == c.msg.command
-                    and c.t_s <= a.t_s <= c.t_s + 0.5), None)  # fmt: skip
+        hit = next(
+            (
+                a
+                for a in acks
+                if a.link == want
+                and a.msg.command == c.msg.command
+                and c.t_s <= a.t_s <= c.t_s + 0.5
+            ),
+            None,
+        )
         out.append((want, c.msg.command, -1 if hit is None else hit.msg.result))
     return out
 
@@ -257,8 +295,10 @@ def _params(inputs: list[Event], events: list[Event]) -> list[tuple[str, float |
     for r in inputs:
         if r.msg.get_type() != "PARAM_REQUEST_READ":
             continue
-        hit = next((v for v in vals if v.msg.param_id == r.msg.param_id
-                    and r.t_s <= v.t_s <= r.t_s + 0.5), None)  # fmt: skip
+        hit = next(
+            (v for v in vals if v.msg.param_id == r.msg.param_id and r.t_s <= v.t_s <= r.t_s + 0.5),
+            None,
+        )
         out.append((r.msg.param_id, None if hit is None else round(hit.msg.param_value, 3)))
     return out
 
@@ -342,8 +382,14 @@ def _measure(s: Series, inputs: list[Event]) -> dict[str, float]:
     # Streams.
     t_ekf = s.lpn[0][0]
     m["first_lpn_s"] = t_ekf
-    for mtype in ("LOCAL_POSITION_NED", "ATTITUDE", "GLOBAL_POSITION_INT", "SYS_STATUS",
-                  "EXTENDED_SYS_STATE", "ODOMETRY"):  # fmt: skip
+    for mtype in (
+        "LOCAL_POSITION_NED",
+        "ATTITUDE",
+        "GLOBAL_POSITION_INT",
+        "SYS_STATUS",
+        "EXTENDED_SYS_STATE",
+        "ODOMETRY",
+    ):
         m[f"rate_pre_ekf_{mtype}"] = _rate(s, mtype, 4.6, 9.6)
         m[f"rate_hover_{mtype}"] = _rate(s, mtype, t_to + 12, t_to + 17)
     hbt = [t for t, _ in s.hb if t_to + 12 < t < t_to + 100]
@@ -408,8 +454,14 @@ TOLERANCES: dict[str, tuple[str, Callable[[float, float], bool]]] = {
     "heartbeat_interval_s": _abs(0.01),
     "gcs_mode_heartbeat_delay_s": _abs(0.05),
 }
-for _t in ("LOCAL_POSITION_NED", "ATTITUDE", "GLOBAL_POSITION_INT", "SYS_STATUS",
-           "EXTENDED_SYS_STATE", "ODOMETRY"):  # fmt: skip
+for _t in (
+    "LOCAL_POSITION_NED",
+    "ATTITUDE",
+    "GLOBAL_POSITION_INT",
+    "SYS_STATUS",
+    "EXTENDED_SYS_STATE",
+    "ODOMETRY",
+):
     TOLERANCES[f"rate_pre_ekf_{_t}"] = _abs(0.25)
     TOLERANCES[f"rate_hover_{_t}"] = _abs(0.25)
 
@@ -421,19 +473,36 @@ def compare(tlog: str | Path = DEFAULT_TLOG) -> list[Fact]:
     real, ours = trace_events(records), replay(records)
     facts: list[Fact] = []
     ra, oa = _acks(inputs, real), _acks(inputs, ours)
-    facts.append(Fact("ACK (link, command, result) for every command", str(ra), str(oa),
-                      "identical", ra == oa))  # fmt: skip
+    facts.append(
+        Fact(
+            "ACK (link, command, result) for every command", str(ra), str(oa), "identical", ra == oa
+        )
+    )
     rh, oh = _hb_states(Series(real)), _hb_states(Series(ours))
-    facts.append(Fact("HEARTBEAT (custom_mode, base_mode, system_status) sequence", str(rh),
-                      str(oh), "identical", rh == oh))  # fmt: skip
+    facts.append(
+        Fact(
+            "HEARTBEAT (custom_mode, base_mode, system_status) sequence",
+            str(rh),
+            str(oh),
+            "identical",
+            rh == oh,
+        )
+    )
     rp, op = _params(inputs, real), _params(inputs, ours)
     # Requests lost to the unrecorded truncated junk frame (a name answered elsewhere in the
     # recording but not this time) are left out: their cause is not in the recording.
     known = {n for n, v in rp if v is not None}
     keep = [i for i, (n, v) in enumerate(rp) if v is not None or n not in known]
     rp, op = [rp[i] for i in keep], [op[i] for i in keep]
-    facts.append(Fact("PARAM_VALUE per PARAM_REQUEST_READ (None: no reply)", str(rp), str(op),
-                      "identical", rp == op))  # fmt: skip
+    facts.append(
+        Fact(
+            "PARAM_VALUE per PARAM_REQUEST_READ (None: no reply)",
+            str(rp),
+            str(op),
+            "identical",
+            rp == op,
+        )
+    )
     rm, om = _measure(Series(real), inputs), _measure(Series(ours), inputs)
     for name, (desc, check) in TOLERANCES.items():
         a, b = rm[name], om[name]

@@ -32,9 +32,8 @@ def config(**flavor_overrides) -> VehicleConfig:
     return replace(
         cfg,
         px4=replace(cfg.px4, ekf_ready_s=1.0, attitude_ready_s=0.5, **flavor_overrides),
-        ardupilot=replace(cfg.ardupilot, ekf_ready_s=2.0, attitude_ready_s=1.0,
-                          **flavor_overrides),
-    )  # fmt: skip
+        ardupilot=replace(cfg.ardupilot, ekf_ready_s=2.0, attitude_ready_s=1.0, **flavor_overrides),
+    )
 
 
 class Pair:
@@ -53,8 +52,10 @@ class Pair:
         self.t = 0.0
         self.vehicle = Vehicle(autopilot, cfg or config(), now_s=0.0)
         allowed = frozenset({0})
-        self.rx = [MavCodec(1, 1, signing_key=signing_key, unsigned_allowed_ids=allowed)
-                   for _ in range(links)]  # fmt: skip
+        self.rx = [
+            MavCodec(1, 1, signing_key=signing_key, unsigned_allowed_ids=allowed)
+            for _ in range(links)
+        ]
         self.tx = [MavCodec(1, 1, signing_key=signing_key) for _ in range(links)]
         self.gcs = [MavCodec(255, 190 - i, signing_key=companion_key) for i in range(links)]
         for i in range(links):
@@ -118,11 +119,22 @@ class Pair:
     def arm(self):
         return self.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
 
-    def setpoint(self, *, mask: int = TYPE_MASK_ACCEL_ONLY, frame: int = 1,
-                 pos=(0.0, 0.0, 0.0), vel=(0.0, 0.0, 0.0), acc=(0.0, 0.0, 0.0),
-                 yaw: float = 0.0, yaw_rate: float = 0.0) -> None:  # fmt: skip
-        self.send(self.c.set_position_target_local_ned_encode(
-            int(self.t * 1000), 1, 1, frame, mask, *pos, *vel, *acc, yaw, yaw_rate))  # fmt: skip
+    def setpoint(
+        self,
+        *,
+        mask: int = TYPE_MASK_ACCEL_ONLY,
+        frame: int = 1,
+        pos=(0.0, 0.0, 0.0),
+        vel=(0.0, 0.0, 0.0),
+        acc=(0.0, 0.0, 0.0),
+        yaw: float = 0.0,
+        yaw_rate: float = 0.0,
+    ) -> None:
+        self.send(
+            self.c.set_position_target_local_ned_encode(
+                int(self.t * 1000), 1, 1, frame, mask, *pos, *vel, *acc, yaw, yaw_rate
+            )
+        )
 
     def stream(self, seconds: float, rate_hz: float = 20.0, **setpoint) -> None:
         """Send the same setpoint at rate_hz for `seconds` while time runs."""
@@ -148,8 +160,9 @@ class Pair:
             self.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
             amsl = self.vehicle.home[2] + alt_m
             nan = math.nan
-            assert self.command(M.MAV_CMD_NAV_TAKEOFF, nan, nan, nan, nan, nan, nan,
-                                amsl).result == 0  # fmt: skip
+            assert (
+                self.command(M.MAV_CMD_NAV_TAKEOFF, nan, nan, nan, nan, nan, nan, amsl).result == 0
+            )
             self.run(10.0)
         assert abs(-self.vehicle.body.down_m - alt_m) < 0.3
 

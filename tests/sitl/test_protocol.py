@@ -253,8 +253,13 @@ def _fence_cfg():
     from sitl.config import FenceCircle
     from tests.sitl.harness import config
 
-    return replace(config(), fence=(FenceCircle(47.3980, 8.5460, 12.5),
-                                    FenceCircle(47.3990, 8.5470, 30.0, inclusion=True)))  # fmt: skip
+    return replace(
+        config(),
+        fence=(
+            FenceCircle(47.3980, 8.5460, 12.5),
+            FenceCircle(47.3990, 8.5470, 30.0, inclusion=True),
+        ),
+    )
 
 
 @pytest.mark.parametrize("ap", [PX4, AP])
@@ -278,9 +283,23 @@ def test_fence_download_returns_the_preloaded_exclusion_circles(ap):
 
 
 def _item(c, seq, command=M.MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION, radius=8.0, lat=47.4, lon=8.5):
-    return c.mission_item_int_encode(1, 1, seq, M.MAV_FRAME_GLOBAL, command, 0, 0, radius, 0, 0,
-                                     0, int(lat * 1e7), int(lon * 1e7), 0,
-                                     M.MAV_MISSION_TYPE_FENCE)  # fmt: skip
+    return c.mission_item_int_encode(
+        1,
+        1,
+        seq,
+        M.MAV_FRAME_GLOBAL,
+        command,
+        0,
+        0,
+        radius,
+        0,
+        0,
+        0,
+        int(lat * 1e7),
+        int(lon * 1e7),
+        0,
+        M.MAV_MISSION_TYPE_FENCE,
+    )
 
 
 def test_fence_upload_then_download_round_trips():

@@ -86,10 +86,12 @@ def test_body_ned_accel_is_rotated_by_heading(ap):
 
 @pytest.mark.parametrize(
     ("frame", "mask"),
-    [(M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, TYPE_MASK_ACCEL_ONLY),
-     (1, TYPE_MASK_ACCEL_ONLY | FORCE_SET_BIT),
-     (1, 3199)],  # partial accel group: only AX ignored
-)  # fmt: skip
+    [
+        (M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, TYPE_MASK_ACCEL_ONLY),
+        (1, TYPE_MASK_ACCEL_ONLY | FORCE_SET_BIT),
+        (1, 3199),
+    ],  # partial accel group: only AX ignored
+)
 def test_ardupilot_brakes_to_a_stop_on_a_bad_frame_force_set_or_partial_mask(frame, mask):
     # GIVEN ArduPilot cruising north at 2 m/s on velocity setpoints
     p = _offboard(AP)
@@ -106,9 +108,12 @@ def test_ardupilot_brakes_to_a_stop_on_a_bad_frame_force_set_or_partial_mask(fra
 
 @pytest.mark.parametrize(
     ("frame", "mask"),
-    [(M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, TYPE_MASK_ACCEL_ONLY),
-     (1, TYPE_MASK_ACCEL_ONLY | FORCE_SET_BIT), (1, 3199)],
-)  # fmt: skip
+    [
+        (M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, TYPE_MASK_ACCEL_ONLY),
+        (1, TYPE_MASK_ACCEL_ONLY | FORCE_SET_BIT),
+        (1, 3199),
+    ],
+)
 def test_px4_drops_bad_setpoints_and_they_do_not_keep_offboard_alive(frame, mask):
     # GIVEN PX4 in OFFBOARD accelerating north
     p = _offboard(PX4)
@@ -199,8 +204,11 @@ def test_ardupilot_ignores_setpoints_on_the_ground_and_outside_guided():
     # THEN the companion link got an extra HEARTBEAT with LOITER at once
     assert q.received("HEARTBEAT", link=0, since=q.t)[-1].custom_mode == 5
     # AND the GCS's ACK went to the GCS link only
-    assert not [m for m in q.received("COMMAND_ACK", link=0) if m.target_system == 255
-                and m.target_component == 189]  # fmt: skip
+    assert not [
+        m
+        for m in q.received("COMMAND_ACK", link=0)
+        if m.target_system == 255 and m.target_component == 189
+    ]
     # WHEN the companion keeps streaming  THEN silently ignored: it holds
     q.stream(2.0, mask=TYPE_MASK_VELOCITY_ONLY, vel=(3.0, 0.0, 0.0))
     assert math.hypot(q.body.vn_m_s, q.body.ve_m_s) < 0.1
