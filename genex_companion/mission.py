@@ -432,6 +432,11 @@ def vectors_to_file_frame(mission: Mission, vectors_m: Any) -> Any:
 
 def heading_to_file_frame_rad(mission: Mission, heading_rad: Any) -> Any:
     """Math heading(s) [rad] in the file's convention (NED files: compass yaw from north)."""
+    import numpy as np
+
     if mission.frame == "enu":
         return heading_rad
-    return frames.heading_enu_rad_to_yaw_ned_rad(heading_rad)
+    if np.ndim(heading_rad) == 0:
+        return frames.heading_enu_rad_to_yaw_ned_rad(float(heading_rad))
+    # frames' converter is scalar; keep the one place for the convention
+    return np.array([frames.heading_enu_rad_to_yaw_ned_rad(float(h)) for h in heading_rad])

@@ -122,3 +122,27 @@ def test_unwritable_output_exit_1(tmp_path, capsys):
 def test_bad_dt_exit_2(capsys):
     assert main(["simulate", str(mission_path("paper-2d-two")), "--dt", "0"]) == 2
     assert "--dt" in capsys.readouterr().err
+
+
+def test_ned_mission_outputs_are_in_ned(tmp_path):
+    # GIVEN the paper's 2D two-obstacle mission written in NED (x north, y east, compass yaw)
+    path = tmp_path / "ned.yaml"
+    path.write_text(
+        "name: ned\nframe: ned\n"
+        "start: {position_m: [0, 0], speed_m_s: 10, heading_deg: 0}\n"
+        "destination: {position_m: [45, 25], heading_deg: 90}\n"
+        "obstacles: [{center_m: [27, 20], radius_m: 5}, {center_m: [25, 10], radius_m: 4}]\n"
+    )
+    js, cs = tmp_path / "o.json", tmp_path / "o.csv"
+    # WHEN simulated
+    assert main(["simulate", str(path), "--json", str(js), "--csv", str(cs)]) == 0
+    s = json.loads(js.read_text())
+    # THEN it flies the same gate, reported back in NED: GMP (north 25.90, east 14.51) and the
+    # final heading as a compass yaw (101.31° math = -11.31° compass)
+    gmp = s["waypoints"][0]
+    assert gmp["position_m"] == pytest.approx([25.90, 14.51], abs=0.005)
+    assert gmp["heading_deg"] == pytest.approx(90.0 - 101.31, abs=0.01)
+    assert s["waypoints"][1]["position_m"] == [45.0, 25.0]
+    last = cs.read_text().splitlines()[-1].split(",")
+    assert [float(x) for x in last[1:3]] == pytest.approx([45.0, 25.0], abs=0.5)
+    assert abs(s["final_heading_error_deg"]) < 1.0
