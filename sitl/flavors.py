@@ -86,6 +86,7 @@ class Flavor:
     mode_refused_result: int
     boot_status_s: float  # HEARTBEAT system_status BOOT for this long
     jerk_limits_accel_setpoints: bool  # ArduCopter shapes accel targets; PX4 passes them on
+    accel_setpoint_lag_s: float  # extra first-order lag on accel setpoints (PX4)
 
     def base_mode(self, mode: str, armed: bool, position_control: bool, booting: bool) -> int:
         """HEARTBEAT.base_mode, built the way the flavor builds it."""
@@ -167,6 +168,7 @@ ARDUPILOT = Flavor(
     mode_refused_result=M.MAV_RESULT_FAILED,
     boot_status_s=2.0,
     jerk_limits_accel_setpoints=True,
+    accel_setpoint_lag_s=0.0,
 )
 
 PX4 = Flavor(
@@ -216,6 +218,7 @@ PX4 = Flavor(
     mode_refused_result=M.MAV_RESULT_TEMPORARILY_REJECTED,
     boot_status_s=0.0,
     jerk_limits_accel_setpoints=False,
+    accel_setpoint_lag_s=0.12,
 )
 
 FLAVORS = {Autopilot.PX4: PX4, Autopilot.ARDUPILOT: ARDUPILOT}

@@ -770,6 +770,11 @@ class Vehicle:
         if self.cspeed is not None and not self.cspeed_active and self.airborne:
             self.cspeed.start()
             self.cspeed_active = True
+        lag = self.flavor.accel_setpoint_lag_s
+        if lag > 0:
+            # PX4: no shaping, but the attitude loop's response; same 0.17 s as ArduCopter's.
+            k = min(1.0, self.dt_s / lag)
+            acc = tuple(p + (a - p) * k for a, p in zip(acc, self.prev_demand, strict=True))
         if self.flavor.jerk_limits_accel_setpoints:
             # ArduCopter shapes accel targets with PSC_JERK_XY (trace: 27 deg of tilt in 0.96 s).
             acc = control.slew(acc, self.prev_demand, lim.jerk_m_s3 * self.dt_s)
