@@ -1,7 +1,9 @@
 """Planner time on random feasible maps with 10, 100 and 1000 obstacles (issue 2 target:
 <= 50 ms median at 100 obstacles).
 
-Run: .venv/bin/python bench/bench_planner.py [--repeats 5] [--dim 2]
+Run: .venv/bin/python bench/bench_planner.py [--repeats 3] [--maps 10] [--counts 10 100 1000]
+     .venv/bin/python bench/bench_planner.py --paper        (the paper's four maps)
+     .venv/bin/python bench/bench_planner.py --accuracy --counts 10 100 --maps 20
 
 Maps (seeded, so every run sees the same ones): obstacles of radius 1-3 m dropped uniformly in a
 square whose area grows with the count (one obstacle per 100 m² on average, about 12 % of the
@@ -141,6 +143,30 @@ def paper(repeats: int) -> None:
         )
 
 
+def accuracy(count: int, maps: int, fine_dt_s: float) -> None:
+    """How much the accepted route's clearance moves between the planner's fly-out step and a
+    fine step (what the clearance margin must cover)."""
+    from genex_companion.core.simulator import fly
+
+    params = GuidanceParams()
+    diffs, worst = [], math.inf
+    for seed in range(maps):
+        start, sdir, dest, ddir, obstacles = random_map(count, seed)
+        try:
+            report = plan(start, sdir, dest, ddir, obstacles, params, speed_m_s=SPEED_M_S)
+        except NoRouteError:
+            continue
+        velocity = tuple(SPEED_M_S * d for d in sdir)
+        flight = fly(start, velocity, report.waypoints, obstacles, params, fine_dt_s)
+        diffs.append(abs(report.min_clearance_m - flight.min_clearance_m))
+        worst = min(worst, flight.min_clearance_m)
+    print(
+        f"{count} obstacles, {len(diffs)} maps: planner vs dt={fine_dt_s:g} s clearance differs "
+        f"by at most {max(diffs):.3f} m (median {statistics.median(diffs):.3f}); smallest "
+        f"clearance at the fine step {worst:.3f} m"
+    )
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=3, help="timed runs per map")
@@ -148,9 +174,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--dim", type=int, choices=(2, 3), default=2)
     parser.add_argument("--counts", type=int, nargs="+", default=[10, 100, 1000])
     parser.add_argument("--paper", action="store_true", help="the paper's maps instead")
+    parser.add_argument(
+        "--accuracy", action="store_true", help="planner vs fine-step clearance instead"
+    )
     args = parser.parse_args(argv)
     if args.paper:
         paper(args.repeats)
+        return 0
+    if args.accuracy:
+        for count in args.counts:
+            accuracy(count, args.maps, 0.002)
         return 0
     print(f"planner benchmark, {args.dim}D, {args.maps} maps x {args.repeats} runs per size")
     print(

@@ -65,7 +65,8 @@ WALL_GRID_CELLS = {2: 100, 3: 32}
 DEFAULT_MIN_GAP_M = 1.0
 
 PREDICTED_HIT = "predicted path hits an obstacle"
-FLOWN_HIT = "fly-out hits an obstacle"
+FLOWN_HIT = "fly-out hits an obstacle (or loops round a waypoint near it)"
+FINE_HIT = "fly-out at the finer verification step hits an obstacle"
 FLOWN_NOT_REACHED = "fly-out did not reach the destination"
 LEG_FAILED = "has a leg that failed in an earlier fly-out"
 
@@ -169,7 +170,8 @@ def plan(
     speed_m_s: float,
     min_gap_m: float = DEFAULT_MIN_GAP_M,
     clearance_margin_m: float = 0.2,
-    flyout_step_m: float = 0.25,
+    flyout_step_m: float = 0.2,
+    verify_step_m: float | None = 0.125,
     neighbours: int | None = None,
     max_candidates: int = 2000,
     max_flyouts: int = 40,
@@ -181,6 +183,9 @@ def plan(
     clearance_margin_m: the accepted fly-out keeps more than this from every surface [m].
     flyout_step_m: distance flown per fly-out step [m] (dt = this / speed; with T = R/V the
     GENEX path does not depend on the speed, so a fixed distance keeps the accuracy).
+    verify_step_m: the accepted route is flown again at this finer step and must keep the
+    clearance there too (near-saturated flights through many GMPs can change with the step);
+    None skips that check (faster, less safe).
     neighbours: neighbour list length per obstacle (default 10 in 2D, 16 in 3D).
     max_candidates / max_flyouts: search budget.
     Raises NoRouteError (with .report) when no candidate is accepted.
@@ -230,6 +235,7 @@ def plan(
         min_gap=float(min_gap_m),
         margin=float(clearance_margin_m),
         dt=float(flyout_step_m) / speed,
+        fine_dt=float(verify_step_m) / speed if verify_step_m else None,
     )
     wall: list[tuple[int, ...] | None] = []
 
@@ -372,6 +378,7 @@ class _Search:
         min_gap: float,
         margin: float,
         dt: float,
+        fine_dt: float | None,
     ) -> None:
         self.start, self.start_dir = start, start_dir
         self.dest, self.dest_dir = dest, dest_dir
@@ -388,14 +395,16 @@ class _Search:
         self.axes = np.array([g.axis for g in gates], dtype=float).reshape(-1, start.size)
         self.half = np.array([0.5 * g.gap_m for g in gates], dtype=float)
         self.cluster_gates, self.cluster_of = cluster_gates, cluster_of
-        self.margin, self.dt = margin, dt
+        self.margin, self.dt, self.fine_dt = margin, dt, fine_dt
         self.candidates: list[Candidate] = []
         self._crossings: dict[tuple[int, int], list[int]] = {}
         self._legs: dict[tuple, tuple[np.ndarray, int]] = {}
         self._dead: dict[tuple, int] = {}
         self._dist: dict[tuple[int, int], float] = {}
         self._states: dict[tuple, tuple[tuple[np.ndarray, np.ndarray], float]] = {}
+        self._fine_states: dict[tuple, tuple[tuple[np.ndarray, np.ndarray], float]] = {}
         self.flyouts = 0
+        self.loops = 0
         self.exhausted = False
         # Barrier activation distance per obstacle (padded by one step of flight): an obstacle
         # the flight stays farther from than this has no effect on it.
@@ -560,6 +569,11 @@ class _Search:
     ) -> tuple[float | None, tuple[int, int] | None]:
         """Fly the route: (its clearance if accepted else None, (leg, obstacle) of a hit)."""
         clearance, hit, reached = self.fly_out(route, wps)
+        outcome = FLOWN_HIT
+        if hit is None and reached and self.fine_dt is not None:
+            fine_clearance, hit, reached = self.fly_out(route, wps, fine=True)
+            clearance = min(clearance, fine_clearance)
+            outcome = FINE_HIT
         if hit is None and reached:
             self.record(route, length, ACCEPTED, None, clearance)
             return clearance, None
@@ -571,7 +585,7 @@ class _Search:
             leg = hit[0]
             after = nodes[leg + 2] if leg + 2 < len(nodes) else None
             self._dead[(nodes[leg], nodes[leg + 1], after)] = hit[1]
-        self.record(route, length, FLOWN_HIT if hit else FLOWN_NOT_REACHED, hit, clearance)
+        self.record(route, length, outcome if hit else FLOWN_NOT_REACHED, hit, clearance)
         return None, hit
 
     def record(
@@ -704,41 +718,50 @@ class _Search:
         return path, obstacle
 
     def fly_out(
-        self, route: tuple[int, ...], wps: tuple[Waypoint, ...]
+        self, route: tuple[int, ...], wps: tuple[Waypoint, ...], fine: bool = False
     ) -> tuple[float, tuple[int, int] | None, bool]:
         """(min clearance [m], (leg, obstacle) of the first clearance loss or None, reached).
 
         Flown one leg at a time, which is the same flight (the guidance's only state is the
         waypoint index): it stops at the first leg that loses clearance, and a route resumes
         from the state where an earlier fly-out passed the same waypoints with the same
-        directions (waypoint k's direction depends on the node after it).
+        directions (waypoint k's direction depends on the node after it). fine: fly at the
+        verification step instead (its own resume cache).
         """
         self.flyouts += 1
+        dt, states = (self.fine_dt, self._fine_states) if fine else (self.dt, self._states)
         nodes = (_START, *route, _DEST)
         first, state, clearance = 0, (self.start, self.start_dir * self.speed), math.inf
         for k in range(len(wps) - 2, -1, -1):
-            cached = self._states.get(nodes[: k + 3])
+            cached = states.get(nodes[: k + 3])
             if cached is not None:
                 first, (state, clearance) = k + 1, cached
                 break
         for k in range(first, len(wps)):
             after = nodes[k + 2] if k + 2 < len(nodes) else None
             key = (nodes[k - 1] if k else None, nodes[k], nodes[k + 1], after)
-            flight, surface = self.fly_leg(state, wps[k], key)
+            flight, surface = self.fly_leg(state, wps[k], key, dt)
             per_sample = surface.min(axis=1) if surface.shape[1] else np.full(len(surface), np.inf)
             clearance = min(clearance, float(per_sample.min()))
             bad = np.nonzero(per_sample <= self.margin)[0]
             if bad.size:
                 return clearance, (k, int(np.argmin(surface[int(bad[0])]))), False
+            if _turned_rad(flight.velocity_m_s) > 2.0 * math.pi and surface.shape[1]:
+                # A full circle on one leg: the vehicle missed the waypoint and came round
+                # again. Such a flight changes with the step (a finer one may not loop, and go
+                # elsewhere), so it is not accepted; the nearest obstacle is routed around.
+                self.loops += 1
+                nearest = int(np.unravel_index(np.argmin(surface), surface.shape)[1])
+                return clearance, (k, nearest), False
             if not flight.complete:
                 return clearance, None, False
             if k == len(wps) - 1:
                 return clearance, None, bool(flight.reached)
             state = (flight.position_m[-1], flight.velocity_m_s[-1])
-            self._states[nodes[: k + 3]] = (state, clearance)
+            states[nodes[: k + 3]] = (state, clearance)
         return clearance, None, False  # pragma: no cover - the loop always returns
 
-    def fly_leg(self, state: tuple[np.ndarray, np.ndarray], wp: Waypoint, key: tuple):
+    def fly_leg(self, state: tuple[np.ndarray, np.ndarray], wp: Waypoint, key: tuple, dt: float):
         """Fly from `state` (position, velocity) to one waypoint: (Flight, (N, n) surface
         distances of its samples to every obstacle)."""
         n = len(self.obstacles)
@@ -754,7 +777,7 @@ class _Search:
         while True:
             flight = fly(
                 pos, vel, (wp,), [self.obstacles[i] for i in subset.tolist()], self.params,
-                self.dt, 4.0 * chord / self.speed + 5.0,
+                dt, 4.0 * chord / self.speed + 5.0,
             )  # fmt: skip
             surface = _surface(np.asarray(flight.position_m, dtype=float), self.centres, self.radii)
             left_out = np.ones(n, dtype=bool)
@@ -827,6 +850,15 @@ def _enclosure(
         touch |= padded[tuple(slice(o, o + n) for o, n in zip(offset, shape, strict=True))]
     border = (touch & ~free).reshape(-1)
     return tuple(sorted({int(k) for k in nearest[border]}))
+
+
+def _turned_rad(velocity_m_s: np.ndarray) -> float:
+    """Total angle the velocity turned through along a sampled flight [rad]."""
+    v = np.asarray(velocity_m_s, dtype=float)
+    if len(v) < 2:
+        return 0.0
+    u = v / np.linalg.norm(v, axis=1, keepdims=True)
+    return float(np.arccos(np.clip(np.einsum("ij,ij->i", u[:-1], u[1:]), -1.0, 1.0)).sum())
 
 
 def _directions(dim: int) -> np.ndarray:

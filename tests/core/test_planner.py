@@ -22,7 +22,7 @@ from genex_companion.core.planner import (
 from genex_companion.core.simulator import fly
 
 PARAMS = GuidanceParams()
-STEP_M = 0.25  # the planner's default fly-out step
+STEP_M = 0.2  # the planner's default fly-out step
 
 
 def heading(deg: float, pitch_deg: float | None = None) -> tuple[float, ...]:

@@ -15,7 +15,8 @@ from genex_companion.core.planner import ACCEPTED, NoRouteError, plan
 from genex_companion.core.simulator import fly
 
 PARAMS = GuidanceParams()
-STEP_M = 0.25  # the planner's default fly-out step
+STEP_M = 0.2  # the planner's default fly-out step
+VERIFY_STEP_M = 0.125  # and its default verification step
 SETTINGS = settings(
     max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow], derandomize=True
 )
@@ -59,14 +60,14 @@ def check_outcome(start, start_dir, dest, dest_dir, obstacles, speed_m_s):
     for wp in route:
         assert np.isfinite(wp.position_m).all() and np.isfinite(wp.direction).all()
         assert math.isclose(math.hypot(*wp.direction), 1.0, rel_tol=1e-9)
-    flight = fly(
-        start, tuple(speed_m_s * d for d in start_dir), route, obstacles, PARAMS, STEP_M / speed_m_s
-    )
-    assert flight.reached
-    assert flight.min_clearance_m > 0.0
-    for arr in (flight.position_m, flight.velocity_m_s, flight.accel_m_s2):
-        assert np.isfinite(arr).all()
-    assert flight.peak_accel_m_s2 <= PARAMS.accel_limit_m_s2 * (1.0 + 1e-9)
+    velocity = tuple(speed_m_s * d for d in start_dir)
+    for step_m in (STEP_M, VERIFY_STEP_M):
+        flight = fly(start, velocity, route, obstacles, PARAMS, step_m / speed_m_s)
+        assert flight.reached
+        assert flight.min_clearance_m > 0.0
+        for arr in (flight.position_m, flight.velocity_m_s, flight.accel_m_s2):
+            assert np.isfinite(arr).all()
+        assert flight.peak_accel_m_s2 <= PARAMS.accel_limit_m_s2 * (1.0 + 1e-9)
     assert math.isfinite(report.min_clearance_m) and report.min_clearance_m > 0.0
     return report
 
