@@ -102,6 +102,29 @@ def compare_designs() -> None:
                       f"{math.degrees(f.final_heading_error_rad):8.2f} "
                       f"{math.degrees(f.final_pitch_error_rad):9.2f} "
                       f"{f.min_clearance_m:8.3f} {f.peak_accel_m_s2:6.1f}")  # fmt: skip
+    print("barrier-walls, barrier variants: min clearance [m] / closest obstacle / peak |a| "
+          "[m/s²] / command variation sum|Δa| per second [m/s³] (chatter):")
+    m = load_mission(MISSIONS / "barrier-walls.yaml")
+    wps, _ = plan_waypoints(m, m.guidance)
+    variants = (("off", {"barrier_enabled": False}), ("corrected (default)", {}),
+                ("literal eq. 22", {"literal_eq22": True}),
+                ("corrected, hard closing switch", {"barrier_closing_ramp": 1e-9}),
+                ("corrected, not speed-scaled", {"barrier_reference_speed_m_s": None}))  # fmt: skip
+    for label, change in variants:
+        for speed in (5.0, 10.0):
+            p = dataclasses.replace(m.guidance, **change)
+            v0 = tuple(speed * d for d in m.start.direction)
+            f = fly(m.start.position_m, v0, wps, m.obstacles, p)
+            from genex_companion.core.simulator import clearance_along
+
+            per = [float(clearance_along(f.position_m, [o]).min()) for o in m.obstacles]
+            k = min(range(len(per)), key=per.__getitem__)
+            import numpy as np
+
+            tv = float(np.linalg.norm(np.diff(f.accel_m_s2, axis=0), axis=1).sum())
+            print(f"  {label:32s} {speed:4.0f} m/s  {per[k]:7.3f} / {k + 1} / "
+                  f"{f.peak_accel_m_s2:5.1f} / {tv / f.flight_time_s:7.1f}  "
+                  f"reached {f.reached}")  # fmt: skip
     print("final direction at angle theta from the initial LOS (50 m ahead, 10 m/s, n = 1,")
     print("no obstacles, no limit): final heading error [deg] / peak |a| [m/s²]")
     for mode in ("range_over_speed", "path_corrected"):
