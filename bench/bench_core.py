@@ -111,7 +111,7 @@ def compare_designs() -> None:
                 ("corrected, hard closing switch", {"barrier_closing_ramp": 1e-9}),
                 ("corrected, not speed-scaled", {"barrier_reference_speed_m_s": None}))  # fmt: skip
     for label, change in variants:
-        for speed in (5.0, 10.0):
+        for speed in (2.0, 5.0, 10.0):
             p = dataclasses.replace(m.guidance, **change)
             v0 = tuple(speed * d for d in m.start.direction)
             f = fly(m.start.position_m, v0, wps, m.obstacles, p)
