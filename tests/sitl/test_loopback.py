@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import itertools
 import math
 import os
 import re
@@ -282,7 +283,7 @@ def test_cli_truth_file_is_readable_while_running_and_complete_at_exit(sitl, tmp
     last = rows[-1].split(",")
     assert len(last) == 9 and last[7] == "AUTO.LOITER" and last[8] == "0"
     ts = [float(r.split(",")[0]) for r in rows]
-    assert all(b > a for a, b in zip(ts, ts[1:], strict=False))
+    assert all(b > a for a, b in itertools.pairwise(ts))
     assert math.isclose((ts[-1] - ts[0]) / (len(ts) - 1), 0.02, rel_tol=0.3)
 
 
