@@ -4,6 +4,7 @@
 Run: .venv/bin/python bench/bench_planner.py [--repeats 3] [--maps 10] [--counts 10 100 1000]
      .venv/bin/python bench/bench_planner.py --paper        (the paper's four maps)
      .venv/bin/python bench/bench_planner.py --accuracy --counts 10 100 --maps 20
+     [--step 0.25 --verify-step none]   (planner options, in any mode)
 
 Maps (seeded, so every run sees the same ones): obstacles of radius 1-3 m dropped uniformly in a
 square whose area grows with the count (one obstacle per 100 m² on average, about 12 % of the
@@ -60,7 +61,7 @@ def random_map(count: int, seed: int, dim: int = 2):
     return tuple(start.tolist()), direction, tuple(dest.tolist()), direction, obstacles
 
 
-def bench(count: int, repeats: int, dim: int, maps: int) -> dict:
+def bench(count: int, repeats: int, dim: int, maps: int, options: dict) -> dict:
     params = GuidanceParams()
     times_ms: list[float] = []
     rejected = []
@@ -69,7 +70,9 @@ def bench(count: int, repeats: int, dim: int, maps: int) -> dict:
     for seed in range(maps):
         start, sdir, dest, ddir, obstacles = random_map(count, seed, dim)
         try:
-            report = plan(start, sdir, dest, ddir, obstacles, params, speed_m_s=SPEED_M_S)
+            report = plan(
+                start, sdir, dest, ddir, obstacles, params, speed_m_s=SPEED_M_S, **options
+            )
         except NoRouteError:
             rejected.append(seed)
             continue
@@ -77,7 +80,7 @@ def bench(count: int, repeats: int, dim: int, maps: int) -> dict:
         flyouts.append(report.flyouts)
         for _ in range(repeats):
             t0 = time.perf_counter()
-            plan(start, sdir, dest, ddir, obstacles, params, speed_m_s=SPEED_M_S)
+            plan(start, sdir, dest, ddir, obstacles, params, speed_m_s=SPEED_M_S, **options)
             times_ms.append((time.perf_counter() - t0) * 1e3)
     return {
         "count": count,
@@ -122,14 +125,14 @@ def paper_maps() -> dict:
     }
 
 
-def paper(repeats: int) -> None:
+def paper(repeats: int, options: dict) -> None:
     """Route, clearance and planner time on the paper's maps (obstacles numbered from 1)."""
     params = GuidanceParams()
     for name, (start, sdir, speed, dest, ddir, obstacles) in paper_maps().items():
         times = []
         for _ in range(repeats):
             t0 = time.perf_counter()
-            report = plan(start, sdir, dest, ddir, obstacles, params, speed_m_s=speed)
+            report = plan(start, sdir, dest, ddir, obstacles, params, speed_m_s=speed, **options)
             times.append((time.perf_counter() - t0) * 1e3)
         route = []
         for wp in report.waypoints[:-1]:
@@ -143,7 +146,7 @@ def paper(repeats: int) -> None:
         )
 
 
-def accuracy(count: int, maps: int, fine_dt_s: float) -> None:
+def accuracy(count: int, maps: int, fine_dt_s: float, options: dict) -> None:
     """How much the accepted route's clearance moves between the planner's fly-out step and a
     fine step (what the clearance margin must cover)."""
     from genex_companion.core.simulator import fly
@@ -153,7 +156,9 @@ def accuracy(count: int, maps: int, fine_dt_s: float) -> None:
     for seed in range(maps):
         start, sdir, dest, ddir, obstacles = random_map(count, seed)
         try:
-            report = plan(start, sdir, dest, ddir, obstacles, params, speed_m_s=SPEED_M_S)
+            report = plan(
+                start, sdir, dest, ddir, obstacles, params, speed_m_s=SPEED_M_S, **options
+            )
         except NoRouteError:
             continue
         velocity = tuple(SPEED_M_S * d for d in sdir)
@@ -167,6 +172,13 @@ def accuracy(count: int, maps: int, fine_dt_s: float) -> None:
     )
 
 
+def _reference_us() -> float:
+    """A fixed CPU reference (as bench_core prints) to compare runs on a shared machine."""
+    import timeit
+
+    return min(timeit.repeat("sum(range(100))", number=20000, repeat=5)) / 20000 * 1e6
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=3, help="timed runs per map")
@@ -177,20 +189,33 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--accuracy", action="store_true", help="planner vs fine-step clearance instead"
     )
+    parser.add_argument("--step", type=float, help="flyout_step_m (default: the planner's)")
+    parser.add_argument(
+        "--verify-step", help="verify_step_m, or 'none' to skip (default: the planner's)"
+    )
     args = parser.parse_args(argv)
+    options: dict = {}
+    if args.step is not None:
+        options["flyout_step_m"] = args.step
+    if args.verify_step is not None:
+        vs = args.verify_step
+        options["verify_step_m"] = None if vs.lower() == "none" else float(vs)
     if args.paper:
-        paper(args.repeats)
+        paper(args.repeats, options)
         return 0
     if args.accuracy:
         for count in args.counts:
-            accuracy(count, args.maps, 0.002)
+            accuracy(count, args.maps, 0.002, options)
         return 0
-    print(f"planner benchmark, {args.dim}D, {args.maps} maps x {args.repeats} runs per size")
+    print(
+        f"planner benchmark, {args.dim}D, {args.maps} maps x {args.repeats} runs per size, "
+        f"options {options or 'default'}; reference sum(range(100)): {_reference_us():.2f} us"
+    )
     print(
         f"{'obstacles':>9} {'median ms':>10} {'max ms':>8} {'maps':>5} {'gates':>6} {'flyouts':>8}"
     )
     for count in args.counts:
-        r = bench(count, args.repeats, args.dim, args.maps)
+        r = bench(count, args.repeats, args.dim, args.maps, options)
         print(
             f"{r['count']:>9} {r['median_ms']:>10.1f} {r['max_ms']:>8.1f} {r['maps']:>5} "
             f"{r['mean_gates']:>6.1f} {r['mean_flyouts']:>8.2f}"

@@ -1,30 +1,35 @@
 """Gate planner: which gaps to fly through between start and destination (issue 2).
 
 The paper never says which obstacle pairs to pass between ("it goes between them through the
-different GMPs"). The rule used here, documented in docs/planner.md:
+different GMPs"). The rule used here (docs/planner.md has the reasons and the measurements):
 
 1. Candidate gates. For each obstacle take its `neighbours` nearest obstacles by surface gap.
    The pair (i, j) is a candidate when `make_gate` gives a passable gate (GAP > vehicle width
-   plus margin) and no third obstacle reaches into the ball of radius GAP/2 centred at the GMP,
-   i.e. i and j are the two nearest surfaces to their GMP (a Gabriel graph of the obstacles
-   weighted by their radii; it keeps the gates of the obstacles' Voronoi diagram, the real
-   passages, and drops pairs that have something in between). A blocker k always has
-   gap(i, k) < gap(i, j), so checking the neighbour lists is exact for every listed pair.
-2. Search. Best-first over gate sequences, shortest path through the GMPs first
-   (start -> GMP_1 -> ... -> destination; the empty sequence, straight there, is the first
-   candidate). Each candidate is screened with a predicted path (one cubic Hermite curve per
-   leg, tangents = the waypoints' final directions scaled by the chord); when the prediction or
-   the fly-out first hits obstacle k on leg l, the children insert at leg l each gate of k's
-   cluster (k and the obstacles joined to it by gaps too narrow to pass, which act as one wall).
-3. Acceptance. A candidate is accepted only when a fly-out of the guidance law
-   (`simulator.fly`) reaches the destination with clearance > `clearance_margin_m` everywhere.
-   The fly-out leaves out obstacles far from the route; that is exact when the flight never
-   enters a left-out obstacle's barrier zone (checked afterwards), and it is redone with every
-   obstacle otherwise.
+   plus margin) and no third obstacle reaches into the ball of radius GAP/2 about the GMP:
+   i and j are the two nearest surfaces to their GMP (a Gabriel graph of the obstacles weighted
+   by their radii: the real passages; a pair with something in its gap is not one). A blocker k
+   always has gap(i, k) < gap(i, j), so checking the neighbour lists is exact for listed pairs.
+2. Passing between two neighbours means passing through their GMP: a leg that crosses a gate's
+   disc (radius GAP/2 about the GMP, normal to the pair's axis; in 2D the gap segment) gets
+   that gate inserted ("completion"). So the straight route is taken only when it crosses no gap.
+3. Search. Best-first over routes (sequences of gates), shortest path through the GMPs first
+   (a detour point counts DETOUR_PENALTY_M more). A route is screened with a predicted path
+   (a cubic Hermite curve per leg, tangents = the waypoints' final directions times the chord)
+   and then flown; where the prediction or the fly-out first hits obstacle k on leg l, the
+   children insert at leg l each gate of k's cluster (k and the obstacles joined to it by gaps
+   too narrow to pass: one wall) and detour points beside that cluster (for obstacles with no
+   neighbour on that side, where there is no gate). Legs that failed in a fly-out are not flown
+   again, and of routes failing on the same leg with the same rest only the shortest is expanded.
+4. Acceptance: a fly-out of the guidance law (`simulator.fly`) reaches the destination with
+   clearance > `clearance_margin_m`, at `flyout_step_m` and again at `verify_step_m` (flights
+   near saturation through many GMPs can change with the step). The fly-out goes one leg at a
+   time (the same flight: the guidance's only state is the waypoint index), stops at the first
+   clearance loss, resumes from cached states, and leaves out obstacles far from the predicted
+   path (exact: checked afterwards against their barrier zones, re-flown with all otherwise).
 
-When the queue or the budget runs out the planner raises NoRouteError naming the obstacles that
-blocked the candidates and the gaps that were too narrow. Pure: numpy and the standard library.
-Obstacles are numbered from 1 in messages (their order in the mission), from 0 in the data.
+NoRouteError names the obstacles the candidates hit and the too-narrow gaps; when a grid flood
+fill proves the start and the destination separated, it names the wall. Pure: numpy and the
+standard library. Obstacles are numbered from 1 in messages, from 0 in the data.
 """
 
 from __future__ import annotations
@@ -42,8 +47,6 @@ from genex_companion.core.geometry import Obstacle
 from genex_companion.core.guidance import GuidanceParams, Waypoint
 from genex_companion.core.simulator import fly
 
-# Outcomes of a candidate route, as recorded in PlanReport.candidates.
-ACCEPTED = "accepted"
 # Node ids of the start and the destination in the search (gates are 0, 1, ...).
 _START = -1
 _DEST = -2
@@ -64,6 +67,8 @@ WALL_GRID_CELLS = {2: 100, 3: 32}
 # Default passability threshold (vehicle width + margin) when the caller has none [m].
 DEFAULT_MIN_GAP_M = 1.0
 
+# Outcomes of a candidate route, as recorded in PlanReport.candidates.
+ACCEPTED = "accepted"
 PREDICTED_HIT = "predicted path hits an obstacle"
 FLOWN_HIT = "fly-out hits an obstacle (or loops round a waypoint near it)"
 FINE_HIT = "fly-out at the finer verification step hits an obstacle"

@@ -68,7 +68,7 @@ def check_outcome(start, start_dir, dest, dest_dir, obstacles, speed_m_s):
         for arr in (flight.position_m, flight.velocity_m_s, flight.accel_m_s2):
             assert np.isfinite(arr).all()
         assert flight.peak_accel_m_s2 <= PARAMS.accel_limit_m_s2 * (1.0 + 1e-9)
-    assert math.isfinite(report.min_clearance_m) and report.min_clearance_m > 0.0
+    assert report.min_clearance_m > 0.0  # (inf without obstacles, never nan)
     return report
 
 
