@@ -23,7 +23,8 @@ multirotor:
   drag_comp_lag_s: 0.1           # how fast the autopilot's loops cancel a change of drag
   climb_accel_max_m_s2: 8.0      # thrust headroom above hover
   descent_accel_max_m_s2: 8.0
-  yaw_accel_max_rad_s2: 6.0
+  yaw_accel_max_rad_s2: 10.0
+  tilt_rate_max_rad_s: 2.0       # attitude rate limit when tilting
 
 wind_ned_m_s: [0.0, 0.0, 0.0]    # steady wind (north, east, down)
 

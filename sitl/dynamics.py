@@ -35,7 +35,7 @@ class MultirotorParams:
     drag_comp_lag_s: float = 0.1  # how fast the autopilot's loops pick up a drag change
     climb_accel_max_m_s2: float = 8.0  # thrust headroom above hover
     descent_accel_max_m_s2: float = 8.0  # below hover thrust (never more than g)
-    yaw_accel_max_rad_s2: float = 6.0
+    yaw_accel_max_rad_s2: float = 10.0
     tilt_rate_max_rad_s: float = 2.0  # attitude rate limit when tilting
 
 

@@ -237,6 +237,7 @@ def _segments(inputs: list[Event]) -> dict[str, tuple[float, float]]:
     first("force_set", lambda k: k[1] == 3647)
     first("partial", lambda k: k[1] == 3199)
     first("pos", lambda k: k[1] == 3576)
+    first("yaw90", lambda k: k[1] == 2503 and k[6] == 1.57)
     return found
 
 
@@ -355,6 +356,15 @@ def _measure(s: Series, inputs: list[Event]) -> dict[str, float]:
         math.degrees(math.atan2(sy, sx)) - yaw + 180
     ) % 360 - 180
     m["body_accel_mag_m_s2"] = math.hypot(sx, sy)
+    # Yaw setpoint 90 deg (mask 2503) from north, and turning to face a westward velocity.
+    a, b = seg["yaw90"]
+    yaws = [(t - a, math.degrees(p.yaw)) for t, p in s.att if a <= t <= b]
+    m["yaw90_to_89deg_s"] = next((t for t, y in yaws if y >= 89.0), math.nan)
+    m["yaw90_peak_rate_deg_s"] = max(math.degrees(p.yawspeed) for t, p in s.att if a <= t <= b)
+    a, b = seg["vel_west"]
+    m["vel_west_turn_to_minus_80deg_s"] = next(
+        (t - a for t, p in s.att if a <= t <= b + 3 and -100 < math.degrees(p.yaw) < -80), math.nan
+    )
     # Velocity step (2, 0, 0) from hover.
     a, b = seg["vel_north"]
     m["vel_step_at_0p75s_m_s"] = s.at(a + 0.75).vx
@@ -432,6 +442,9 @@ TOLERANCES: dict[str, tuple[str, Callable[[float, float], bool]]] = {
     "brake_stop_s": _abs(1.0),
     "body_accel_dir_minus_heading_deg": _abs(5.0),
     "body_accel_mag_m_s2": _abs(0.1),
+    "yaw90_to_89deg_s": _abs(0.4),
+    "yaw90_peak_rate_deg_s": _abs(5.0),
+    "vel_west_turn_to_minus_80deg_s": _abs(1.0),
     "vel_step_at_0p75s_m_s": _abs(0.3),
     "vel_step_at_1p95s_m_s": _abs(0.2),
     "vel_step_at_3s_m_s": _abs(0.1),

@@ -59,7 +59,9 @@ Msg = mavlink2.MAVLink_message
 
 EARTH_RADIUS_M = 6378137.0
 MAX_STREAM_HZ = 100.0
-FORCE_MAGIC = 21196.0  # COMPONENT_ARM_DISARM param2: force arm/disarm
+FORCE_MAGIC = 21196.0
+# Heading error -> yaw rate (trace: a 90 deg turn in 1.7 s at <= 71 deg/s).
+YAW_GAIN_PER_S = 3.5  # COMPONENT_ARM_DISARM param2: force arm/disarm
 
 _SENSORS = (
     M.MAV_SYS_STATUS_SENSOR_3D_GYRO
@@ -710,7 +712,9 @@ class Vehicle:
         if c.kind == "setpoint" and self.setpoint is not None:
             if self.setpoint.yaw_rad is not None:
                 err = wrap_pi(self.setpoint.yaw_rad - s.yaw_rad)
-                yaw_rate = max(-lim.yaw_rate_max_rad_s, min(lim.yaw_rate_max_rad_s, 2.5 * err))
+                yaw_rate = max(
+                    -lim.yaw_rate_max_rad_s, min(lim.yaw_rate_max_rad_s, YAW_GAIN_PER_S * err)
+                )
             elif self.setpoint.yaw_rate_rad_s is not None:
                 yaw_rate = max(
                     -lim.yaw_rate_max_rad_s,
@@ -742,7 +746,7 @@ class Vehicle:
         if math.hypot(vel[0], vel[1]) < 1.0:
             return 0.0
         err = wrap_pi(math.atan2(vel[1], vel[0]) - self.body.yaw_rad)
-        return max(-lim.yaw_rate_max_rad_s, min(lim.yaw_rate_max_rad_s, 1.5 * err))
+        return max(-lim.yaw_rate_max_rad_s, min(lim.yaw_rate_max_rad_s, YAW_GAIN_PER_S * err))
 
     def _setpoint_demand(self, now_s, lim, pos, vel):
         sp = self.setpoint
