@@ -59,9 +59,9 @@ Msg = mavlink2.MAVLink_message
 
 EARTH_RADIUS_M = 6378137.0
 MAX_STREAM_HZ = 100.0
-FORCE_MAGIC = 21196.0
+FORCE_MAGIC = 21196.0  # COMPONENT_ARM_DISARM param2: force arm/disarm
 # Heading error -> yaw rate (trace: a 90 deg turn in 1.7 s at <= 71 deg/s).
-YAW_GAIN_PER_S = 3.5  # COMPONENT_ARM_DISARM param2: force arm/disarm
+YAW_GAIN_PER_S = 3.5
 
 _SENSORS = (
     M.MAV_SYS_STATUS_SENSOR_3D_GYRO
