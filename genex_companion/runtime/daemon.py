@@ -546,7 +546,12 @@ class Daemon:
             self._status(now)
 
     def _phase_timeout(self, state: State) -> float:
-        return self.cfg.engage.timeout_s if state is State.ENGAGING else self.cfg.takeoff.timeout_s
+        """Backstop of the engagement and climb: the engage task's own deadlines (arming
+        retries, ACK timeouts) come first and give the specific reason."""
+        if state is State.TAKING_OFF:
+            return self.cfg.takeoff.timeout_s
+        e = self.cfg.engage
+        return e.timeout_s + e.prestream_s + 3.0 * e.command_timeout_s * (e.command_retries + 1)
 
     def _stale_reason(self, now: float) -> str:
         last = self.filter.last
