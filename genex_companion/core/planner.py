@@ -206,8 +206,11 @@ def plan(
         raise ValueError(f"speed_m_s must be a positive number, got {speed_m_s!r}")
     if not math.isfinite(min_gap_m):
         raise ValueError(f"min_gap_m must be finite, got {min_gap_m!r}")
-    if not (math.isfinite(flyout_step_m) and flyout_step_m > 0.0):
-        raise ValueError(f"flyout_step_m must be positive, got {flyout_step_m!r}")
+    for name, step in (("flyout_step_m", flyout_step_m), ("verify_step_m", verify_step_m)):
+        if step is not None and not (math.isfinite(step) and step > 0.0):
+            raise ValueError(f"{name} must be positive, got {step!r}")
+    if not math.isfinite(clearance_margin_m):
+        raise ValueError(f"clearance_margin_m must be finite, got {clearance_margin_m!r}")
     if neighbours is None:
         neighbours = 10 if dim == 2 else 16
 
@@ -240,7 +243,7 @@ def plan(
         min_gap=float(min_gap_m),
         margin=float(clearance_margin_m),
         dt=float(flyout_step_m) / speed,
-        fine_dt=float(verify_step_m) / speed if verify_step_m else None,
+        fine_dt=None if verify_step_m is None else float(verify_step_m) / speed,
     )
     wall: list[tuple[int, ...] | None] = []
 
