@@ -402,6 +402,9 @@ def _measure(s: Series, inputs: list[Event]) -> dict[str, float]:
     ):
         m[f"rate_pre_ekf_{mtype}"] = _rate(s, mtype, 4.6, 9.6)
         m[f"rate_hover_{mtype}"] = _rate(s, mtype, t_to + 12, t_to + 17)
+    m["timesync_requests"] = sum(
+        1 for e in s.events if e.link == 0 and e.msg.get_type() == "TIMESYNC" and e.msg.tc1 == 0
+    )
     hbt = [t for t, _ in s.hb if t_to + 12 < t < t_to + 100]
     m["heartbeat_interval_s"] = (hbt[-1] - hbt[0]) / max(1, len(hbt) - 1)
     # Extra HEARTBEAT on a GCS mode change: delay until the companion link shows LOITER.
@@ -465,6 +468,7 @@ TOLERANCES: dict[str, tuple[str, Callable[[float, float], bool]]] = {
     "land_disarm_heartbeat_s": _abs(1.5),
     "first_lpn_s": _abs(0.5),
     "heartbeat_interval_s": _abs(0.01),
+    "timesync_requests": _abs(1),
     "gcs_mode_heartbeat_delay_s": _abs(0.05),
 }
 for _t in (
