@@ -17,7 +17,7 @@ from __future__ import annotations
 import contextlib
 import math
 import random
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import common as mavlink2
 
@@ -37,6 +37,7 @@ from genex_companion.mavlink.autopilot import (
 from . import control
 from .config import FenceCircle, VehicleConfig
 from .dynamics import G_M_S2, BodyState, ConstantSpeed, Multirotor, wrap_pi
+from .fence import FenceItem, FenceServer
 from .flavors import (
     ATTITUDE,
     AUTOPILOT_VERSION,
@@ -52,6 +53,7 @@ from .flavors import (
     SYS_STATUS,
     SYSTEM_TIME,
 )
+from .outgoing import Out
 from .params import ParamStore, from_wire, wire_value
 
 M = mavlink2
@@ -91,16 +93,6 @@ _DATA_STREAMS[M.MAV_DATA_STREAM_ALL] = tuple(x for v in _DATA_STREAMS.values() f
 
 
 @dataclass(frozen=True)
-class Out:
-    """One outgoing message: `link` None means every link; `raw` forwards bytes unchanged."""
-
-    msg: Msg | None
-    link: int | None = None
-    raw: bytes | None = None
-    exclude_link: int | None = None
-
-
-@dataclass(frozen=True)
 class Setpoint:
     """A parsed SET_POSITION_TARGET_LOCAL_NED in absolute local NED (None: group ignored)."""
 
@@ -110,26 +102,6 @@ class Setpoint:
     yaw_rad: float | None
     yaw_rate_rad_s: float | None
     received_s: float
-
-
-@dataclass
-class FenceItem:
-    command: int
-    param1: float
-    lat_e7: int
-    lon_e7: int
-    frame: int = M.MAV_FRAME_GLOBAL
-
-
-@dataclass
-class _Upload:
-    link: int
-    sysid: int
-    compid: int
-    count: int
-    items: list[FenceItem] = field(default_factory=list)
-    last_request_s: float = 0.0
-    retries: int = 0
 
 
 @dataclass
@@ -195,8 +167,7 @@ class Vehicle:
         self.streams: dict[int, dict[int, list[float]]] = {}
         self.next_heartbeat_s = now_s + (1.0 if autopilot is Autopilot.ARDUPILOT else 0.0)
         self.next_timesync_s = now_s + 10.0
-        self.fence: list[FenceItem] = [self._fence_item(c) for c in config.fence]
-        self.upload: _Upload | None = None
+        self.fence_server = FenceServer(config.fence)
         self.pending: list[Out] = []
         self.events: list[str] = []  # for the runner's log (mode changes, failsafes)
         self._sync_fence_param()
@@ -222,7 +193,11 @@ class Vehicle:
         self.add_link(link)
         out: list[Out] = []
         kind = msg.get_type()
-        handler = getattr(self, "_on_" + kind.lower(), None)
+        handler = (
+            self._on_mission
+            if kind.startswith("MISSION_")
+            else getattr(self, "_on_" + kind.lower(), None)
+        )
         if handler is not None:
             # A field value the spec allows but we cannot use (NaN index, huge id...): ignore.
             with contextlib.suppress(ValueError, TypeError, OverflowError, IndexError, KeyError):
@@ -256,7 +231,7 @@ class Vehicle:
                 m = self._build(mid, now_s)
                 if m is not None:
                     out.append(Out(m, link))
-        self._upload_retry(now_s, out)
+        self.fence_server.tick(now_s, out)
         return out
 
     def truth_row(self) -> tuple:
@@ -1231,185 +1206,25 @@ class Vehicle:
         # Both autopilots broadcast the new value on every link.
         out.append(Out(self._param_value(name, self.params.names.index(name))))
 
-    # fence (mission protocol, mission_type FENCE)
-    @staticmethod
-    def _fence_item(c: FenceCircle) -> FenceItem:
-        cmd = (
-            M.MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION
-            if c.inclusion
-            else M.MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION
-        )
-        return FenceItem(cmd, c.radius_m, round(c.lat_deg * 1e7), round(c.lon_deg * 1e7))
+    # fence (mission protocol, mission_type FENCE): sitl.fence
+    @property
+    def fence(self) -> list[FenceItem]:
+        return self.fence_server.items
 
     def fence_circles(self) -> list[FenceCircle]:
-        return [
-            FenceCircle(
-                it.lat_e7 / 1e7,
-                it.lon_e7 / 1e7,
-                it.param1,
-                it.command == M.MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION,
-            )
-            for it in self.fence
-            if it.command
-            in (M.MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION, M.MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION)
-        ]
+        return self.fence_server.circles()
 
     def _sync_fence_param(self) -> None:
         if "FENCE_TOTAL" in self.params:
-            self.params.values["FENCE_TOTAL"] = float(len(self.fence))
+            self.params.values["FENCE_TOTAL"] = float(len(self.fence_server.items))
 
-    def _mission_ack(self, out, link, sysid, compid, result, mtype) -> None:
-        out.append(Out(M.MAVLink_mission_ack_message(sysid, compid, result, mtype), link))
-
-    def _on_mission_request_list(self, msg, now_s, link, out) -> None:
+    def _on_mission(self, msg, now_s, link, out) -> None:
         if not self._for_us(msg):
             return
-        count = len(self.fence) if msg.mission_type == M.MAV_MISSION_TYPE_FENCE else 0
-        out.append(
-            Out(
-                M.MAVLink_mission_count_message(
-                    msg.get_srcSystem(), msg.get_srcComponent(), count, msg.mission_type
-                ),
-                link,
-            )
-        )
-
-    def _on_mission_request_int(self, msg, now_s, link, out) -> None:
-        if not self._for_us(msg):
-            return
-        src, comp = msg.get_srcSystem(), msg.get_srcComponent()
-        if msg.mission_type != M.MAV_MISSION_TYPE_FENCE or not 0 <= msg.seq < len(self.fence):
-            self._mission_ack(
-                out, link, src, comp, M.MAV_MISSION_INVALID_SEQUENCE, msg.mission_type
-            )
-            return
-        it = self.fence[msg.seq]
-        out.append(
-            Out(
-                M.MAVLink_mission_item_int_message(
-                    src,
-                    comp,
-                    msg.seq,
-                    it.frame,
-                    it.command,
-                    0,
-                    0,
-                    it.param1,
-                    0.0,
-                    0.0,
-                    0.0,
-                    it.lat_e7,
-                    it.lon_e7,
-                    0.0,
-                    M.MAV_MISSION_TYPE_FENCE,
-                ),
-                link,
-            )
-        )
-
-    _on_mission_request = _on_mission_request_int  # deprecated float variant: answer with INT
-
-    def _on_mission_count(self, msg, now_s, link, out) -> None:
-        if not self._for_us(msg):
-            return
-        src, comp = msg.get_srcSystem(), msg.get_srcComponent()
-        if msg.mission_type != M.MAV_MISSION_TYPE_FENCE:
-            self._mission_ack(out, link, src, comp, M.MAV_MISSION_UNSUPPORTED, msg.mission_type)
-            return
-        if msg.count == 0:
-            self.fence, self.upload = [], None
-            self._sync_fence_param()
-            self._mission_ack(out, link, src, comp, M.MAV_MISSION_ACCEPTED, msg.mission_type)
-            return
-        if msg.count > 100:
-            self._mission_ack(out, link, src, comp, M.MAV_MISSION_NO_SPACE, msg.mission_type)
-            return
-        self.upload = _Upload(link, src, comp, msg.count, last_request_s=now_s)
-        out.append(
-            Out(M.MAVLink_mission_request_int_message(src, comp, 0, M.MAV_MISSION_TYPE_FENCE), link)
-        )
-
-    def _on_mission_item_int(self, msg, now_s, link, out) -> None:
-        if not self._for_us(msg):
-            return
-        up = self.upload
-        src, comp = msg.get_srcSystem(), msg.get_srcComponent()
-        if up is None or msg.mission_type != M.MAV_MISSION_TYPE_FENCE:
-            self._mission_ack(out, link, src, comp, M.MAV_MISSION_DENIED, msg.mission_type)
-            return
-        if msg.seq != len(up.items):
-            out.append(
-                Out(
-                    M.MAVLink_mission_request_int_message(
-                        src, comp, len(up.items), M.MAV_MISSION_TYPE_FENCE
-                    ),
-                    link,
-                )
-            )
-            return
-        error = _fence_item_error(msg)
-        if error is not None:
-            self.upload = None
-            self._mission_ack(out, link, src, comp, error, M.MAV_MISSION_TYPE_FENCE)
-            return
-        lat_e7, lon_e7 = int(msg.x), int(msg.y)
-        if msg.get_type() == "MISSION_ITEM":  # float degrees
-            lat_e7, lon_e7 = round(msg.x * 1e7), round(msg.y * 1e7)
-        up.items.append(FenceItem(msg.command, float(msg.param1), lat_e7, lon_e7))
-        up.last_request_s, up.retries = now_s, 0
-        if len(up.items) == up.count:
-            self.fence, self.upload = up.items, None
-            self._sync_fence_param()
-            self.events.append(f"fence uploaded: {len(self.fence)} items")
-            self._mission_ack(
-                out, link, src, comp, M.MAV_MISSION_ACCEPTED, M.MAV_MISSION_TYPE_FENCE
-            )
-        else:
-            out.append(
-                Out(
-                    M.MAVLink_mission_request_int_message(
-                        src, comp, len(up.items), M.MAV_MISSION_TYPE_FENCE
-                    ),
-                    link,
-                )
-            )
-
-    _on_mission_item = _on_mission_item_int
-
-    def _on_mission_clear_all(self, msg, now_s, link, out) -> None:
-        if not self._for_us(msg):
-            return
-        src, comp = msg.get_srcSystem(), msg.get_srcComponent()
-        if msg.mission_type == M.MAV_MISSION_TYPE_FENCE:
-            self.fence = []
-            self._sync_fence_param()
-        self._mission_ack(out, link, src, comp, M.MAV_MISSION_ACCEPTED, msg.mission_type)
-
-    def _upload_retry(self, now_s: float, out: list[Out]) -> None:
-        up = self.upload
-        if up is None or now_s - up.last_request_s < 1.5:
-            return
-        if up.retries >= 5:
-            self.upload = None
-            self._mission_ack(
-                out,
-                up.link,
-                up.sysid,
-                up.compid,
-                M.MAV_MISSION_OPERATION_CANCELLED,
-                M.MAV_MISSION_TYPE_FENCE,
-            )
-            return
-        up.retries += 1
-        up.last_request_s = now_s
-        out.append(
-            Out(
-                M.MAVLink_mission_request_int_message(
-                    up.sysid, up.compid, len(up.items), M.MAV_MISSION_TYPE_FENCE
-                ),
-                up.link,
-            )
-        )
+        event = self.fence_server.handle(msg, now_s, link, out)
+        if event:
+            self.events.append(event)
+        self._sync_fence_param()
 
     # misc
     def _on_ping(self, msg, now_s, link, out) -> None:
@@ -1437,29 +1252,6 @@ def _kind(sp: Setpoint) -> str:
     if sp.pos_ned_m is not None:
         return "pos"
     return "vel" if sp.vel_ned_m_s is not None else "acc"
-
-
-def _fence_item_error(msg) -> int | None:
-    if msg.command not in (
-        M.MAV_CMD_NAV_FENCE_RETURN_POINT,
-        M.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION,
-        M.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION,
-        M.MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION,
-        M.MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION,
-    ):
-        return M.MAV_MISSION_UNSUPPORTED
-    circle = msg.command in (
-        M.MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION,
-        M.MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION,
-    )
-    if circle and not (math.isfinite(msg.param1) and msg.param1 > 0):
-        return M.MAV_MISSION_INVALID_PARAM1
-    scale = 1.0 if msg.get_type() == "MISSION_ITEM" else 1e-7
-    if not (math.isfinite(msg.x) and -90 <= msg.x * scale <= 90):
-        return M.MAV_MISSION_INVALID_PARAM5_X
-    if not (math.isfinite(msg.y) and -180 <= msg.y * scale <= 180):
-        return M.MAV_MISSION_INVALID_PARAM6_Y
-    return None
 
 
 def _f(value: float) -> float:
