@@ -64,6 +64,8 @@ MAX_STREAM_HZ = 100.0
 FORCE_MAGIC = 21196.0  # COMPONENT_ARM_DISARM param2: force arm/disarm
 # Heading error -> yaw rate (trace: a 90 deg turn in 1.7 s at <= 71 deg/s).
 YAW_GAIN_PER_S = 3.5
+# Touchdown to "landed" (ArduCopter trace: ground hit at 20.4 s, disarmed in LAND at 22.5 s).
+LAND_DETECT_S = {Autopilot.ARDUPILOT: 2.1, Autopilot.PX4: 1.0}
 
 _SENSORS = (
     M.MAV_SYS_STATUS_SENSOR_3D_GYRO
@@ -599,18 +601,22 @@ class Vehicle:
         landing = self.ctrl.kind == "land" or (
             self.ctrl.kind == "rtl" and self.ctrl.phase == "land"
         )
-        if landing or self.flown:
-            delay = self._p("COM_DISARM_LAND") if not self._ap else 2.1
-            if not self._ap or landing:
-                pass
-            else:
-                delay = self._p("DISARM_DELAY")
-        else:
-            delay = self._p("COM_DISARM_PRFLT") if not self._ap else self._p("DISARM_DELAY")
-        since = self.touchdown_s if self.touchdown_s is not None else self.ground_since_s
-        if delay > 0 and now_s - since >= delay:
+        if self.touchdown_s is None:  # armed and never flown: the pre-flight auto-disarm
+            delay = self._p("DISARM_DELAY") if self._ap else self._p("COM_DISARM_PRFLT")
+            if delay > 0 and now_s - self.ground_since_s >= delay:
+                self._disarm(now_s, reason="auto")
+            return
+        # Landed after a flight: the land detector needs a moment, then the flavor's disarm.
+        detect_s = LAND_DETECT_S[self.autopilot]
+        if now_s - self.touchdown_s < detect_s:
+            return
+        self.landed_state = M.MAV_LANDED_STATE_ON_GROUND
+        if self._ap:  # LAND disarms at once; elsewhere DISARM_DELAY (0: never)
+            delay = 0.0 if landing else (self._p("DISARM_DELAY") or None)
+        else:  # COM_DISARM_LAND (negative: never)
+            delay = self._p("COM_DISARM_LAND") if self._p("COM_DISARM_LAND") >= 0 else None
+        if delay is not None and now_s - self.touchdown_s - detect_s >= delay:
             self._disarm(now_s, reason="auto")
-            self.landed_state = M.MAV_LANDED_STATE_ON_GROUND
 
     # ----------------------------------------------------------------- physics + controllers
     def _physics(self, now_s: float) -> None:

@@ -322,3 +322,32 @@ def test_cli_help_lists_every_option():
     for opt in ("--autopilot", "--truth", "--home", "--config", "--connect", "--listen",
                 "--fence", "--signing-key", "--model", "--ekf-ready", "--param"):  # fmt: skip
         assert opt in r.stdout
+
+
+def test_signing_key_refuses_unsigned_requests_and_answers_signed_ones(sitl):
+    key = bytes(range(32))
+    v = sitl("--autopilot", "px4", "--listen", "udpin:127.0.0.1:0", "--signing-key", key.hex())
+    port = v.port(0)
+    v.wait_started()
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.settimeout(0.3)
+
+    def ask(codec: MavCodec) -> list:
+        sock.sendto(codec.encode(codec.param_request_read_encode(1, 1, b"COM_OF_LOSS_T", -1)),
+                    ("127.0.0.1", port))  # fmt: skip
+        got, end = [], time.monotonic() + 1.5
+        while time.monotonic() < end and not got:
+            with contextlib.suppress(TimeoutError):
+                got = [m for m in reader.decode(sock.recv(65536)) if m.get_type() == "PARAM_VALUE"]
+        return got
+
+    reader = MavCodec(255, 190, signing_key=key)
+    try:
+        # GIVEN a vehicle with a signing key  WHEN an unsigned request arrives  THEN no answer
+        assert ask(MavCodec(255, 190)) == []
+        # WHEN the same request is signed with the key  THEN it is answered (and signed)
+        assert ask(MavCodec(255, 191, signing_key=key))
+    finally:
+        sock.close()
+    assert v.stop() == 0
+    assert int(re.search(r"(\d+) unsigned refused", v.log()).group(1)) >= 1

@@ -279,3 +279,17 @@ def test_armed_on_the_ground_without_takeoff_auto_disarms():
     assert p.vehicle.armed
     p.run(1.0)
     assert not p.vehicle.armed  # COM_DISARM_PRFLT 10 s
+
+
+def test_ardupilot_touchdown_in_guided_lands_then_disarms_after_disarm_delay():
+    # GIVEN ArduPilot hovering in GUIDED
+    p = _offboard(AP)
+    # WHEN a position setpoint below the ground brings it down
+    p.stream(10.0, mask=TYPE_MASK_POSITION_ONLY, pos=(0.0, 0.0, 1.0))
+    assert p.body.on_ground and p.vehicle.armed
+    # THEN the land detector reports landed ~2 s after touchdown, still armed
+    p.run(2.5)
+    assert p.vehicle.landed_state == M.MAV_LANDED_STATE_ON_GROUND and p.vehicle.armed
+    # AND DISARM_DELAY (10 s) later it disarms, still in GUIDED
+    p.run(10.0)
+    assert not p.vehicle.armed and p.mode == "GUIDED"
