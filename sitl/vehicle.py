@@ -624,6 +624,7 @@ class Vehicle:
         demand, yaw_rate, motors = self._demand(now_s, lim)
         if self.cspeed is not None and self.cspeed_active:
             self.cspeed.step(self.dt_s, demand)
+            self.prev_demand = demand
             return
         self.model.step(
             self.dt_s,
@@ -649,9 +650,8 @@ class Vehicle:
             return (0.0, 0.0, 0.0), 0.0, False
         pos = (s.north_m, s.east_m, s.down_m)
         vel = (s.vn_m_s, s.ve_m_s, s.vd_m_s)
-        yaw_rate = 0.0
         if c.kind == "setpoint" and self.setpoint is not None:
-            demand, yaw_rate = self._setpoint_demand(now_s, lim, pos, vel)
+            demand = self._setpoint_demand(now_s, lim, pos, vel)
         elif c.kind == "takeoff":
             if now_s < c.takeoff_cmd_s + self.fcfg.takeoff_spool_s:
                 return (0.0, 0.0, 0.0), 0.0, True
@@ -686,22 +686,18 @@ class Vehicle:
             demand = (0.0, 0.0, self._pilot_vertical(vel, s.on_ground))
         else:
             demand = (0.0, 0.0, 0.0)
-        if c.kind != "setpoint" or (
-            self.setpoint and self.setpoint.yaw_rad is None and self.setpoint.yaw_rate_rad_s is None
-        ):
-            yaw_rate = self._auto_yaw(lim, vel) if c.kind != "setpoint" or self._ap else 0.0
-        if c.kind == "setpoint" and self.setpoint is not None:
-            if self.setpoint.yaw_rad is not None:
-                err = wrap_pi(self.setpoint.yaw_rad - s.yaw_rad)
-                yaw_rate = max(
-                    -lim.yaw_rate_max_rad_s, min(lim.yaw_rate_max_rad_s, YAW_GAIN_PER_S * err)
-                )
-            elif self.setpoint.yaw_rate_rad_s is not None:
-                yaw_rate = max(
-                    -lim.yaw_rate_max_rad_s,
-                    min(lim.yaw_rate_max_rad_s, self.setpoint.yaw_rate_rad_s),
-                )
-        return demand, yaw_rate, True
+        return demand, self._yaw_rate(lim, vel), True
+
+    def _yaw_rate(self, lim: control.Limits, vel: tuple[float, float, float]) -> float:
+        """Yaw rate demand: a yaw or yaw-rate setpoint if one is obeyed, else the auto yaw."""
+        sp = self.setpoint if self.ctrl.kind == "setpoint" else None
+        max_rate = lim.yaw_rate_max_rad_s
+        if sp is not None and sp.yaw_rad is not None:
+            err = wrap_pi(sp.yaw_rad - self.body.yaw_rad)
+            return control.clamp(YAW_GAIN_PER_S * err, -max_rate, max_rate)
+        if sp is not None and sp.yaw_rate_rad_s is not None:
+            return control.clamp(sp.yaw_rate_rad_s, -max_rate, max_rate)
+        return self._auto_yaw(lim, vel)
 
     def _throttle_low(self) -> bool:
         return self._ap and self.fcfg.rc_throttle == "low"
@@ -744,13 +740,13 @@ class Vehicle:
                 self.prev_demand,
                 self.dt_s,
                 accel_ff=sp.acc_ned_m_s2,
-            ), 0.0
+            )
         if sp.vel_ned_m_s is not None:
             if self.cspeed_active:
                 self._stop_cspeed()
             return control.velocity_demand(
                 sp.vel_ned_m_s, sp.acc_ned_m_s2, vel, lim, self.prev_demand, self.dt_s
-            ), 0.0
+            )
         acc = sp.acc_ned_m_s2 or (0.0, 0.0, 0.0)
         if self.cspeed is not None and not self.cspeed_active and self.airborne:
             self.cspeed.start()
@@ -763,7 +759,7 @@ class Vehicle:
         if self.flavor.jerk_limits_accel_setpoints:
             # ArduCopter shapes accel targets with PSC_JERK_XY (trace: 27 deg of tilt in 0.96 s).
             acc = control.slew(acc, self.prev_demand, lim.jerk_m_s3 * self.dt_s)
-        return acc, 0.0
+        return acc
 
     def _stop_cspeed(self) -> None:
         self.cspeed_active = False

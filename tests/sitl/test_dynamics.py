@@ -137,10 +137,13 @@ def test_constant_speed_model_is_selectable_and_flies_at_v():
     p.airborne(5.0)
     p.stream(1.2)
     assert p.set_mode("OFFBOARD").result == 0
-    # WHEN accel setpoints stream  THEN the speed is V and the height is held
+    # WHEN a 1 m/s^2 east accel streams for 2 s (normal to the velocity, nose north)
     p.stream(2.0, acc=(0.0, 1.0, 0.0))
+    # THEN the speed is V, the height is held, and it has turned east by about a t / V rad
     assert math.hypot(p.body.vn_m_s, p.body.ve_m_s) == pytest.approx(4.0, abs=1e-6)
     assert -p.body.down_m == pytest.approx(5.0, abs=0.05)
+    heading = math.atan2(p.body.ve_m_s, p.body.vn_m_s)
+    assert heading == pytest.approx(1.0 * 1.85 / 4.0, abs=0.06)
     # WHEN the stream stops  THEN the failsafe hold brakes it like a multirotor
     p.run(6.0)
     assert p.mode == "AUTO.LOITER"
