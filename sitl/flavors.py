@@ -57,6 +57,40 @@ _AP_NEEDS_POSITION = _AP_POSITION_CONTROLLED
 _AP_ARMABLE = frozenset({"STABILIZE", "ACRO", "ALT_HOLD", "GUIDED", "LOITER", "POSHOLD"})
 
 
+# What the autopilot's controllers do in each mode: "offboard" obeys the companion's setpoints
+# (GUIDED / OFFBOARD), "hold" holds position, "manual" is a stick mode with the sticks as
+# configured (rc_throttle), "land", "rtl" and "takeoff" are what they say.
+_AP_CONTROLLER = {
+    "GUIDED": "offboard",
+    "LAND": "land",
+    "RTL": "rtl",
+    "SMART_RTL": "rtl",
+    "LOITER": "hold",
+    "BRAKE": "hold",
+    "POSHOLD": "hold",
+    "AUTO": "hold",
+    "CIRCLE": "hold",
+    "STABILIZE": "manual",
+    "ACRO": "manual",
+    "ALT_HOLD": "manual",
+    "GUIDED_NOGPS": "manual",
+}
+_PX4_CONTROLLER = {
+    "OFFBOARD": "offboard",
+    "AUTO.LAND": "land",
+    "AUTO.RTL": "rtl",
+    "AUTO.TAKEOFF": "takeoff",
+    "AUTO.LOITER": "hold",
+    "AUTO.MISSION": "hold",
+    "AUTO.READY": "hold",
+    "POSCTL": "hold",
+    "ALTCTL": "manual",
+    "MANUAL": "manual",
+    "STABILIZED": "manual",
+    "ACRO": "manual",
+}
+
+
 @dataclass(frozen=True)
 class Flavor:
     """Everything the vehicle does differently per autopilot."""
@@ -116,6 +150,11 @@ class Flavor:
         else:  # ACRO
             bits |= manual
         return bits
+
+    def controller(self, mode: str) -> str:
+        """offboard, hold, manual, land, rtl or takeoff (see the tables above)."""
+        table = _AP_CONTROLLER if self.autopilot is Autopilot.ARDUPILOT else _PX4_CONTROLLER
+        return table.get(mode, "hold")
 
     def position_controlled(self, mode: str) -> bool:
         if self.autopilot is Autopilot.ARDUPILOT:

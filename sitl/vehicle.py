@@ -832,22 +832,21 @@ class Vehicle:
         if f.position_controlled(mode):
             # GUIDED_ENABLED shows at once on entering a position mode; it clears ~1 s late.
             self.last_pos_ctrl_s = now_s
-        if mode == f.offboard_mode:
-            if self._ap:
-                self._start_hold() if self.airborne else self._set_ctrl("idle")
-            else:
+        kind = f.controller(mode)
+        if kind == "offboard":  # ArduPilot holds until a setpoint; PX4 flies the last one
+            if not self._ap:
                 self._set_ctrl("setpoint")
-        elif mode in (f.land_mode,):
-            self._set_ctrl("land")
-        elif mode == f.rtl_mode:
-            self._set_ctrl("rtl")
-            self.ctrl.phase = "climb"
-        elif f.takeoff_mode is not None and mode == f.takeoff_mode:
+            elif self.airborne:
+                self._start_hold()
+            else:
+                self._set_ctrl("idle")
+        elif kind == "takeoff":
             self._start_takeoff(now_s, self._p("MIS_TAKEOFF_ALT"))
-        elif f.position_controlled(mode):
+        elif kind == "hold":
             self._start_hold()
         else:
-            self._set_ctrl("manual")
+            self._set_ctrl(kind)
+            self.ctrl.phase = "climb" if kind == "rtl" else ""
         if mode != prev:
             self.events.append(f"mode {prev} -> {mode}")
             if f.extra_heartbeat_on_mode_change:
