@@ -111,11 +111,9 @@ class Flavor:
     denied_streams: frozenset[int]  # SET_MESSAGE_INTERVAL refused (ArduPilot: ODOMETRY)
     extra_heartbeat_on_mode_change: bool
     params_bytewise: bool  # PARAM_VALUE int encoding
-    unused_param_is_nan: bool
     capabilities: int
     flight_sw_version: int
     flight_custom_version: bytes
-    loss_param: str  # COM_OF_LOSS_T / GUID_TIMEOUT
     arm_refused_result: int
     mode_refused_result: int
     boot_status_s: float  # HEARTBEAT system_status BOOT for this long
@@ -198,11 +196,9 @@ ARDUPILOT = Flavor(
     denied_streams=frozenset({ODOMETRY}),
     extra_heartbeat_on_mode_change=True,
     params_bytewise=False,
-    unused_param_is_nan=False,
     capabilities=CAP_ARDUPILOT,
     flight_sw_version=0x04070000,
     flight_custom_version=b"90700977",
-    loss_param="GUID_TIMEOUT",
     arm_refused_result=M.MAV_RESULT_FAILED,
     mode_refused_result=M.MAV_RESULT_FAILED,
     boot_status_s=2.0,
@@ -247,11 +243,9 @@ PX4 = Flavor(
     denied_streams=frozenset(),
     extra_heartbeat_on_mode_change=False,
     params_bytewise=True,
-    unused_param_is_nan=True,
     capabilities=CAP_PX4,
     flight_sw_version=0x010F00FF,  # v1.15.0 release
     flight_custom_version=b"00000000",
-    loss_param="COM_OF_LOSS_T",
     # PX4 Commander answers a refused arm or mode switch with TEMPORARILY_REJECTED.
     arm_refused_result=M.MAV_RESULT_TEMPORARILY_REJECTED,
     mode_refused_result=M.MAV_RESULT_TEMPORARILY_REJECTED,
