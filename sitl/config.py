@@ -62,6 +62,7 @@ class FlavorConfig:
     attitude_ready_s: float  # arming in a non-position mode possible this long after boot
     takeoff_spool_s: float  # from NAV_TAKEOFF to lift-off
     rc_throttle: str = "center"  # ArduPilot manual-throttle modes: "center" holds, "low" sinks
+    offboard_min_stream_s: float = 1.0  # PX4: setpoints at > 2 Hz this long before OFFBOARD
     params: dict[str, float] = field(default_factory=dict)
 
 
@@ -155,10 +156,19 @@ def parse_fence(where: str, raw: Any) -> tuple[FenceCircle, ...]:
 
 def _flavor(where: str, raw: Any, default: FlavorConfig, autopilot: Autopilot) -> FlavorConfig:
     d = _mapping(
-        where, raw, {"ekf_ready_s", "attitude_ready_s", "takeoff_spool_s", "rc_throttle", "params"}
+        where,
+        raw,
+        {
+            "ekf_ready_s",
+            "attitude_ready_s",
+            "takeoff_spool_s",
+            "rc_throttle",
+            "params",
+            "offboard_min_stream_s",
+        },
     )
     out = default
-    for key in ("ekf_ready_s", "attitude_ready_s", "takeoff_spool_s"):
+    for key in ("ekf_ready_s", "attitude_ready_s", "takeoff_spool_s", "offboard_min_stream_s"):
         if key in d:
             out = replace(out, **{key: _num(f"{where}.{key}", d[key], lo=0, hi=600)})
     if "rc_throttle" in d:

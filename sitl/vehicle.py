@@ -524,8 +524,10 @@ class Vehicle:
         return None
 
     def _offboard_available(self, now_s: float) -> bool:
-        """PX4: setpoints have streamed at > 2 Hz for at least 1 s and are still coming."""
-        return now_s - self.last_setpoint_s <= 0.5 and now_s - self.stream_start_s >= 1.0
+        """PX4: setpoints have streamed at > 2 Hz for offboard_min_stream_s (1 s, the PX4 docs'
+        rule) and are still coming (0: PX4 Commander's own check, any fresh setpoint)."""
+        fresh = now_s - self.last_setpoint_s <= 0.5
+        return fresh and now_s - self.stream_start_s >= self.fcfg.offboard_min_stream_s
 
     def _rules(self, now_s: float) -> None:
         if self.flavor.position_controlled(self.mode):

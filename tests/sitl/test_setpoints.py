@@ -293,3 +293,17 @@ def test_ardupilot_touchdown_in_guided_lands_then_disarms_after_disarm_delay():
     # AND DISARM_DELAY (10 s) later it disarms, still in GUIDED
     p.run(10.0)
     assert not p.vehicle.armed and p.mode == "GUIDED"
+
+
+def test_px4_offboard_min_stream_zero_accepts_the_first_fresh_setpoint():
+    # GIVEN the Commander-like setting (offboard_min_stream_s 0)
+    from dataclasses import replace
+
+    from tests.sitl.harness import config
+
+    cfg = config()
+    p = Pair(PX4, replace(cfg, px4=replace(cfg.px4, offboard_min_stream_s=0.0)))
+    p.airborne(3.0)
+    # WHEN one setpoint has arrived  THEN OFFBOARD is accepted at once
+    p.setpoint()
+    assert p.set_mode("OFFBOARD").result == M.MAV_RESULT_ACCEPTED
