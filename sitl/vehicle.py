@@ -568,7 +568,7 @@ class Vehicle:
         elif now_s - self.last_setpoint_s > self._p("COM_OF_LOSS_T"):
             self.failsafe = True
             self._enter_mode(self.flavor.hold_mode, now_s)
-            self._text(M.MAV_SEVERITY_CRITICAL, "Failsafe activated: no offboard signal, Hold")
+            self._text(M.MAV_SEVERITY_CRITICAL, "Failsafe activated")
             self.events.append("offboard loss: failsafe to AUTO.LOITER")
 
     def _ground_rules(self, now_s: float) -> None:
