@@ -51,7 +51,9 @@ class TruthWriter:
     def write(self, row: tuple, now_s: float) -> None:
         if now_s < self.next_s:
             return
-        self.next_s = max(self.next_s + self.period_s, now_s - self.period_s)
+        # On the rate's grid while on time; after a late tick never two rows closer than half
+        # a period (no catch-up bursts).
+        self.next_s = max(self.next_s + self.period_s, now_s + 0.5 * self.period_s)
         t, n, e, d, vn, ve, vd, mode, armed = row
         self.file.write(
             f"{t:.3f},{n:.4f},{e:.4f},{d:.4f},{vn:.4f},{ve:.4f},{vd:.4f},{mode},{armed}\n"
