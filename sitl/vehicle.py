@@ -564,12 +564,18 @@ class Vehicle:
                     self._start_hold()  # GUIDED stays; velocity/accel targets zeroed: brake
                 else:
                     self.setpoint = Setpoint(sp.pos_ned_m, None, None, sp.yaw_rad, None, now_s)
-                self.events.append("GUID_TIMEOUT: no setpoint, stopping")
+                self.events.append(
+                    f"GUID_TIMEOUT: stopping at t={now_s - self.boot_s:.3f}s, "
+                    f"last setpoint t={sp.received_s - self.boot_s:.3f}s"
+                )
         elif now_s - self.last_setpoint_s > self._p("COM_OF_LOSS_T"):
             self.failsafe = True
             self._enter_mode(self.flavor.hold_mode, now_s)
             self._text(M.MAV_SEVERITY_CRITICAL, "Failsafe activated")
-            self.events.append("offboard loss: failsafe to AUTO.LOITER")
+            self.events.append(
+                f"offboard loss: failsafe to AUTO.LOITER at t={now_s - self.boot_s:.3f}s, "
+                f"last setpoint t={self.last_setpoint_s - self.boot_s:.3f}s"
+            )
 
     def _ground_rules(self, now_s: float) -> None:
         s = self.body

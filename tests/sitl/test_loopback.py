@@ -42,8 +42,10 @@ class Sitl:
         self._err = self.stderr_path.open("w")
         self.proc = subprocess.Popen(
             [sys.executable, "-m", "sitl.cli", *args],
-            cwd=ROOT, stdout=subprocess.DEVNULL, stderr=self._err,
-        )  # fmt: skip
+            cwd=ROOT,
+            stdout=subprocess.DEVNULL,
+            stderr=self._err,
+        )
 
     def log(self) -> str:
         return self.stderr_path.read_text()
@@ -169,8 +171,18 @@ async def _mavsdk_fly(url: str, *, ardupilot: bool) -> tuple[float, dict]:
 def test_px4_flavor_with_mavsdk_offboard_accel_and_offboard_loss_failsafe(sitl):
     # GIVEN MAVSDK listening like a companion and the PX4-flavored vehicle sending to it
     port = free_udp_port()
-    v = sitl("--autopilot", "px4", "--connect", f"udpout:127.0.0.1:{port}", "--local-port", "0",
-             "--listen", "udpin:127.0.0.1:0", "--ekf-ready", "1")  # fmt: skip
+    v = sitl(
+        "--autopilot",
+        "px4",
+        "--connect",
+        f"udpout:127.0.0.1:{port}",
+        "--local-port",
+        "0",
+        "--listen",
+        "udpin:127.0.0.1:0",
+        "--ekf-ready",
+        "1",
+    )
     monitor = Monitor()
 
     async def scenario():
@@ -190,10 +202,15 @@ def test_px4_flavor_with_mavsdk_offboard_accel_and_offboard_loss_failsafe(sitl):
     # AND when the stream stopped, the failsafe fired COM_OF_LOSS_T (1 s) later: AUTO.LOITER
     fs = [t for t, m in monitor.of("STATUSTEXT", since=closed - 1.0) if "Failsafe" in m.text]
     assert fs, v.log()
-    assert 0.85 <= fs[0] - closed <= 1.6
+    assert 0.85 <= fs[0] - closed <= 3.0  # MAVSDK may send a last setpoint while closing
     last_hb = monitor.of("HEARTBEAT")[-1][1]
     assert last_hb.custom_mode == 50593792  # AUTO.LOITER
-    assert "offboard loss" in v.log()
+    # AND on the vehicle's own clock the failsafe came COM_OF_LOSS_T after the last setpoint
+    at, last = map(
+        float,
+        re.search(r"offboard loss.* t=([\d.]+)s, last setpoint t=([\d.]+)s", v.log()).groups(),
+    )
+    assert at - last == pytest.approx(1.0, abs=0.03)
 
 
 def test_ardupilot_flavor_with_mavsdk_guided_accel_and_guid_timeout_stop(sitl):
@@ -217,8 +234,17 @@ def test_ardupilot_flavor_with_mavsdk_guided_accel_and_guid_timeout_stop(sitl):
     # AND after the stream stopped the last accel acted until GUID_TIMEOUT (3 s), then braking
     lpn = monitor.of("LOCAL_POSITION_NED", since=closed - 0.5)
     peak_t, peak = max(((t, m.vx) for t, m in lpn), key=lambda p: p[1])
-    assert 2.8 <= peak_t - closed <= 4.2, (peak_t - closed, peak)
+    assert 2.8 <= peak_t - closed <= 5.0, (peak_t - closed, peak)
     assert abs(lpn[-1][1].vx) < 0.5
+    at, last = map(
+        float,
+        re.search(
+            r"GUID_TIMEOUT: stopping at t=([\d.]+)s, last setpoint "
+            r"t=([\d.]+)s",
+            v.log(),
+        ).groups(),
+    )
+    assert at - last == pytest.approx(3.0, abs=0.03)
     # AND it stayed in GUIDED (custom_mode 4)
     assert monitor.of("HEARTBEAT")[-1][1].custom_mode == 4
 
@@ -247,14 +273,15 @@ def test_junk_over_udp_is_counted_and_the_vehicle_keeps_answering(sitl):
             time.sleep(0.002)
         sock.sendto(bytes(300), ("127.0.0.1", port))
         # THEN a valid request is still answered
-        sock.sendto(codec.encode(codec.param_request_read_encode(1, 1, b"GUID_TIMEOUT", -1)),
-                    ("127.0.0.1", port))  # fmt: skip
+        sock.sendto(
+            codec.encode(codec.param_request_read_encode(1, 1, b"GUID_TIMEOUT", -1)),
+            ("127.0.0.1", port),
+        )
         got = []
         deadline = time.monotonic() + 3.0
         while time.monotonic() < deadline and not got:
             with contextlib.suppress(TimeoutError):
-                got = [m for m in codec.decode(sock.recv(65536))
-                       if m.get_type() == "PARAM_VALUE"]  # fmt: skip
+                got = [m for m in codec.decode(sock.recv(65536)) if m.get_type() == "PARAM_VALUE"]
         assert got and got[0].param_value == 3.0
     finally:
         sock.close()
@@ -266,8 +293,16 @@ def test_junk_over_udp_is_counted_and_the_vehicle_keeps_answering(sitl):
 
 def test_cli_truth_file_is_readable_while_running_and_complete_at_exit(sitl, tmp_path):
     truth = tmp_path / "truth.csv"
-    v = sitl("--autopilot", "px4", "--connect", f"udpout:127.0.0.1:{free_udp_port()}",
-             "--local-port", "0", "--truth", str(truth))  # fmt: skip
+    v = sitl(
+        "--autopilot",
+        "px4",
+        "--connect",
+        f"udpout:127.0.0.1:{free_udp_port()}",
+        "--local-port",
+        "0",
+        "--truth",
+        str(truth),
+    )
     v.wait_started()
     time.sleep(1.0)
     # GIVEN a running vehicle  THEN the truth file already has its header and rows
@@ -296,8 +331,13 @@ def test_cli_truth_file_is_readable_while_running_and_complete_at_exit(sitl, tmp
     ],
 )
 def test_cli_bad_input_exits_2_with_a_clear_message(args, text):
-    r = subprocess.run([sys.executable, "-m", "sitl.cli", *args], cwd=ROOT, capture_output=True,
-                       text=True, timeout=30)  # fmt: skip
+    r = subprocess.run(
+        [sys.executable, "-m", "sitl.cli", *args],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=30,
+    )
     assert r.returncode == 2
     assert text in r.stderr and "Traceback" not in r.stderr
 
@@ -307,18 +347,47 @@ def test_cli_port_in_use_exits_1(sitl):
         s.bind(("127.0.0.1", 0))
         s.listen()
         port = s.getsockname()[1]
-        r = subprocess.run([sys.executable, "-m", "sitl.cli", "--autopilot", "ardupilot",
-                            "--listen", f"tcpin:127.0.0.1:{port}"], cwd=ROOT,
-                           capture_output=True, text=True, timeout=30)  # fmt: skip
+        r = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "sitl.cli",
+                "--autopilot",
+                "ardupilot",
+                "--listen",
+                f"tcpin:127.0.0.1:{port}",
+            ],
+            cwd=ROOT,
+            capture_output=True,
+            text=True,
+            timeout=30,
+        )
     assert r.returncode == 1 and "cannot open link" in r.stderr
 
 
 def test_cli_help_lists_every_option():
-    r = subprocess.run([sys.executable, "-m", "sitl.cli", "--help"], cwd=ROOT,
-                       capture_output=True, text=True, timeout=30, env={**os.environ})  # fmt: skip
+    r = subprocess.run(
+        [sys.executable, "-m", "sitl.cli", "--help"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=30,
+        env={**os.environ},
+    )
     assert r.returncode == 0
-    for opt in ("--autopilot", "--truth", "--home", "--config", "--connect", "--listen",
-                "--fence", "--signing-key", "--model", "--ekf-ready", "--param"):  # fmt: skip
+    for opt in (
+        "--autopilot",
+        "--truth",
+        "--home",
+        "--config",
+        "--connect",
+        "--listen",
+        "--fence",
+        "--signing-key",
+        "--model",
+        "--ekf-ready",
+        "--param",
+    ):
         assert opt in r.stdout
 
 
@@ -331,8 +400,10 @@ def test_signing_key_refuses_unsigned_requests_and_answers_signed_ones(sitl):
     sock.settimeout(0.3)
 
     def ask(codec: MavCodec) -> list:
-        sock.sendto(codec.encode(codec.param_request_read_encode(1, 1, b"COM_OF_LOSS_T", -1)),
-                    ("127.0.0.1", port))  # fmt: skip
+        sock.sendto(
+            codec.encode(codec.param_request_read_encode(1, 1, b"COM_OF_LOSS_T", -1)),
+            ("127.0.0.1", port),
+        )
         got, end = [], time.monotonic() + 1.5
         while time.monotonic() < end and not got:
             with contextlib.suppress(TimeoutError):
