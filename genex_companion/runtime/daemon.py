@@ -118,6 +118,10 @@ class Daemon:
         self.tlog = TlogWriter(tlog_path) if tlog_path else None
         self.notifier = Notifier.from_env() if Notifier is not None else None
         self.t_boot = clock()
+        self._cpu0 = time.process_time()
+        self._cpu_mark: tuple[float, float] | None = None
+        self._cpu_engaged_s = 0.0
+        self._wall_engaged_s = 0.0
 
         self.link: Link | None = None
         self.status: AutopilotStatus | None = None
@@ -125,6 +129,7 @@ class Daemon:
         self.heard_s: float | None = None  # last autopilot HEARTBEAT
         self.link_up = False
         self.landed_state: int | None = None
+        self.yaw_deg: float | None = None  # ATTITUDE, for the status line
         self.statustexts: deque[str] = deque(maxlen=5)
         self.foreign_heartbeats = 0
 
@@ -140,6 +145,8 @@ class Daemon:
         self.last_setpoint_s = -math.inf
         self.setpoints_sent = 0
         self.latency_s = Samples()
+        self.latency_cpu_s = Samples()  # CPU time of the same path (the rest is waiting)
+        self._rx_cpu0 = 0.0
         self.lateness_s = Samples()
         self.period_err_s = Samples()
         self.tick_cpu_s = Samples()
@@ -250,6 +257,13 @@ class Daemon:
         if self.notifier is not None:
             self.notifier.notify(status_field(f"{tr.target.value}: {reason}"))
         target = tr.target
+        engaged_now = target in ENGAGED
+        if engaged_now and tr.source not in ENGAGED:
+            self._cpu_mark = (time.process_time(), now)
+        elif not engaged_now and tr.source in ENGAGED and self._cpu_mark is not None:
+            self._cpu_engaged_s += time.process_time() - self._cpu_mark[0]
+            self._wall_engaged_s += now - self._cpu_mark[1]
+            self._cpu_mark = None
         if tr.source is State.ENGAGING and self._engage_task is not None:
             self._engage_task.cancel()
             self._engage_task = None
@@ -346,6 +360,7 @@ class Daemon:
 
     def _on_data(self, data: bytes, _source: object) -> None:
         now = self.clock()
+        self._rx_cpu0 = time.thread_time()
         for msg in self.codec.decode(data):
             if self.tlog is not None:
                 self.tlog.write(msg.get_msgbuf())
@@ -356,6 +371,9 @@ class Daemon:
                 self._on_heartbeat(msg, now)
             elif kind == "COMMAND_ACK":
                 self._on_ack(msg)
+            elif kind == "ATTITUDE":
+                if self._is_target(msg) and math.isfinite(msg.yaw):
+                    self.yaw_deg = math.degrees(msg.yaw)
             elif kind == "EXTENDED_SYS_STATE":
                 self._on_extended_state(msg)
             elif kind == "STATUSTEXT":
@@ -465,14 +483,15 @@ class Daemon:
         )
         if st is None:
             return
-        if self._control(now, st):
+        if self._control(now, st) and self.sup.engaged:
             self.latency_s.add(self.clock() - now)
+            self.latency_cpu_s.add(time.thread_time() - self._rx_cpu0)
 
     def _request_streams(self) -> None:
         rate = self.cfg.telemetry.rate_hz or self.cfg.tick.rate_hz
         for msg_id, hz in (
             (MSG_LOCAL_POSITION_NED, rate),
-            (MSG_ATTITUDE, min(rate, 20.0)),
+            (MSG_ATTITUDE, 4.0),
             (MSG_EXTENDED_SYS_STATE, 2.0),
         ):
             self._send_command(MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, 1e6 / hz)
@@ -490,17 +509,26 @@ class Daemon:
             delay = deadline - spin - clock()
             if delay > 0.0:
                 await asyncio.sleep(delay)
-            while clock() < deadline:  # the last ~1 ms: asyncio timers are ms-granular
+            # The last ~1 ms: asyncio timers are ms-granular. Sleep (no CPU) to ~0.15 ms before
+            # the deadline, then spin; the loop is blocked for at most spin_s.
+            remaining = deadline - clock()
+            if remaining > 3e-4:
+                time.sleep(remaining - 1.5e-4)
+            while clock() < deadline:
                 pass
             start = clock()
             if self._done.is_set():
                 return
-            self.lateness_s.add(start - deadline)
-            if prev_start is not None:
-                self.period_err_s.add(abs(start - prev_start - period))
+            # Timing is sampled while the vehicle is commanded (what the targets are about).
+            measure = self.sup.engaged
+            if measure:
+                self.lateness_s.add(start - deadline)
+                if prev_start is not None:
+                    self.period_err_s.add(abs(start - prev_start - period))
             cpu0 = time.thread_time()
             self._tick(start)
-            self.tick_cpu_s.add(time.thread_time() - cpu0)
+            if measure:
+                self.tick_cpu_s.add(time.thread_time() - cpu0)
             self.ticks += 1
             self._status_ticks += 1
             missed = sched.missed
@@ -650,6 +678,8 @@ class Daemon:
             fields["position_m"] = [round(x, 2) for x in last.position_m]
             fields["speed_m_s"] = round(last.speed_m_s, 2)
             fields["telemetry_age_s"] = round(now - last.received_s, 3)
+        if self.yaw_deg is not None:
+            fields["yaw_deg"] = round(self.yaw_deg, 1)
         if self.status is not None:
             fields["mode"] = self.status.mode
             fields["armed"] = self.status.armed
@@ -914,7 +944,16 @@ class Daemon:
         out["tick_lateness_ms"] = self.lateness_s.summary(1e3)
         out["tick_period_error_ms"] = self.period_err_s.summary(1e3)
         out["latency_ms"] = self.latency_s.summary(1e3)
+        out["latency_cpu_ms"] = self.latency_cpu_s.summary(1e3)
         out["tick_cpu_us"] = self.tick_cpu_s.summary(1e6, 1)
+        cpu = time.process_time() - self._cpu0
+        out["process_cpu_s"] = round(cpu, 3)
+        # CPU of the whole process (receive, tick, heartbeat, logging) while commanding
+        n = self.tick_cpu_s.count
+        out["engaged_cpu_per_tick_us"] = round(self._cpu_engaged_s / max(n, 1) * 1e6, 1)
+        out["engaged_cpu_percent"] = round(
+            100.0 * self._cpu_engaged_s / max(self._wall_engaged_s, 1e-9), 2
+        )
         out["telemetry_accepted"] = self.filter.accepted
         out["telemetry_rejected"] = dict(self.filter.rejected)
         out["foreign_heartbeats"] = self.foreign_heartbeats

@@ -1,0 +1,134 @@
+"""Daemon timing against the built-in vehicle over loopback (two real processes).
+
+Run: .venv/bin/python bench/bench_daemon.py [--rates 50 200] [--autopilot px4] [--repeats 1]
+
+Each run: `genex-sitl` (PX4 flavor, UDP) and `genex-companion run --engage auto` on the
+paper-2d-two map at 3 m altitude, at the given tick rate (LOCAL_POSITION_NED requested at the
+same rate; the built-in vehicle streams at most 100 Hz). The daemon measures while it commands
+the vehicle (arming to complete) and reports in its --summary:
+- tick jitter: |t_k - t_{k-1} - period| (period error) and t_k - deadline_k (lateness), p50/p99;
+- latency: LOCAL_POSITION_NED datagram arrival -> SET_POSITION_TARGET_LOCAL_NED handed to the
+  socket, p50/p99 (the setpoint is computed the moment fresh telemetry arrives);
+- CPU: thread CPU time of one tick's work, and the whole process's CPU time per tick while
+  commanding (receive, compute, send, heartbeat, logs, the pre-deadline spin).
+Targets (issue 4): p99 jitter < 1 ms and p99 latency < 2 ms at 50 Hz.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+if __package__ in (None, ""):
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from genex_companion.runtime.loopback import (
+    Procs,
+    daemon_args,
+    daemon_url,
+    free_port,
+    sitl_args,
+)
+
+MISSION = """\
+name: bench-2d-two-low
+frame: enu
+altitude_m: 3
+start: {position_m: [0, 0], speed_m_s: 10, heading_deg: 90}
+destination: {position_m: [25, 45], heading_deg: 0}
+obstacles:
+  - {center_m: [20, 27], radius_m: 5}
+  - {center_m: [10, 25], radius_m: 4}
+"""
+
+
+def run_once(rate_hz: float, autopilot: str, workdir: Path) -> dict:
+    import socket
+
+    mission = workdir / "mission.yaml"
+    mission.write_text(MISSION)
+    port = free_port(socket.SOCK_DGRAM if autopilot == "px4" else socket.SOCK_STREAM)
+    summary = workdir / f"summary-{autopilot}-{int(rate_hz)}.json"
+    with Procs() as procs:
+        procs.start(
+            "sitl", sitl_args(autopilot, port), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+        )
+        time.sleep(0.3)
+        d = procs.start(
+            "daemon",
+            daemon_args(
+                mission,
+                daemon_url(autopilot, port),
+                extra=[
+                    "--rate-hz",
+                    str(rate_hz),
+                    "--summary",
+                    str(summary),
+                    "--log-format",
+                    "json",
+                ],
+            ),
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
+        code = d.wait(180)
+    s = json.loads(summary.read_text())
+    s["exit"] = code
+    return s
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--rates", type=float, nargs="+", default=[50.0, 200.0])
+    ap.add_argument("--autopilot", choices=("px4", "ardupilot"), default="px4")
+    ap.add_argument("--json", metavar="FILE", help="write all results as JSON")
+    args = ap.parse_args(argv)
+    print(
+        f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
+        f"Python {platform.python_version()}, {platform.system()} {platform.release()}"
+    )
+    results = []
+    status = 0
+    with tempfile.TemporaryDirectory() as tmp:
+        for rate in args.rates:
+            s = run_once(rate, args.autopilot, Path(tmp))
+            results.append({"rate_hz": rate, **s})
+            pe, la, lat = s["tick_period_error_ms"], s["tick_lateness_ms"], s["latency_ms"]
+            cpu = s["tick_cpu_us"]
+            print(
+                f"{args.autopilot} {rate:5.0f} Hz: exit {s['exit']} ({s['reason']}), "
+                f"ticks {pe.get('n')}, missed {s['missed_deadlines']}"
+            )
+            print(
+                f"  jitter (period error) p50 {pe.get('p50')} ms  p99 {pe.get('p99')} ms  "
+                f"max {pe.get('max')} ms; lateness p50 {la.get('p50')} p99 {la.get('p99')} ms"
+            )
+            print(
+                f"  latency LOCAL_POSITION_NED -> setpoint p50 {lat.get('p50')} ms  "
+                f"p99 {lat.get('p99')} ms  max {lat.get('max')} ms (n {lat.get('n')})"
+            )
+            print(
+                f"  CPU per tick: tick work p50 {cpu.get('p50')} us p99 {cpu.get('p99')} us; "
+                f"whole process while commanding {s['engaged_cpu_per_tick_us']} us/tick "
+                f"({s['engaged_cpu_percent']} % of a core)"
+            )
+            if rate == 50.0 and (pe.get("p99", 99) >= 1.0 or lat.get("p99", 99) >= 2.0):
+                status = 1
+    if args.json:
+        Path(args.json).write_text(json.dumps(results, indent=2) + "\n")
+    print(
+        "targets at 50 Hz (p99 jitter < 1 ms, p99 latency < 2 ms):",
+        "met" if status == 0 else "NOT met",
+    )
+    return status
+
+
+if __name__ == "__main__":
+    sys.exit(main())
