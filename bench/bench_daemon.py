@@ -49,7 +49,9 @@ obstacles:
 """
 
 
-def run_once(rate_hz: float, autopilot: str, workdir: Path) -> dict:
+def run_once(
+    rate_hz: float, autopilot: str, workdir: Path, config: str | None = None, prefix: str = ""
+) -> dict:
     import socket
 
     mission = workdir / "mission.yaml"
@@ -63,7 +65,8 @@ def run_once(rate_hz: float, autopilot: str, workdir: Path) -> dict:
         time.sleep(0.3)
         d = procs.start(
             "daemon",
-            daemon_args(
+            prefix.split()
+            + daemon_args(
                 mission,
                 daemon_url(autopilot, port),
                 extra=[
@@ -89,6 +92,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--rates", type=float, nargs="+", default=[50.0, 200.0])
     ap.add_argument("--autopilot", choices=("px4", "ardupilot"), default="px4")
     ap.add_argument("--json", metavar="FILE", help="write all results as JSON")
+    ap.add_argument("--config", metavar="FILE", help="daemon config (default: the shipped one)")
+    ap.add_argument(
+        "--prefix",
+        default="",
+        help="run the daemon under this command, e.g. "
+        "'chrt -f 10' (real-time scheduling, needs CAP_SYS_NICE)",
+    )
     args = ap.parse_args(argv)
     print(
         f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
@@ -98,17 +108,20 @@ def main(argv: list[str] | None = None) -> int:
     status = 0
     with tempfile.TemporaryDirectory() as tmp:
         for rate in args.rates:
-            s = run_once(rate, args.autopilot, Path(tmp))
+            s = run_once(rate, args.autopilot, Path(tmp), args.config, args.prefix)
             results.append({"rate_hz": rate, **s})
             pe, la, lat = s["tick_period_error_ms"], s["tick_lateness_ms"], s["latency_ms"]
+            wake = s["tick_wake_late_ms"]
             cpu = s["tick_cpu_us"]
+            under = f" under {args.prefix}" if args.prefix else ""
             print(
-                f"{args.autopilot} {rate:5.0f} Hz: exit {s['exit']} ({s['reason']}), "
+                f"{args.autopilot} {rate:5.0f} Hz{under}: exit {s['exit']} ({s['reason']}), "
                 f"ticks {pe.get('n')}, missed {s['missed_deadlines']}"
             )
             print(
                 f"  jitter (period error) p50 {pe.get('p50')} ms  p99 {pe.get('p99')} ms  "
-                f"max {pe.get('max')} ms; lateness p50 {la.get('p50')} p99 {la.get('p99')} ms"
+                f"max {pe.get('max')} ms; lateness p50 {la.get('p50')} p99 {la.get('p99')} ms; "
+                f"wake-up after the asyncio sleep p50 {wake.get('p50')} p99 {wake.get('p99')} ms"
             )
             print(
                 f"  latency LOCAL_POSITION_NED -> setpoint p50 {lat.get('p50')} ms  "

@@ -33,6 +33,8 @@ tick:
   rate_hz: 50.0              # the guidance tick (sustainable at 200 Hz)
   spin_s: 0.0012             # wake this early and spin to the deadline (asyncio timers are
                              # 1 ms granular); 0 = no spin, ~0.5 ms more jitter, less CPU
+  max_sleep_s: 0.004         # the wait between ticks is cut into sleeps of at most this: a
+                             # CPU left idle longer is slow to wake on a virtual machine
   status_period_s: 1.0       # periodic status log line
 
 telemetry:

@@ -74,10 +74,12 @@ class EngageConfig:
 class TickConfig:
     """rate_hz: the fixed guidance tick (50 default, 200 sustainable). spin_s: the tick wakes this
     much early and spins to its deadline (asyncio timers have 1 ms granularity); 0 disables.
-    status_period_s: periodic status log."""
+    max_sleep_s: the wait between ticks is cut into sleeps of at most this (a CPU left idle
+    longer is slow to wake on a virtual machine). status_period_s: periodic status log."""
 
     rate_hz: float = 50.0
     spin_s: float = 0.0012
+    max_sleep_s: float = 0.004
     status_period_s: float = 1.0
 
     @property
@@ -225,6 +227,7 @@ _RULES: dict[str, tuple[Any, str]] = {
     "engage.command_retries": (lambda v: v >= 0, "an integer >= 0"),
     "tick.rate_hz": (lambda v: 1.0 <= v <= 1000.0, "a rate between 1 and 1000 Hz"),
     "tick.spin_s": (lambda v: 0.0 <= v <= 0.005, "a number between 0 and 0.005"),
+    "tick.max_sleep_s": (lambda v: 0.001 <= v <= 1.0, "a number between 0.001 and 1"),
     "telemetry.rate_hz": (lambda v: 0.0 <= v <= 1000.0, "a rate between 0 and 1000 Hz"),
     "speed.policy": (lambda v: v in SPEED_POLICIES, f"one of {', '.join(SPEED_POLICIES)}"),
     "control.handover_speed_fraction": (lambda v: 0.3 <= v <= 1.0, "a fraction in [0.3, 1]"),

@@ -1,9 +1,10 @@
 """The companion daemon: one asyncio task group around the pure pieces.
 
     link task       opens the URL, reopens it after a loss (stream links) every reconnect_period_s
-    heartbeat task  our HEARTBEAT (MAV_TYPE_ONBOARD_CONTROLLER) every heartbeat_period_s
-    tick task       the fixed-rate tick on absolute deadlines (clock.TickSchedule): link and
-                    telemetry supervision, state timers, the setpoint stream's floor, watchdog
+    tick task       the fixed-rate tick on absolute deadlines (clock.TickSchedule, phase-locked
+                    half a period away from the telemetry): link and telemetry supervision,
+                    state timers, the setpoint stream's floor, watchdog, and our HEARTBEAT
+                    (MAV_TYPE_ONBOARD_CONTROLLER) every heartbeat_period_s
     engage task     the flavor's engagement sequence (commands and their COMMAND_ACKs)
 
 Setpoints are computed the moment a fresh LOCAL_POSITION_NED arrives (latency = compute time),
@@ -16,6 +17,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import gc
 import math
 import signal
 import time
@@ -33,7 +35,7 @@ from genex_companion.mavlink.autopilot import (
 from genex_companion.mavlink.codec import MavCodec
 from genex_companion.mavlink.transport import Link, open_link, parse_url
 from genex_companion.mission import Mission
-from genex_companion.runtime.clock import Samples, TickSchedule
+from genex_companion.runtime.clock import PhaseLock, Samples, TickSchedule
 from genex_companion.runtime.config import CompanionConfig
 from genex_companion.runtime.control import HOLD_SETPOINT, FlightController, Setpoint
 from genex_companion.runtime.flightplan import FlightPlan, FlightPlanError, prepare_flight
@@ -150,6 +152,7 @@ class Daemon:
         self.lateness_s = Samples()
         self.period_err_s = Samples()
         self.tick_cpu_s = Samples()
+        self.wake_late_s = Samples()  # asyncio sleep return after its target (OS + loop)
         self.ticks = 0
         self.guidance_errors = 0
 
@@ -163,6 +166,8 @@ class Daemon:
         self._status_setpoints = 0
         self._final_action: Action | None = None
         self._sched: TickSchedule | None = None
+        self._next_heartbeat_s = -math.inf
+        self._phase: PhaseLock | None = None
         self.internal_error: str | None = None
         self.summary: dict[str, Any] = {}
 
@@ -186,7 +191,6 @@ class Daemon:
             async with asyncio.TaskGroup() as tg:
                 tasks = [
                     tg.create_task(self._link_loop()),
-                    tg.create_task(self._heartbeat_loop()),
                     tg.create_task(self._tick_loop()),
                 ]
                 await self._done.wait()
@@ -269,6 +273,10 @@ class Daemon:
             self._engage_task = None
         if target is State.WAITING_ENGAGE:
             self.pilot_ready_edge = False
+            # Start-up garbage (imports, planning) out of the collector's way: a full
+            # collection mid-flight would stall the loop for milliseconds.
+            gc.collect()
+            gc.freeze()
             if self.notifier is not None:
                 self.notifier.notify("READY=1")
         elif target is State.ENGAGING:
@@ -344,17 +352,21 @@ class Daemon:
         if self.tlog is not None:
             self.tlog.write(buf)
 
-    async def _heartbeat_loop(self) -> None:
+    def _heartbeat(self, now: float) -> None:
+        """Our HEARTBEAT, on absolute 1 s deadlines, sent from the tick after its timed work
+        (a separate task would land on the same deadlines as the tick and delay it; and a
+        stuck tick loop then stops the heartbeat too: a dead daemon does not look alive)."""
+        if now < self._next_heartbeat_s:
+            return
         period = self.cfg.connection.heartbeat_period_s
-        sched = TickSchedule(period, self.clock())
-        while not self._done.is_set():
-            self._send(
-                self.codec.heartbeat_encode(
-                    MAV_TYPE_ONBOARD_CONTROLLER, MAV_AUTOPILOT_INVALID, 0, 0, MAV_STATE_ACTIVE
-                )
+        self._send(
+            self.codec.heartbeat_encode(
+                MAV_TYPE_ONBOARD_CONTROLLER, MAV_AUTOPILOT_INVALID, 0, 0, MAV_STATE_ACTIVE
             )
-            deadline = sched.advance(self.clock())
-            await asyncio.sleep(max(0.0, deadline - self.clock()))
+        )
+        self._next_heartbeat_s += period
+        if self._next_heartbeat_s <= now:
+            self._next_heartbeat_s = now + period
 
     # ===================================================================== receive
 
@@ -483,6 +495,8 @@ class Daemon:
         )
         if st is None:
             return
+        if self._sched is not None and self._phase is not None:
+            self._phase.arrival(now, self._sched)
         if self._control(now, st) and self.sup.engaged:
             self.latency_s.add(self.clock() - now)
             self.latency_cpu_s.add(time.thread_time() - self._rx_cpu0)
@@ -501,19 +515,27 @@ class Daemon:
     async def _tick_loop(self) -> None:
         period = self.cfg.tick.period_s
         spin = self.cfg.tick.spin_s
+        max_sleep = self.cfg.tick.max_sleep_s
         clock = self.clock
         sched = self._sched = TickSchedule(period, clock())
+        lock = self._phase = PhaseLock(period)
         prev_start: float | None = None
         while not self._done.is_set():
             deadline = sched.deadline_s
-            delay = deadline - spin - clock()
+            wake_target = deadline - spin
+            delay = wake_target - clock()
             if delay > 0.0:
-                await asyncio.sleep(delay)
-            # The last ~1 ms: asyncio timers are ms-granular. Sleep (no CPU) to ~0.15 ms before
-            # the deadline, then spin; the loop is blocked for at most spin_s.
-            remaining = deadline - clock()
-            if remaining > 3e-4:
-                time.sleep(remaining - 1.5e-4)
+                # Sleep in pieces of at most max_sleep_s: on a virtual machine a long-idle CPU
+                # takes milliseconds to be woken (measured: docs/benchmarks.md#daemon).
+                while delay > max_sleep:
+                    await asyncio.sleep(max_sleep)
+                    delay = wake_target - clock()
+                await asyncio.sleep(max(delay, 0.0))
+                if self.sup.engaged:
+                    self.wake_late_s.add(clock() - wake_target)
+            # The last spin_s: asyncio timers are ms-granular, and a process that sleeps waits
+            # for the scheduler to hand the core back (up to ~1 ms when the core is busy), so
+            # the tick keeps its core and spins. The loop is blocked for at most spin_s.
             while clock() < deadline:
                 pass
             start = clock()
@@ -529,10 +551,12 @@ class Daemon:
             self._tick(start)
             if measure:
                 self.tick_cpu_s.add(time.thread_time() - cpu0)
+            self._heartbeat(start)
             self.ticks += 1
             self._status_ticks += 1
             missed = sched.missed
             sched.advance(clock())
+            sched.shift(lock.slew(sched))
             # a skipped deadline is counted in `missed`, not as a huge period error
             prev_start = start if sched.missed == missed else None
 
@@ -943,6 +967,7 @@ class Daemon:
         out["setpoints_sent"] = self.setpoints_sent
         out["tick_lateness_ms"] = self.lateness_s.summary(1e3)
         out["tick_period_error_ms"] = self.period_err_s.summary(1e3)
+        out["tick_wake_late_ms"] = self.wake_late_s.summary(1e3)
         out["latency_ms"] = self.latency_s.summary(1e3)
         out["latency_cpu_ms"] = self.latency_cpu_s.summary(1e3)
         out["tick_cpu_us"] = self.tick_cpu_s.summary(1e6, 1)

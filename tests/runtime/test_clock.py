@@ -35,3 +35,32 @@ def test_samples_percentiles_nearest_rank():
     assert x.percentile(50) == 50.0 and x.percentile(99) == 99.0
     assert x.summary(scale=2.0)["p99"] == 198.0
     assert Samples().summary() == {"n": 0}
+
+
+def test_phase_lock_moves_ticks_half_a_period_away_from_the_arrivals():
+    from genex_companion.runtime.clock import PhaseLock
+
+    # GIVEN 50 Hz ticks and telemetry arriving 1 ms before each tick (they would collide)
+    period = 0.02
+    s = TickSchedule(period, 0.0)
+    lock = PhaseLock(period)
+    steps = []
+    for k in range(2000):
+        lock.arrival(k * period - 0.001, s)
+        step = lock.slew(s)
+        steps.append(step)
+        s.shift(step)
+    # THEN the ticks end up half a period after the arrivals, slewed 50 us at a time at most
+    phase_of_arrivals = (-0.001 - s.t0_s) % period
+    assert abs(phase_of_arrivals - period / 2) <= 0.1 * period + 1e-4  # within the deadband
+    assert max(abs(x) for x in steps) <= 5e-5 + 1e-12
+
+
+def test_phase_lock_does_nothing_for_arrivals_without_a_stable_phase():
+    from genex_companion.runtime.clock import PhaseLock
+
+    s = TickSchedule(0.02, 0.0)
+    lock = PhaseLock(0.02)
+    for k in range(500):
+        lock.arrival(k * 0.0173, s)  # an unrelated rate: the phase wanders
+    assert not lock.locked and lock.slew(s) == 0.0
