@@ -291,3 +291,17 @@ def test_operator_engagement_waits_for_the_pilot_then_flies(flight_factory):
         gcs.close()
     d.send_signal(signal.SIGTERM)
     assert f.wait_exit(10) == 0
+
+
+def test_refuse_policy_exits_2_with_the_speed_that_fits_before_arming(flight_factory, tmp_path):
+    # GIVEN the paper's 10 m/s mission and speed.policy: refuse
+    f = flight_factory("px4")
+    f.start_vehicle()
+    cfg = tmp_path / "refuse.yaml"
+    cfg.write_text("speed: {policy: refuse}\n")
+    f.start_daemon(extra=("--config", str(cfg)))
+    # WHEN the daemon plans from the vehicle's position  THEN it refuses (exit 2) with the number
+    assert f.wait_exit(30) == 2
+    s = f.summary()
+    assert s["final_event"] == "plan_failed" and "does not fit" in s["reason"]
+    assert "m/s" in s["reason"] and not f.truth_log().armed.any()
