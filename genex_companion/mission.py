@@ -105,6 +105,7 @@ class Mission:
     simulation: SimulationParams
     route: tuple[Gate, ...] | None = None
     source: str = field(default="<mission>", compare=False)
+    geodetic: GeodeticMission | None = field(default=None, compare=False)  # see _resolve_geodetic
 
 
 # --- parsing ------------------------------------------------------------------------------
@@ -183,9 +184,10 @@ def _show(value: Any) -> str:
     return text if len(text) <= 60 else text[:57] + "..."
 
 
-def load_mission(path: str | Path) -> Mission:
+def load_mission(path: str | Path, *, local_frame: Any = None) -> Mission:
     """Read and validate a mission file. Raises MissionError (never anything else for bad
-    content; a missing or unreadable file is a MissionError too)."""
+    content; a missing or unreadable file is a MissionError too). `local_frame`: a
+    geodesy.LocalFrame to place `*_lla` fields in (default: about the file's origin_lla)."""
     source = str(path)
     try:
         text = Path(path).read_text(encoding="utf-8")
@@ -194,10 +196,10 @@ def load_mission(path: str | Path) -> Mission:
                            path=source) from None  # fmt: skip
     except UnicodeDecodeError:
         raise MissionError(f"{source}: not a UTF-8 text file", path=source) from None
-    return parse_mission_text(text, source)
+    return parse_mission_text(text, source, local_frame=local_frame)
 
 
-def parse_mission_text(text: str, source: str = "<mission>") -> Mission:
+def parse_mission_text(text: str, source: str = "<mission>", *, local_frame: Any = None) -> Mission:
     """Validate mission YAML text; `source` names it in errors."""
     try:
         data = yaml.safe_load(text)
@@ -207,12 +209,13 @@ def parse_mission_text(text: str, source: str = "<mission>") -> Mission:
         problem = getattr(exc, "problem", None) or "invalid YAML"
         raise MissionError(f"{source}: (file): expected valid YAML, {problem}{where}",
                            path=source) from None  # fmt: skip
-    return parse_mission(data, source)
+    return parse_mission(data, source, local_frame=local_frame)
 
 
-def parse_mission(data: Any, source: str = "<mission>") -> Mission:
+def parse_mission(data: Any, source: str = "<mission>", *, local_frame: Any = None) -> Mission:
     """Validate an already-parsed mission mapping."""
     P = _Parser(source)
+    data, geodetic = _resolve_geodetic(P, data, local_frame)
     top = P.mapping(data, "(top level)", _TOP_KEYS)
 
     name = P.required(top, "name", "name")
@@ -295,7 +298,7 @@ def parse_mission(data: Any, source: str = "<mission>") -> Mission:
     return Mission(
         name=name.strip(), dim=dim, frame=frame, start=start, destination=destination,
         obstacles=obstacle_objs, altitude_m=altitude_m, guidance=guidance, vehicle=vehicle,
-        simulation=simulation, route=route, source=source,
+        simulation=simulation, route=route, source=source, geodetic=geodetic,
     )  # fmt: skip
 
 
@@ -412,6 +415,101 @@ def _route(P: _Parser, top: Mapping[str, Any], obstacles: tuple[Obstacle, ...],
                    f"obstacles {i} and {j}", show_got=False)  # fmt: skip
         gates.append(gate)
     return tuple(gates)
+
+
+# --- geodetic fields: origin_lla, *_lla (docs/keep-out-zones.md; added by the ops helper) ---------
+
+
+@dataclass(frozen=True)
+class GeodeticMission:
+    """How a mission written with `*_lla` fields was placed, kept so that the daemon can place
+    it again about the vehicle's own EKF origin with the autopilot's projection.
+
+    origin: the file's origin_lla (None for `origin_lla: vehicle`). frame: the LocalFrame its
+    metric fields were computed in. raw: the file's parsed YAML.
+    """
+
+    origin: Any
+    frame: Any
+    raw: Any = field(compare=False, repr=False)
+
+
+_LLA_KEYS = (("start", "position_lla", "position_m"), ("destination", "position_lla", "position_m"))
+
+
+def _has_lla(data: Mapping[str, Any]) -> bool:
+    entries = [data.get(section) for section, _, _ in _LLA_KEYS]
+    obstacles = data.get("obstacles")
+    if isinstance(obstacles, list):
+        entries += obstacles
+    return "origin_lla" in data or any(
+        isinstance(e, Mapping) and ("position_lla" in e or "center_lla" in e) for e in entries
+    )
+
+
+def _resolve_geodetic(
+    P: _Parser, data: Any, local_frame: Any
+) -> tuple[Any, GeodeticMission | None]:
+    """Replace `*_lla` positions by metric ones in the file's frame (about `local_frame`, or
+    origin_lla with the WGS84 projection). Returns (data to validate, how it was placed)."""
+    if not isinstance(data, Mapping) or not _has_lla(data):
+        return data, None
+    from genex_companion.geodesy import GeodeticPoint, LocalFrame
+
+    if "origin_lla" not in data:
+        P.fail("origin_lla", "this key when positions are given as *_lla: [lat, lon, alt] of the "
+               "local frame's origin (the EKF origin), or vehicle", show_got=False)  # fmt: skip
+    raw_origin = data["origin_lla"]
+    origin = None
+    if raw_origin != "vehicle":
+        values = P.vector(raw_origin, "origin_lla", 3)
+        try:
+            origin = GeodeticPoint(*values)
+        except ValueError as exc:
+            P.fail("origin_lla", f"a valid [lat, lon, alt] ({exc})", show_got=False)
+    frame = local_frame
+    if frame is None:
+        if origin is None:
+            P.fail("origin_lla", "a point [lat, lon, alt] for use off the vehicle: `vehicle` is "
+                   "known only once connected (genex-companion check --origin LAT,LON,ALT)",
+                   show_got=False)  # fmt: skip
+        frame = LocalFrame(origin, "wgs84")
+    ned_file = data.get("frame", "enu") == "ned"
+
+    def place(value: Any, fld: str) -> list[float]:
+        lla = P.vector(value, fld, None)
+        for k, lo, hi in ((0, -90.0, 90.0), (1, -180.0, 180.0)):
+            if not lo <= lla[k] <= hi:
+                P.fail(f"{fld}[{k}]", f"a {'latitude' if k == 0 else 'longitude'} in "
+                       f"{lo:g}..{hi:g} degrees", lla[k])  # fmt: skip
+        alt = lla[2] if len(lla) == 3 else frame.origin.alt_m
+        n, e, d = (float(x) for x in frame.to_ned(lla[0], lla[1], alt))
+        point = [n, e, d] if ned_file else [e, n, -d]
+        return point[: len(lla)]
+
+    out = dict(data)
+    out.pop("origin_lla")
+    for section, lla_key, m_key in _LLA_KEYS:
+        entry = data.get(section)
+        if isinstance(entry, Mapping) and lla_key in entry:
+            if m_key in entry:
+                P.fail(f"{section}.{lla_key}", f"either {m_key} or {lla_key}, not both",
+                       show_got=False)  # fmt: skip
+            entry = dict(entry)
+            entry[m_key] = place(entry.pop(lla_key), f"{section}.{lla_key}")
+            out[section] = entry
+    if isinstance(data.get("obstacles"), list):
+        placed = []
+        for k, ob in enumerate(data["obstacles"]):
+            if isinstance(ob, Mapping) and "center_lla" in ob:
+                if "center_m" in ob:
+                    P.fail(f"obstacles[{k}].center_lla", "either center_m or center_lla, not both",
+                           show_got=False)  # fmt: skip
+                ob = dict(ob)
+                ob["center_m"] = place(ob.pop("center_lla"), f"obstacles[{k}].center_lla")
+            placed.append(ob)
+        out["obstacles"] = placed
+    return out, GeodeticMission(origin, frame, data)
 
 
 # --- back to the file's frame (for outputs the user compares with the file) ------------------

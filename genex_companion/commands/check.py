@@ -11,6 +11,9 @@ route's peak guidance command fits the configured budget, the speed that would b
 predicted clearance. On the vehicle the route is planned again from its live position.
 
 Positions and headings are printed in the mission file's frame (ned: compass headings).
+Geodetic fields (`*_lla`, docs/keep-out-zones.md) are placed about the mission's origin_lla on
+the WGS84 ellipsoid; --origin places them about another point (required for `origin_lla:
+vehicle`) and --projection with an autopilot's own formula, as the daemon will on the vehicle.
 
 Exit status: 0 flyable; 2 bad mission or config, no route, or not flyable within the limits
 (one line on stderr naming what to fix).
@@ -23,6 +26,7 @@ import math
 import sys
 from collections.abc import Sequence
 
+from genex_companion.geodesy import LocalFrame, parse_lla
 from genex_companion.mission import (
     Mission,
     MissionError,
@@ -42,6 +46,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--config",
         metavar="FILE",
         help="daemon configuration with the vehicle's limits (default: config/companion.yaml)",
+    )
+    parser.add_argument(
+        "--origin",
+        metavar="LAT,LON,ALT",
+        help="place geodetic fields about this point (e.g. the vehicle's EKF origin)",
+    )
+    parser.add_argument(
+        "--projection",
+        choices=("wgs84", "px4", "ardupilot"),
+        default="wgs84",
+        help="formula for geodetic fields: the ellipsoid, or an autopilot's own (default wgs84)",
     )
 
 
@@ -116,7 +131,15 @@ def describe(mission: Mission, cfg: CompanionConfig, plan: FlightPlan) -> list[s
 
 def run(args: argparse.Namespace) -> int:
     try:
-        mission = load_mission(args.mission)
+        frame = None
+        if args.origin is not None:
+            try:
+                frame = LocalFrame(parse_lla(args.origin), args.projection)
+            except ValueError as exc:
+                raise MissionError(f"--origin {exc}") from None
+        elif args.projection != "wgs84":
+            raise MissionError("--projection needs --origin (the vehicle's EKF origin)")
+        mission = load_mission(args.mission, local_frame=frame)
         cfg = load_config(args.config)
     except (MissionError, ConfigError) as exc:
         print(f"{PROG}: error: {exc}", file=sys.stderr)

@@ -29,7 +29,7 @@ from typing import Any
 import pyproj
 import yaml
 
-from genex_companion.geodesy import GeodeticPoint, parse_lla
+from genex_companion.geodesy import GeodeticPoint, LocalFrame, parse_lla
 from genex_companion.qgc_plan import PlanError, QgcPlan, load_plan
 
 PROG = "genex-companion import-plan"
@@ -233,15 +233,15 @@ def mission_yaml(mission: dict[str, Any], plan: QgcPlan, skipped: list[str]) -> 
         if key == "obstacles":
             body.append("obstacles:" + (" []" if not value else ""))
             body += [f"  - {_flow(ob)}" for ob in value]
-        elif isinstance(value, dict):
-            body.append(f"{key}: {_flow(value)}")
         else:
             body.append(f"{key}: {_flow(value)}")
     return "\n".join(header + body) + "\n"
 
 
 def _flow(value: Any) -> str:
-    return yaml.safe_dump(value, default_flow_style=True, sort_keys=False, width=1000).strip()
+    """One value as YAML on one line (collections in flow style)."""
+    text = yaml.safe_dump(value, default_flow_style=True, sort_keys=False, width=1000)
+    return text.removesuffix("\n...\n").strip()
 
 
 def _error(message: str) -> int:
@@ -305,8 +305,9 @@ def _check_loads(text: str, args: argparse.Namespace, plan: QgcPlan) -> str | No
             file=sys.stderr,
         )
         return None
+    frame = LocalFrame(plan.planned_home, "wgs84") if vehicle_origin else None
     try:
-        parse_mission_text(text, source, origin=plan.planned_home if vehicle_origin else None)
+        parse_mission_text(text, source, local_frame=frame)
     except MissionError as exc:
         return f"the imported mission would not load: {exc}"
     return None
