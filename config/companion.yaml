@@ -71,6 +71,8 @@ control:
   handover_blend_s: 0.5      # ... over this long (no jump in the command)
   clearance_margin_m: 0.2    # the planned route and the speed-up line keep this from obstacles
   reach_tolerance_m: 1.0     # destination reached when passed within this (docs/daemon.md)
+  terminal_fade_s: 0.5       # GENEX command fades to 0 over the last 0.5 s of t_go to the end:
+                             # its 1/t_go^2 gain turns telemetry noise into saturation there
 
 takeoff:
   min_altitude_m: 3.0        # 3D missions take off to max(start z, this); 2D: altitude_m

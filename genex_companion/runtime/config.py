@@ -136,6 +136,8 @@ class ControlConfig:
     clearance_margin_m: route and speed-up line keep this from every obstacle surface.
     reach_tolerance_m: the destination counts as reached when passed at most this far away
     (docs/daemon.md derives it from the multirotor's dynamics).
+    terminal_fade_s: the GENEX normal command fades to zero over the last this-many seconds of
+    time-to-go to the destination (its 1/t_go² gain would turn telemetry noise into saturation).
     """
 
     speed_hold_gain_1_s: float = 1.0
@@ -148,6 +150,7 @@ class ControlConfig:
     handover_blend_s: float = 0.5
     clearance_margin_m: float = 0.2
     reach_tolerance_m: float = 1.0
+    terminal_fade_s: float = 0.5
 
 
 @dataclass(frozen=True)
@@ -233,6 +236,7 @@ _RULES: dict[str, tuple[Any, str]] = {
     "control.handover_speed_fraction": (lambda v: 0.3 <= v <= 1.0, "a fraction in [0.3, 1]"),
     "control.clearance_margin_m": (lambda v: v >= 0.0, _NONNEG),
     "control.handover_blend_s": (lambda v: v >= 0.0, _NONNEG),
+    "control.terminal_fade_s": (lambda v: 0.0 <= v <= 5.0, "a number between 0 and 5"),
     "takeoff.min_altitude_m": (lambda v: v >= 1.0, "a height >= 1 m"),
 }
 

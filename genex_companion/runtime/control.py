@@ -270,9 +270,13 @@ class FlightController:
         speed_ref = self.plan.cruise_speed_m_s
         p, v = state.position_m, state.velocity_m_s
         prev_index = self.guidance.waypoint_index
+        # only on the last leg: at a gate the next leg's command follows at once, a faded
+        # approach would only make that switching spike larger
+        last_leg = self.guidance.waypoint_index >= len(self.plan.waypoints) - 1
+        fade_s = c.terminal_fade_s if last_leg else 0.0
         if self.plan.dim == 2:
             cmd = self.guidance.step(now_s, (p[0], p[1]), (v[0], v[1]))
-            an = cmd.accel_m_s2
+            an, faded = _faded(cmd, fade_s)
             normal: Vec3 = (an[0], an[1], 0.0)
             sp = math.hypot(v[0], v[1])
             uh = (v[0] / sp, v[1] / sp) if sp > 0.1 else (self._dir3[0], self._dir3[1])
@@ -281,7 +285,7 @@ class FlightController:
             normal = (normal[0], normal[1], self._altitude_hold(state))
         else:
             cmd = self.guidance.step(now_s, p, v)
-            an = cmd.accel_m_s2
+            an, faded = _faded(cmd, fade_s)
             normal = (an[0], an[1], an[2])
             sp = math.hypot(*v)
             u = tuple(x / sp for x in v) if sp > 0.1 else self._dir3
@@ -295,7 +299,8 @@ class FlightController:
                 self.record.reached_at_s[i] = now_s
         self.record.waypoint_index = cmd.waypoint_index
         self.record.range_m = cmd.range_m
-        return a, clipped or cmd.saturated, cmd
+        # the guidance's own clip counts unless the fade brought the command back down
+        return a, clipped or (cmd.saturated and not faded), cmd
 
     def _accel_result(self, a: Vec3, clipped: bool, cmd: GuidanceCommand | None) -> TickResult:
         rec = self.record
@@ -341,6 +346,21 @@ class FlightController:
         for a, b in zip(wps[k:], wps[k + 1 :], strict=False):
             total += math.dist(a.position_m, b.position_m)
         return total
+
+
+def _faded(cmd: GuidanceCommand, fade_s: float) -> tuple[tuple[float, ...], bool]:
+    """The normal command, faded linearly to zero over the last fade_s of the final leg.
+
+    GENEX's gains grow as 1/t_go² (K1) and 1/t_go (K2): in the last fraction of a second a few
+    centimetres of telemetry noise become metres per second² (measured with the built-in
+    vehicle's 5 cm / 5 cm/s noise: saturation in the last ticks, 6° of final heading error).
+    With n >= 1 the noise-free command already goes to zero there, so fading costs little.
+    """
+    a = cmd.accel_m_s2
+    if fade_s <= 0.0 or not cmd.t_go_s < fade_s:
+        return a, False
+    k = max(0.0, cmd.t_go_s / fade_s)
+    return tuple(k * x for x in a), True
 
 
 def _segment_distance(point, a, b) -> float:

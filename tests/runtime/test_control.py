@@ -156,3 +156,17 @@ def test_guidance_never_returns_nan_for_a_nan_state():
     # THEN it raises (the daemon turns that into a hold) instead of producing a setpoint
     with pytest.raises(ValueError):
         ctrl.step(State.GUIDING, 0.0, bad)
+
+
+def test_terminal_fade_scales_the_last_half_second_of_the_final_leg():
+    from genex_companion.core.guidance import GuidanceCommand
+    from genex_companion.runtime.control import _faded
+
+    def cmd(t_go):
+        return GuidanceCommand((2.0, -4.0), (2.0, -4.0), (0.0, 0.0), 0, t_go, 1.0, False, False)
+
+    # GIVEN a command at t_go 0.1 s and a 0.5 s fade  THEN it is scaled by 0.2
+    assert _faded(cmd(0.1), 0.5) == (pytest.approx((0.4, -0.8)), True)
+    # AND earlier, or with the fade off, it is untouched
+    assert _faded(cmd(2.0), 0.5) == ((2.0, -4.0), False)
+    assert _faded(cmd(0.1), 0.0) == ((2.0, -4.0), False)

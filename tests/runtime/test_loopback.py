@@ -12,6 +12,7 @@ import math
 import os
 import signal
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -70,15 +71,16 @@ def _closest_approach(log: flightlog.FlightLog, mission) -> tuple[float, float, 
     h_err = (h_err + 180.0) % 360.0 - 180.0
     p_err = 0.0
     if dim == 3:
-        p_err = math.degrees(math.atan2(v[k, 2], math.hypot(v[k, 0], v[k, 1]))
-                             - math.atan2(fd[2], math.hypot(fd[0], fd[1])))  # fmt: skip
+        p_err = math.degrees(
+            math.atan2(v[k, 2], math.hypot(v[k, 0], v[k, 1]))
+            - math.atan2(fd[2], math.hypot(fd[0], fd[1]))
+        )
     return float(d[k]), h_err, p_err
 
 
 @pytest.mark.parametrize("autopilot", ["px4", "ardupilot"])
 @pytest.mark.parametrize("mission_name", ["paper-2d-two.yaml", "paper-3d-two.yaml"])
-def test_daemon_flies_the_paper_mission_to_the_destination(flight_factory, autopilot,
-                                                           mission_name):  # fmt: skip
+def test_daemon_flies_the_paper_mission_to_the_destination(flight_factory, autopilot, mission_name):
     # GIVEN the built-in vehicle (multirotor dynamics) and the daemon with engage auto
     f = flight_factory(autopilot, mission_name)
     f.start_vehicle()
@@ -87,8 +89,15 @@ def test_daemon_flies_the_paper_mission_to_the_destination(flight_factory, autop
     code = f.wait_exit(150)
     # THEN it exits 0 through the whole sequence
     assert code == 0, states(f.log)
-    assert states(f.log) == ["waiting_engage", "engaging", "taking_off", "accelerating",
-                             "guiding", "braking", "complete"]  # fmt: skip
+    assert states(f.log) == [
+        "waiting_engage",
+        "engaging",
+        "taking_off",
+        "accelerating",
+        "guiding",
+        "braking",
+        "complete",
+    ]
     # AND by the vehicle's ground truth it passed the destination within tolerance, with the
     # final heading (and pitch), and never entered an obstacle
     mission = load_mission(f.mission)
@@ -106,9 +115,33 @@ def test_daemon_flies_the_paper_mission_to_the_destination(flight_factory, autop
     assert s["telemetry_rejected"] == {} and s["guidance_errors"] == 0
 
 
+def test_daemon_reaches_the_destination_with_sensor_noise(flight_factory):
+    # GIVEN the built-in vehicle reporting 5 cm / 5 cm/s of noise (seeded), ground truth exact
+    f = flight_factory("px4", "paper-2d-two.yaml")
+    text = Path("config/vehicle.yaml").read_text()
+    for old, new in (
+        ("seed: null", "seed: 7"),
+        ("position_std_m: 0.0", "position_std_m: 0.05"),
+        ("velocity_std_m_s: 0.0", "velocity_std_m_s: 0.05"),
+    ):
+        assert old in text
+        text = text.replace(old, new)
+    (f.tmp / "noisy.yaml").write_text(text)
+    f.extra_sitl = ["--config", str(f.tmp / "noisy.yaml")]
+    f.start_vehicle()
+    f.start_daemon()
+    # WHEN flown  THEN the same tolerances hold by the ground truth (the terminal fade keeps the
+    # 1/t_go² gain from turning the noise into saturation)
+    assert f.wait_exit(150) == 0, states(f.log)
+    mission = load_mission(f.mission)
+    log = f.truth_log()
+    miss, h_err, _ = _closest_approach(log, mission)
+    assert miss < MISS_TOLERANCE_M and abs(h_err) < HEADING_TOLERANCE_DEG
+    assert flightlog.min_clearance_m(log, mission.obstacles, 2) > 0.0
+
+
 def _setpoints_after(msgs, index: int) -> list:
-    return [m for m in msgs[index + 1 :]
-            if m.get_type() == "SET_POSITION_TARGET_LOCAL_NED"]  # fmt: skip
+    return [m for m in msgs[index + 1 :] if m.get_type() == "SET_POSITION_TARGET_LOCAL_NED"]
 
 
 def test_sigterm_holds_stops_streaming_and_exits_0(flight_factory):
@@ -123,8 +156,11 @@ def test_sigterm_holds_stops_streaming_and_exits_0(flight_factory):
     assert f.wait_exit(10) == 0
     assert states(f.log)[-1] == "stopped"
     msgs = tlog_messages(f.tlog)
-    k = max(i for i, m in enumerate(msgs) if m.get_type() == "COMMAND_LONG"
-            and m.command == 176 and m.get_srcComponent() == 191)  # fmt: skip
+    k = max(
+        i
+        for i, m in enumerate(msgs)
+        if m.get_type() == "COMMAND_LONG" and m.command == 176 and m.get_srcComponent() == 191
+    )
     assert msgs[k].param2 == 4 and msgs[k].param3 == 3  # AUTO.LOITER
     assert _setpoints_after(msgs, k) == []
     assert wait_for(lambda: f.truth_log().mode[-1] == "AUTO.LOITER", 3.0)
@@ -148,8 +184,13 @@ def test_mode_change_by_someone_else_stops_commanding_at_once(flight_factory):
     s = f.summary()
     assert "mode changed to POSCTL by someone else" in s["reason"]
     msgs = tlog_messages(f.tlog)
-    first = next(i for i, m in enumerate(msgs) if m.get_type() == "HEARTBEAT"
-                 and m.get_srcComponent() == 1 and (m.custom_mode >> 16) & 0xFF == 3)  # fmt: skip
+    first = next(
+        i
+        for i, m in enumerate(msgs)
+        if m.get_type() == "HEARTBEAT"
+        and m.get_srcComponent() == 1
+        and (m.custom_mode >> 16) & 0xFF == 3
+    )
     # not one setpoint and no mode command after the vehicle said POSCTL
     assert _setpoints_after(msgs, first) == []
     assert not [m for m in msgs[first:] if m.get_type() == "COMMAND_LONG"]
@@ -193,8 +234,11 @@ def test_forged_nan_and_foreign_telemetry_is_rejected_and_the_flight_goes_on(fli
         f.relay.inject(same.encode(same.local_position_ned_encode(ms, math.nan, 0, -3, 0, 0, 0)))
         if real:
             r = real[0]
-            f.relay.inject(same.encode(same.local_position_ned_encode(
-                ms, r.x + 10.0, r.y, r.z, r.vx, r.vy, r.vz)))  # fmt: skip
+            f.relay.inject(
+                same.encode(
+                    same.local_position_ned_encode(ms, r.x + 10.0, r.y, r.z, r.vx, r.vy, r.vz)
+                )
+            )
         f.relay.inject(os.urandom(40))
         n += 1
         time.sleep(0.05)
