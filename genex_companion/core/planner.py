@@ -73,6 +73,7 @@ PREDICTED_HIT = "predicted path hits an obstacle"
 FLOWN_HIT = "fly-out hits an obstacle (or loops round a waypoint near it)"
 FINE_HIT = "fly-out at the finer verification step hits an obstacle"
 FLOWN_NOT_REACHED = "fly-out did not reach the destination"
+FLOWN_WRONG_DIRECTION = "fly-out reaches the destination with the wrong final direction"
 LEG_FAILED = "has a leg that failed in an earlier fly-out"
 
 
@@ -98,6 +99,8 @@ class Candidate:
     hit_obstacle: 0-based index of the obstacle hit (None when accepted or not reached).
     hit_leg: 0-based leg (0 = start to first waypoint) where it was hit, or None.
     min_clearance_m: smallest clearance of the fly-out [m] (None when not flown).
+    final_direction_error_deg: angle between the fly-out's final velocity and the destination's
+    direction [deg] (None unless the fly-out reached the destination).
     """
 
     obstacle_pairs: tuple[tuple[int, int], ...]
@@ -106,6 +109,7 @@ class Candidate:
     hit_obstacle: int | None = None
     hit_leg: int | None = None
     min_clearance_m: float | None = None
+    final_direction_error_deg: float | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -180,6 +184,7 @@ def plan(
     neighbours: int | None = None,
     max_candidates: int = 2000,
     max_flyouts: int = 40,
+    final_direction_tolerance_deg: float = 5.0,
 ) -> PlanReport:
     """Plan a route and report how (see the module docstring for the rule).
 
@@ -193,6 +198,10 @@ def plan(
     None skips that check (faster, less safe).
     neighbours: neighbour list length per obstacle (default 10 in 2D, 16 in 3D).
     max_candidates / max_flyouts: search budget.
+    final_direction_tolerance_deg: the accepted fly-out ends within this angle of the
+    destination's direction [deg]. A final direction far (> ~150 deg) from the line of sight
+    is not flyable by GENEX in one leg: the vehicle arrives up to 180 deg wrong, and such a
+    route must not be accepted (reference note §2).
     Raises NoRouteError (with .report) when no candidate is accepted.
     """
     start = _vector("start_position_m", start_position_m)
@@ -209,6 +218,10 @@ def plan(
     for name, step in (("flyout_step_m", flyout_step_m), ("verify_step_m", verify_step_m)):
         if step is not None and not (math.isfinite(step) and step > 0.0):
             raise ValueError(f"{name} must be positive, got {step!r}")
+    if not (math.isfinite(final_direction_tolerance_deg) and final_direction_tolerance_deg > 0):
+        raise ValueError(
+            f"final_direction_tolerance_deg must be positive, got {final_direction_tolerance_deg!r}"
+        )
     if not math.isfinite(clearance_margin_m):
         raise ValueError(f"clearance_margin_m must be finite, got {clearance_margin_m!r}")
     if neighbours is None:
@@ -244,6 +257,7 @@ def plan(
         margin=float(clearance_margin_m),
         dt=float(flyout_step_m) / speed,
         fine_dt=None if verify_step_m is None else float(verify_step_m) / speed,
+        direction_tolerance_rad=math.radians(final_direction_tolerance_deg),
     )
     wall: list[tuple[int, ...] | None] = []
 
@@ -387,6 +401,7 @@ class _Search:
         margin: float,
         dt: float,
         fine_dt: float | None,
+        direction_tolerance_rad: float,
     ) -> None:
         self.start, self.start_dir = start, start_dir
         self.dest, self.dest_dir = dest, dest_dir
@@ -404,6 +419,7 @@ class _Search:
         self.half = np.array([0.5 * g.gap_m for g in gates], dtype=float)
         self.cluster_gates, self.cluster_of = cluster_gates, cluster_of
         self.margin, self.dt, self.fine_dt = margin, dt, fine_dt
+        self.direction_tolerance_rad = direction_tolerance_rad
         self.candidates: list[Candidate] = []
         self._crossings: dict[tuple[int, int], list[int]] = {}
         self._legs: dict[tuple, tuple[np.ndarray, int]] = {}
@@ -576,14 +592,22 @@ class _Search:
         self, route: tuple[int, ...], length: float, wps: tuple[Waypoint, ...]
     ) -> tuple[float | None, tuple[int, int] | None]:
         """Fly the route: (its clearance if accepted else None, (leg, obstacle) of a hit)."""
-        clearance, hit, reached = self.fly_out(route, wps)
+        clearance, hit, reached, end_error = self.fly_out(route, wps)
         outcome = FLOWN_HIT
-        if hit is None and reached and self.fine_dt is not None:
-            fine_clearance, hit, reached = self.fly_out(route, wps, fine=True)
+        # A fly-out that arrives pointing the wrong way (final direction far from the line of
+        # sight) is not a route: GENEX cannot turn it round on the last leg.
+        wrong_way = reached and end_error > self.direction_tolerance_rad
+        if hit is None and reached and not wrong_way and self.fine_dt is not None:
+            fine_clearance, hit, reached, end_error = self.fly_out(route, wps, fine=True)
             clearance = min(clearance, fine_clearance)
             outcome = FINE_HIT
+            wrong_way = reached and end_error > self.direction_tolerance_rad
+        error_deg = math.degrees(end_error) if reached else None
+        if hit is None and wrong_way:
+            self.record(route, length, FLOWN_WRONG_DIRECTION, None, clearance, error_deg)
+            return None, None
         if hit is None and reached:
-            self.record(route, length, ACCEPTED, None, clearance)
+            self.record(route, length, ACCEPTED, None, clearance, error_deg)
             return clearance, None
         if hit is not None:
             # The leg (and the next node, which sets the direction at its end) is dead for every
@@ -603,10 +627,13 @@ class _Search:
         outcome: str,
         hit: tuple[int, int] | None,
         clearance: float | None = None,
+        final_direction_error_deg: float | None = None,
     ) -> None:
         pairs = tuple((self.gates[g].i, self.gates[g].j) for g in route)
         leg, obstacle = hit if hit is not None else (None, None)
-        self.candidates.append(Candidate(pairs, length, outcome, obstacle, leg, clearance))
+        self.candidates.append(
+            Candidate(pairs, length, outcome, obstacle, leg, clearance, final_direction_error_deg)
+        )
 
     def failed_leg(self, route: tuple[int, ...]) -> tuple[int, int] | None:
         """(leg, obstacle) of the first leg of the route that failed in an earlier fly-out."""
@@ -727,8 +754,10 @@ class _Search:
 
     def fly_out(
         self, route: tuple[int, ...], wps: tuple[Waypoint, ...], fine: bool = False
-    ) -> tuple[float, tuple[int, int] | None, bool]:
-        """(min clearance [m], (leg, obstacle) of the first clearance loss or None, reached).
+    ) -> tuple[float, tuple[int, int] | None, bool, float]:
+        """(min clearance [m], (leg, obstacle) of the first clearance loss or None, reached,
+        angle between the final velocity and the destination's direction [rad], nan unless
+        reached).
 
         Flown one leg at a time, which is the same flight (the guidance's only state is the
         waypoint index): it stops at the first leg that loses clearance, and a route resumes
@@ -753,21 +782,22 @@ class _Search:
             clearance = min(clearance, float(per_sample.min()))
             bad = np.nonzero(per_sample <= self.margin)[0]
             if bad.size:
-                return clearance, (k, int(np.argmin(surface[int(bad[0])]))), False
+                return clearance, (k, int(np.argmin(surface[int(bad[0])]))), False, math.nan
             if _turned_rad(flight.velocity_m_s) > 2.0 * math.pi and surface.shape[1]:
                 # A full circle on one leg: the vehicle missed the waypoint and came round
                 # again. Such a flight changes with the step (a finer one may not loop, and go
                 # elsewhere), so it is not accepted; the nearest obstacle is routed around.
                 self.loops += 1
                 nearest = int(np.unravel_index(np.argmin(surface), surface.shape)[1])
-                return clearance, (k, nearest), False
+                return clearance, (k, nearest), False, math.nan
             if not flight.complete:
-                return clearance, None, False
+                return clearance, None, False, math.nan
             if k == len(wps) - 1:
-                return clearance, None, bool(flight.reached)
+                end = _angle_rad(flight.velocity_m_s[-1], wps[k].direction)
+                return clearance, None, bool(flight.reached), end
             state = (flight.position_m[-1], flight.velocity_m_s[-1])
             states[nodes[: k + 3]] = (state, clearance)
-        return clearance, None, False  # pragma: no cover - the loop always returns
+        return clearance, None, False, math.nan  # pragma: no cover - the loop always returns
 
     def fly_leg(self, state: tuple[np.ndarray, np.ndarray], wp: Waypoint, key: tuple, dt: float):
         """Fly from `state` (position, velocity) to one waypoint: (Flight, (N, n) surface
@@ -869,6 +899,13 @@ def _turned_rad(velocity_m_s: np.ndarray) -> float:
     return float(np.arccos(np.clip(np.einsum("ij,ij->i", u[:-1], u[1:]), -1.0, 1.0)).sum())
 
 
+def _angle_rad(a: Sequence[float], b: Sequence[float]) -> float:
+    """Angle between two non-zero vectors [rad], in [0, pi] (atan2: exact near 0 and pi)."""
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    cross = math.sqrt(max(float(a @ a) * float(b @ b) - float(a @ b) ** 2, 0.0))
+    return math.atan2(cross, float(a @ b))
+
+
 def _directions(dim: int) -> np.ndarray:
     """Fixed detour directions: 8 at 45° steps in 2D, the 26 of the unit cube's grid in 3D."""
     if dim == 2:
@@ -934,8 +971,18 @@ def _no_route_message(report: PlanReport, obstacles: Sequence[Obstacle], exhaust
         ]
     elif exhausted:
         parts = [f"no route to the destination found within the search budget ({tried})"]
-    else:
+    elif hits:
         parts = [f"no route to the destination: every candidate route hits an obstacle ({tried})"]
+    else:
+        wrong = [c.final_direction_error_deg for c in report.candidates
+                 if c.outcome == FLOWN_WRONG_DIRECTION]  # fmt: skip
+        why = (
+            f"the fly-out arrives {min(wrong):.1f} deg off the destination's direction "
+            "(a final direction this far from the line of sight cannot be flown in one leg)"
+            if wrong
+            else "the fly-out does not reach the destination"
+        )
+        parts = [f"no route to the destination: {why} ({tried})"]
     blockers = sorted(hits, key=lambda k: (-hits[k], k))
     if blockers:
         shown = ", ".join(f"{k + 1} {_describe(obstacles[k])}" for k in blockers[:5])
@@ -946,6 +993,6 @@ def _no_route_message(report: PlanReport, obstacles: Sequence[Obstacle], exhaust
         shown = ", ".join(f"{a + 1}-{b + 1}" for a, b in near[:8])
         more = f" and {len(near) - 8} more" if len(near) > 8 else ""
         parts.append(f"gaps too narrow to pass (<= {narrow}) between obstacles {shown}{more}")
-    if report.candidate_gates == 0 and not report.wall:
+    if report.candidate_gates == 0 and not report.wall and len(obstacles) >= 2:
         parts.append("there is no passable gate between neighbouring obstacles")
     return "; ".join(parts)

@@ -247,3 +247,27 @@ def test_report_lists_what_was_tried():
         for c in report.candidates
     ]
     assert ranks == sorted(ranks)
+
+
+@pytest.mark.parametrize(
+    ("reversal_deg", "accepted"), [(120.0, True), (160.0, False), (175.0, False)]
+)
+def test_final_direction_far_from_the_line_of_sight_is_not_accepted(reversal_deg, accepted):
+    """GIVEN a clear straight leg north whose destination direction is reversal_deg from the
+    line of sight (GENEX arrives up to 180 deg wrong beyond ~150 deg)
+    WHEN the route is planned
+    THEN it is accepted only when the fly-out arrives within the tolerance; else NoRouteError
+    says why, and the accepted flight's final heading is right."""
+    start, dest = (0.0, 0.0), (0.0, 40.0)
+    dest_dir = heading(90.0 + reversal_deg)
+    if not accepted:
+        with pytest.raises(NoRouteError, match="destination") as err:
+            plan(start, heading(90.0), dest, dest_dir, [], PARAMS, speed_m_s=10.0)
+        assert all(c.outcome != ACCEPTED for c in err.value.report.candidates)
+        assert "hits an obstacle" not in str(err.value)
+        return
+    report = plan(start, heading(90.0), dest, dest_dir, [], PARAMS, speed_m_s=10.0)
+    assert report.candidates[-1].final_direction_error_deg < 5.0
+    flight = fly_route(start, heading(90.0), 10.0, report.waypoints, [], dt_s=0.001)
+    assert flight.reached
+    assert abs(math.degrees(flight.final_heading_error_rad)) < 5.0
