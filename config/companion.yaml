@@ -84,3 +84,15 @@ brake:
   stop_speed_m_s: 0.2        # at the destination: velocity-zero setpoints until slower than
   settle_s: 0.5              # this for this long (or timeout_s), then the hold mode
   timeout_s: 10.0
+
+keepout:
+  # Where the obstacles come from (docs/keep-out-zones.md):
+  # mission: the mission file's obstacles. fence: the exclusion circles of the autopilot's
+  # fence (mission protocol, type FENCE), downloaded at start-up and placed about the vehicle's
+  # EKF origin with the autopilot's own projection. both: the mission's, then the fence's.
+  # Inclusion circles and polygons are logged as not used. Geodetic missions (origin_lla,
+  # *_lla) are also placed about the vehicle's origin, whatever this says.
+  obstacles_from: mission
+  origin_timeout_s: 15.0     # wait this long for GPS_GLOBAL_ORIGIN / HOME_POSITION
+  fence_timeout_s: 1.5       # resend a fence request after this long without an answer ...
+  fence_retries: 5           # ... at most this many times

@@ -2,7 +2,8 @@
 
 Every tunable of the runtime lives here with its unit in its name; the YAML file documents each
 one. A bad file gives one ConfigError naming the file, the field and what was expected.
-Sections: connection, engage, tick, telemetry, vehicle, speed, control, takeoff, brake, logging.
+Sections: connection, engage, tick, telemetry, vehicle, speed, control, takeoff, brake, keepout,
+logging.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ import yaml
 DEFAULT_CONFIG_PATH = Path(__file__).resolve().parents[2] / "config" / "companion.yaml"
 ENGAGE_MODES = ("auto", "operator")
 SPEED_POLICIES = ("fit", "refuse")
+OBSTACLES_FROM = ("mission", "fence", "both")
 
 
 class ConfigError(ValueError):
@@ -176,6 +178,22 @@ class BrakeConfig:
 
 
 @dataclass(frozen=True)
+class KeepoutConfig:
+    """Where the obstacles come from (docs/keep-out-zones.md; runtime/keepout.py).
+
+    obstacles_from: mission (the mission file's), fence (the exclusion circles of the
+    autopilot's fence, downloaded at start-up), or both. origin_timeout_s: wait this long for
+    the vehicle's GPS_GLOBAL_ORIGIN / HOME_POSITION (needed for the fence and for geodetic
+    missions). fence_timeout_s / fence_retries: a fence request is sent again after this long
+    without an answer, at most this many times."""
+
+    obstacles_from: str = "mission"
+    origin_timeout_s: float = 15.0
+    fence_timeout_s: float = 1.5
+    fence_retries: int = 5
+
+
+@dataclass(frozen=True)
 class CompanionConfig:
     connection: ConnectionConfig = field(default_factory=ConnectionConfig)
     engage: EngageConfig = field(default_factory=EngageConfig)
@@ -186,6 +204,7 @@ class CompanionConfig:
     control: ControlConfig = field(default_factory=ControlConfig)
     takeoff: TakeoffConfig = field(default_factory=TakeoffConfig)
     brake: BrakeConfig = field(default_factory=BrakeConfig)
+    keepout: KeepoutConfig = field(default_factory=KeepoutConfig)
     source: str = field(default="<defaults>", compare=False)
 
     def with_overrides(
@@ -216,6 +235,7 @@ _SECTIONS: dict[str, type] = {
     "control": ControlConfig,
     "takeoff": TakeoffConfig,
     "brake": BrakeConfig,
+    "keepout": KeepoutConfig,
 }
 
 # (section.field) -> (test, what was expected). Numbers are also checked finite.
@@ -238,6 +258,11 @@ _RULES: dict[str, tuple[Any, str]] = {
     "control.handover_blend_s": (lambda v: v >= 0.0, _NONNEG),
     "control.terminal_fade_s": (lambda v: 0.0 <= v <= 5.0, "a number between 0 and 5"),
     "takeoff.min_altitude_m": (lambda v: v >= 1.0, "a height >= 1 m"),
+    "keepout.obstacles_from": (
+        lambda v: v in OBSTACLES_FROM,
+        f"one of {', '.join(OBSTACLES_FROM)}",
+    ),
+    "keepout.fence_retries": (lambda v: v >= 0, "an integer >= 0"),
 }
 
 

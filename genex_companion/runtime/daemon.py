@@ -39,6 +39,7 @@ from genex_companion.runtime.clock import PhaseLock, Samples, TickSchedule
 from genex_companion.runtime.config import CompanionConfig
 from genex_companion.runtime.control import HOLD_SETPOINT, FlightController, Setpoint
 from genex_companion.runtime.flightplan import FlightPlan, FlightPlanError, prepare_flight
+from genex_companion.runtime.keepout import KeepoutError, resolve_keepout
 from genex_companion.runtime.statemachine import (
     ENGAGED,
     FLYING,
@@ -108,7 +109,9 @@ class Daemon:
         clock=time.monotonic,
         log=None,
     ) -> None:
-        self.mission = mission
+        self.mission = mission  # the mission flown (its obstacles resolved at each plan)
+        self.mission_file = mission  # as loaded; keepout.resolve_keepout starts from it
+        self._listeners: list = []  # extra receivers (keep-out start-up: origin, fence)
         self.cfg = cfg
         self.clock = clock
         self.log = log or structlog.get_logger("genex.daemon")
@@ -376,6 +379,8 @@ class Daemon:
         for msg in self.codec.decode(data):
             if self.tlog is not None:
                 self.tlog.write(msg.get_msgbuf())
+            for listener in tuple(self._listeners):
+                listener(msg)
             kind = msg.get_type()
             if kind == "LOCAL_POSITION_NED":
                 self._on_position(msg, now)
@@ -736,9 +741,10 @@ class Daemon:
     async def _plan(self, fresh: VehicleState) -> None:
         try:
             t0 = time.perf_counter()
+            self.mission = await self._keepout()
             plan = await asyncio.to_thread(prepare_flight, self.mission, fresh.position_m, self.cfg)
             dt = time.perf_counter() - t0
-        except FlightPlanError as exc:
+        except (FlightPlanError, KeepoutError) as exc:
             self._event(Event.PLAN_FAILED, str(exc))
             return
         except Exception as exc:
@@ -772,6 +778,40 @@ class Daemon:
             self.log.info("flight_plan", **fields)
         if self.sup.state is State.CONNECTING and self.filter.fresh(self.clock()) is not None:
             self._event(Event.READY, "autopilot, telemetry and flight plan ready")
+
+    async def _keepout(self) -> Mission:
+        """The mission with the obstacles `keepout.obstacles_from` asks for (runtime/keepout.py):
+        the vehicle's fence and/or geodetic fields placed about its own origin; logged."""
+        k, c = self.cfg.keepout, self.cfg.connection
+        assert self.flavor is not None
+
+        def send(data: bytes) -> None:
+            if self.link is not None:
+                self.link.send(data)
+            if self.tlog is not None:
+                self.tlog.write(data)
+
+        def subscribe(callback):
+            self._listeners.append(callback)
+            return lambda: self._listeners.remove(callback)
+
+        mission, lines = await resolve_keepout(
+            self.mission_file,
+            obstacles_from=k.obstacles_from,
+            autopilot=self.flavor.value,
+            send=send,
+            subscribe=subscribe,
+            codec=self.codec,
+            target_system=c.target_system_id,
+            target_component=c.target_component_id,
+            origin_timeout_s=k.origin_timeout_s,
+            fence_timeout_s=k.fence_timeout_s,
+            fence_retries=k.fence_retries,
+            clock=self.clock,
+        )
+        for line in lines:
+            self.log.info("keepout", obstacles_from=k.obstacles_from, detail=line)
+        return mission
 
     # ===================================================================== commands
 

@@ -29,8 +29,8 @@ from genex_companion.geodesy import GeodeticPoint, LocalFrame, model_for_autopil
 from genex_companion.mavlink.codec import MavCodec, MAVLinkMessage
 from genex_companion.mavlink.fence import FenceContents, FenceDownloadError, download_fence
 from genex_companion.mission import Mission, MissionError
+from genex_companion.runtime.config import OBSTACLES_FROM
 
-OBSTACLES_FROM = ("mission", "fence", "both")
 MSG_GPS_GLOBAL_ORIGIN = mavlink2.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN  # 49
 MSG_HOME_POSITION = mavlink2.MAVLINK_MSG_ID_HOME_POSITION  # 242
 
