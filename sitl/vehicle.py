@@ -1012,7 +1012,7 @@ class Vehicle:
         elif cmd == M.MAV_CMD_SET_MESSAGE_INTERVAL:
             self._cmd_interval(p, now_s, link, ack)
         elif cmd == M.MAV_CMD_REQUEST_MESSAGE:
-            self._cmd_request_message(int(_f(p[0])), now_s, link, ack, out)
+            self._cmd_request_message(_msg_id(p[0]), now_s, link, ack, out)
         elif cmd == M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
             ack(accepted)
             out.append(Out(self._build(AUTOPILOT_VERSION, now_s), link))
@@ -1050,7 +1050,7 @@ class Vehicle:
         ack(M.MAV_RESULT_ACCEPTED)
 
     def _cmd_interval(self, p, now_s, link, ack) -> None:
-        mid, interval_us = int(_f(p[0])), _f(p[1])
+        mid, interval_us = _msg_id(p[0]), _f(p[1])
         if mid not in STREAMABLE or mid in self.flavor.denied_streams:
             ack(M.MAV_RESULT_DENIED)
             if self._ap:
@@ -1266,6 +1266,15 @@ def _kind(sp: Setpoint) -> str:
 def _f(value: float) -> float:
     """A command parameter as a float, NaN replaced by 0 (PX4 sends NaN for unused params)."""
     return 0.0 if value is None or value != value else float(value)
+
+
+def _msg_id(value: float) -> int:
+    """A message-id command parameter as an int; -1 (no such message) when it cannot be one.
+
+    A peer may send inf or 1e38 here: the command must still get its DENIED ack.
+    """
+    v = _f(value)
+    return int(v) if 0.0 <= v < 1 << 24 else -1
 
 
 def _name(param_id) -> str:

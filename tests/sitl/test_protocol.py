@@ -137,6 +137,22 @@ def test_unknown_commands_are_unsupported_and_interval_and_capabilities_answered
     assert 19 <= n <= 21
 
 
+
+@pytest.mark.parametrize("ap", [PX4, AP])
+@pytest.mark.parametrize("command", [511, 512])
+@pytest.mark.parametrize("msg_id", [math.inf, -math.inf, 1e38, -5.0, 2.0**24, 60001.0])
+def test_message_id_commands_with_absurd_ids_are_denied_not_left_unanswered(ap, command, msg_id):
+    # GIVEN a vehicle and its streams
+    p = Pair(ap)
+    p.run(1.5)
+    before = {mid: list(e) for mid, e in p.vehicle.streams[0].items()}
+    # WHEN SET_MESSAGE_INTERVAL / REQUEST_MESSAGE names no possible message
+    ack = p.command(command, msg_id, 100000.0)
+    # THEN it is DENIED (an unanswered command makes MAVSDK retry, then time out)
+    assert ack is not None and ack.result == M.MAV_RESULT_DENIED
+    # AND no stream was added or changed
+    assert p.vehicle.streams[0] == before
+
 def test_ardupilot_denies_odometry_streaming_with_the_real_text():
     p = Pair(AP)
     p.run(1.0)
