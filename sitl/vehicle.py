@@ -1028,7 +1028,9 @@ class Vehicle:
         if self._ap:
             # Copter do_user_takeoff: GUIDED (or a takeoff-capable mode), armed, still landed.
             alt = _f(p[6])
-            ok = self.mode == "GUIDED" and self.armed and not self.airborne and alt > 0
+            # inf would be a climb that never ends: refused like a negative altitude.
+            ok = self.mode == "GUIDED" and self.armed and not self.airborne
+            ok = ok and math.isfinite(alt) and alt > 0
             if not ok:
                 ack(M.MAV_RESULT_FAILED)
                 return

@@ -268,6 +268,10 @@ def test_ardupilot_takeoff_is_refused_unless_guided_armed_and_landed():
     p.arm()  # STABILIZE
     assert p.command(22, 0, 0, 0, 0, 0, 0, 10.0).result == M.MAV_RESULT_FAILED
     p.set_mode("GUIDED")
+    # a non-finite or non-positive altitude is refused (inf would climb forever)
+    for alt in (math.inf, -math.inf, -5.0):
+        assert p.command(22, 0, 0, 0, 0, 0, 0, alt).result == M.MAV_RESULT_FAILED
+    assert p.vehicle.ctrl.kind != "takeoff"
     assert p.command(22, 0, 0, 0, 0, 0, 0, 10.0).result == M.MAV_RESULT_ACCEPTED
 
 
