@@ -195,3 +195,36 @@ def test_fence_download_failure_is_a_keepout_error():
 
     with pytest.raises(KeepoutError, match="fence download failed: no MISSION_COUNT"):
         asyncio.run(go())
+
+
+def test_a_geodetic_mission_is_placed_about_the_vehicles_own_origin(tmp_path):
+    # GIVEN a mission imported from a QGC plan (origin_lla = the plan's home) and a vehicle
+    # whose EKF origin is 10 m south of that home
+    from genex_companion.cli import main
+    from sitl.config import Home
+
+    plan = Path(__file__).parent / "data" / "zurich-keepout.plan"
+    path = tmp_path / "m.yaml"
+    assert main(["import-plan", str(plan), "-o", str(path)]) == 0
+    mission = load_mission(path)
+    planned = GeodeticPoint(47.3977419, 8.545594, 487.989)
+    lat, lon, _ = LocalFrame(planned, "px4").to_geodetic([-10.0, 0.0, 0.0])
+    link = VehicleOverMemory(Autopilot.PX4, fence=())
+    link.vehicle = Vehicle(Autopilot.PX4, VehicleConfig(home=Home(float(lat), float(lon), 488.0)),
+                           now_s=0.0)  # fmt: skip
+    link.vehicle.tick(5.0)
+
+    async def go():
+        return await resolve_keepout(
+            mission, obstacles_from="mission", autopilot="px4", send=link.send,
+            subscribe=link.subscribe, codec=link.codec, target_system=1, target_component=1,
+        )  # fmt: skip
+
+    flown, lines = asyncio.run(go())
+    # THEN every geodetic position moved 10 m north in the vehicle's frame (x east, y north)
+    for before, after in zip(mission.obstacles, flown.obstacles, strict=True):
+        assert_allclose(after.center_m, (before.center_m[0], before.center_m[1] + 10.0), atol=0.3)
+    assert_allclose(flown.destination.position_m[1], mission.destination.position_m[1] + 10.0,
+                    atol=0.5)  # fmt: skip
+    assert any("placed about the vehicle's origin" in line and "px4 projection" in line
+               for line in lines)  # fmt: skip
