@@ -14,7 +14,6 @@ no clocks, no logging here: `sitl.server` owns those. Per-flavor differences are
 
 from __future__ import annotations
 
-import contextlib
 import math
 import random
 from dataclasses import dataclass
@@ -156,6 +155,7 @@ class Vehicle:
         self.last_setpoint_s = -math.inf
         self.stream_start_s = -math.inf  # PX4: start of the current > 2 Hz setpoint stream
         self.setpoints_dropped = 0
+        self.input_errors = 0  # messages a handler could not use (see handle)
         self.ekf_ready = False
         self.home = (config.home.lat_deg, config.home.lon_deg, config.home.alt_m)
         self.home_local = (0.0, 0.0, 0.0)
@@ -201,9 +201,13 @@ class Vehicle:
             else getattr(self, "_on_" + kind.lower(), None)
         )
         if handler is not None:
-            # A field value the spec allows but we cannot use (NaN index, huge id...): ignore.
-            with contextlib.suppress(ValueError, TypeError, OverflowError, IndexError, KeyError):
+            # Last line of defence: a field value no handler anticipated drops the message, but
+            # is counted and logged (the fuzz test asserts none happen), never silently eaten.
+            try:
                 handler(msg, now_s, link, out)
+            except (ValueError, TypeError, OverflowError, IndexError, KeyError) as exc:
+                self.input_errors += 1
+                self.events.append(f"dropped {kind}: {exc!r}")
         out.extend(self.pending)
         self.pending.clear()
         return out

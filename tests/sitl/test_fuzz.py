@@ -95,7 +95,9 @@ def test_fuzzed_frames_never_crash_the_vehicle_and_are_counted(ap):
         if i % 50 == 0:
             p.run(0.02)
     p.run(1.0)
-    # THEN nothing raised, the junk was counted, and the vehicle still answers
+    # THEN nothing raised, no handler choked on a field value, the junk was counted,
+    # and the vehicle still answers
+    assert p.vehicle.input_errors == 0, p.vehicle.events
     c = p.rx[0].counters
     assert c.rx_bad_data > 100 and c.rx_messages > 2000
     p.send_bytes(bytes(300))  # flush whatever partial frame the parser holds
