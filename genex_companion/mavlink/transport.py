@@ -25,6 +25,7 @@ OnData = Callable[[bytes, object], None]
 OnLost = Callable[[str], None]
 
 _KINDS = ("udpin", "udpout", "tcp", "tcpin", "serial")
+_MAX_BUFFERED_BYTES = 1 << 20  # per socket link, beyond which send() drops (counted)
 
 
 class LinkUrlError(ValueError):
@@ -127,6 +128,10 @@ class _Udp(asyncio.DatagramProtocol):
     def send(self, data: bytes) -> bool:
         if self.transport is None or self.peer is None or self.transport.is_closing():
             return False
+        # asyncio queues datagrams without bound when the socket buffer is full: drop instead
+        # (a stale setpoint is worse than a lost one), as the TCP links do.
+        if self.transport.get_write_buffer_size() > _MAX_BUFFERED_BYTES:
+            return False
         self.transport.sendto(data, self.peer)
         return True
 
@@ -176,7 +181,7 @@ def _writer_send(writer: asyncio.StreamWriter) -> Callable[[bytes], bool]:
         if writer.is_closing():
             return False
         # A peer that stops reading must not make us buffer forever: drop beyond 1 MiB.
-        if writer.transport.get_write_buffer_size() > 1 << 20:
+        if writer.transport.get_write_buffer_size() > _MAX_BUFFERED_BYTES:
             return False
         writer.write(data)
         return True
@@ -253,11 +258,11 @@ def _baud_constant(baud: int) -> int:
 
 async def _open_serial(ep: Endpoint, on_data: OnData, on_lost: OnLost) -> Link:
     loop = asyncio.get_running_loop()
+    speed = _baud_constant(ep.baud)  # before opening: a bad baud must not leak the descriptor
     fd = os.open(ep.device, os.O_RDWR | os.O_NOCTTY | os.O_NONBLOCK)
     try:
         tty.setraw(fd)
         attrs = termios.tcgetattr(fd)
-        speed = _baud_constant(ep.baud)
         attrs[4] = attrs[5] = speed
         termios.tcsetattr(fd, termios.TCSANOW, attrs)
     except termios.error:
@@ -304,6 +309,9 @@ async def _open_serial(ep: Endpoint, on_data: OnData, on_lost: OnLost) -> Link:
                 n = os.write(fd, data)
             except BlockingIOError:
                 n = 0
+            except OSError as exc:  # unplugged (EIO): a lost link, never an exception to the caller
+                lost(f"serial device error: {exc}")
+                return False
             data = data[n:]
             if data:
                 pending.extend(data)

@@ -78,7 +78,7 @@ def test_codec_survives_random_bytes():
     assert rx.counters.rx_bad_data > 0
 
 
-async def _roundtrip(server_url: str, client_url_fmt: str) -> list[str]:
+async def _roundtrip(server_url: str, client_url_fmt: str) -> tuple[list[str], list[str]]:
     got_server: list[bytes] = []
     got_client: list[bytes] = []
     server = await open_link(server_url, lambda d, _s: got_server.append(d))
@@ -98,7 +98,10 @@ async def _roundtrip(server_url: str, client_url_fmt: str) -> list[str]:
             break
     client.close()
     server.close()
-    return [m.get_type() for m in rx.decode(b"".join(got_server + got_client))]
+    return (
+        [m.get_type() for m in rx.decode(b"".join(got_server))],
+        [m.get_type() for m in MavCodec(3, 1).decode(b"".join(got_client))],
+    )
 
 
 @pytest.mark.parametrize(
@@ -110,9 +113,9 @@ async def _roundtrip(server_url: str, client_url_fmt: str) -> list[str]:
 )
 def test_links_carry_frames_both_ways_over_loopback(server, client):
     # GIVEN a listening link and a client link  WHEN each sends a heartbeat
-    types = asyncio.run(_roundtrip(server, client))
-    # THEN both arrive intact
-    assert types.count("HEARTBEAT") >= 2
+    at_server, at_client = asyncio.run(_roundtrip(server, client))
+    # THEN each direction delivers it intact
+    assert "HEARTBEAT" in at_server and "HEARTBEAT" in at_client
 
 
 def test_tcp_client_reports_a_lost_link():
@@ -131,7 +134,9 @@ def test_tcp_client_reports_a_lost_link():
         client.close()
         return lost[0] if lost else ""
 
-    assert "closed" in asyncio.run(scenario()) or "error" in asyncio.run(scenario())
+    # GIVEN a TCP client link  WHEN the server goes away  THEN on_lost says so
+    reason = asyncio.run(scenario())
+    assert "closed" in reason or "error" in reason
 
 
 def test_serial_link_over_a_real_pty():
@@ -153,3 +158,36 @@ def test_serial_link_over_a_real_pty():
         return [m.get_type() for m in rx.decode(b"".join(got) + echoed)]
 
     assert asyncio.run(scenario()).count("HEARTBEAT") == 2
+
+
+def test_serial_device_unplugged_while_sending_is_a_lost_link_not_an_exception():
+    async def scenario() -> tuple[list[str], int, bool]:
+        master, slave = os.openpty()
+        lost: list[str] = []
+        url = f"serial:{os.ttyname(slave)}:921600"
+        link = await open_link(url, lambda d, _s: None, lost.append)
+        # GIVEN an open serial link  WHEN the device goes away (the pty master closes)
+        os.close(master)
+        # THEN sending neither raises nor blocks: the link reports the loss and counts drops
+        for _ in range(3):
+            link.send(b"x" * 100)
+        await asyncio.sleep(0.02)
+        link.close()
+        os.close(slave)
+        return lost, link.stats.tx_dropped, link.closed
+
+    lost, dropped, closed = asyncio.run(scenario())
+    assert lost and ("error" in lost[0] or "closed" in lost[0])
+    assert dropped >= 1 and closed
+
+
+def test_serial_bad_baud_is_refused_without_leaking_a_descriptor():
+    async def scenario() -> None:
+        await open_link("serial:/dev/null:12345", lambda d, _s: None)
+
+    # GIVEN the open descriptors  WHEN a serial URL has a baud rate the system lacks
+    before = len(os.listdir("/proc/self/fd"))
+    with pytest.raises(LinkUrlError, match="baud rate 12345"):
+        asyncio.run(scenario())
+    # THEN a clear error and no descriptor left open
+    assert len(os.listdir("/proc/self/fd")) == before
