@@ -8,7 +8,8 @@ import struct
 import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 
-from genex_companion.mavlink.autopilot import Autopilot, custom_mode_for
+from genex_companion.mavlink.autopilot import TYPE_MASK_ACCEL_ONLY, Autopilot, custom_mode_for
+from genex_companion.mavlink.codec import MavCodec
 from tests.sitl.harness import Pair
 
 M = mavlink2
@@ -363,6 +364,30 @@ def test_with_signing_unsigned_commands_and_setpoints_are_refused():
     q = Pair(PX4, signing_key=key, companion_key=key)
     q.run(1.5)
     assert q.arm().result == M.MAV_RESULT_ACCEPTED
+
+
+def test_with_signing_unsigned_setpoints_are_refused_and_do_not_keep_offboard_alive():
+    key = bytes(range(32))
+    # GIVEN a signing vehicle flown into OFFBOARD by a companion with the key
+    p = Pair(PX4, signing_key=key, companion_key=key)
+    p.airborne(3.0)
+    p.stream(1.5)
+    assert p.set_mode("OFFBOARD").result == M.MAV_RESULT_ACCEPTED
+    refused = p.rx[0].counters.rx_unsigned_refused
+    # WHEN only unsigned setpoints (3 m/s^2 east) arrive for 1.5 s
+    intruder = MavCodec(255, 190)
+
+    def unsigned_setpoint(t: float) -> None:
+        msg = intruder.set_position_target_local_ned_encode(
+            int(t * 1000), 1, 1, 1, TYPE_MASK_ACCEL_ONLY, 0, 0, 0, 0, 0, 0, 0.0, 3.0, 0.0, 0, 0
+        )
+        p.send_bytes(intruder.encode(msg))
+
+    p.run(1.5, every=unsigned_setpoint)
+    # THEN each was refused, none moved the vehicle, and the loss failsafe fired
+    assert p.rx[0].counters.rx_unsigned_refused - refused >= 100
+    assert abs(p.body.ve_m_s) < 0.05
+    assert p.mode == "AUTO.LOITER"
 
 
 def test_ping_and_timesync_are_answered():
