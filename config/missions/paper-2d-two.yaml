@@ -8,3 +8,7 @@ destination: {position_m: [25, 45], heading_deg: 0}
 obstacles:
   - {center_m: [20, 27], radius_m: 5}
   - {center_m: [10, 25], radius_m: 4}
+# The paper flies between the two obstacles. From (0, 0) the planner picks that gate by itself,
+# but the daemon plans from the vehicle's live state after its speed-up, from where the shortest
+# clear route skirts obstacle 2 instead: the gate is fixed so that both fly the paper's scenario.
+route: [[1, 2]]

@@ -4,6 +4,7 @@ autopilot's own projection, against the built-in vehicle in memory (no sockets).
 from __future__ import annotations
 
 import asyncio
+import dataclasses
 import time
 from pathlib import Path
 
@@ -81,10 +82,15 @@ def _resolve(mission, obstacles_from: str, autopilot: Autopilot = Autopilot.PX4,
     return asyncio.run(go()), link
 
 
+
+def _paper_2d_two_unrouted():
+    """paper-2d-two without its forced gate (fence obstacles replace the mission's own)."""
+    return dataclasses.replace(load_mission(MISSIONS / "paper-2d-two.yaml"), route=None)
+
 @pytest.mark.parametrize("autopilot", [Autopilot.PX4, Autopilot.ARDUPILOT])
 def test_fence_circles_become_the_obstacles_in_the_autopilots_projection(autopilot):
     # GIVEN a 2D mission and the built-in vehicle with 2 exclusion + 1 inclusion circle
-    mission = load_mission(MISSIONS / "paper-2d-two.yaml")
+    mission = _paper_2d_two_unrouted()
     # WHEN start-up resolves obstacles_from: fence
     (flown, lines), link = _resolve(mission, "fence", autopilot)
     # THEN the vehicle was asked for its origin and its fence ...
@@ -107,7 +113,7 @@ def test_fence_circles_become_the_obstacles_in_the_autopilots_projection(autopil
 
 
 def test_both_keeps_the_missions_obstacles_first():
-    mission = load_mission(MISSIONS / "paper-2d-two.yaml")
+    mission = _paper_2d_two_unrouted()
     (flown, lines), _ = _resolve(mission, "both")
     assert flown.obstacles[:2] == mission.obstacles
     assert [ob.radius_m for ob in flown.obstacles[2:]] == [8.0, 7.0]
@@ -115,7 +121,7 @@ def test_both_keeps_the_missions_obstacles_first():
 
 
 def test_mission_only_does_not_touch_the_vehicle():
-    mission = load_mission(MISSIONS / "paper-2d-two.yaml")
+    mission = _paper_2d_two_unrouted()
     (flown, lines), link = _resolve(mission, "mission")
     assert flown is mission and link.sent == []
     assert lines == ["2 obstacle(s) from the mission"]
@@ -139,10 +145,10 @@ def test_combinations_that_cannot_be_flown_are_refused_with_the_reason():
     # a destination inside a fence zone
     lat, lon, _ = frame.to_geodetic([45.0, 25.0, 0.0])  # the mission's destination (25 E, 45 N)
     with pytest.raises(KeepoutError, match="destination is inside fence item 0"):
-        mission_for_vehicle(load_mission(MISSIONS / "paper-2d-two.yaml"), obstacles_from="fence",
+        mission_for_vehicle(_paper_2d_two_unrouted(), obstacles_from="fence",
                             frame=frame, fence=_fence((float(lat), float(lon), 3.0)))  # fmt: skip
     with pytest.raises(KeepoutError, match="expected one of mission, fence, both"):
-        mission_for_vehicle(load_mission(MISSIONS / "paper-2d-two.yaml"), obstacles_from="fences",
+        mission_for_vehicle(_paper_2d_two_unrouted(), obstacles_from="fences",
                             frame=frame, fence=fence)  # fmt: skip
 
 
@@ -177,7 +183,7 @@ def test_no_origin_at_all_times_out_with_the_reason():
 
 def test_fence_download_failure_is_a_keepout_error():
     # GIVEN a vehicle whose fence requests go unanswered (it answers the origin only)
-    mission = load_mission(MISSIONS / "paper-2d-two.yaml")
+    mission = _paper_2d_two_unrouted()
     link = VehicleOverMemory(Autopilot.PX4)
     real_send = link.send
 
