@@ -9,7 +9,7 @@ Messages and the time go in, messages come out:
 Each `Out` carries a pymavlink message and the link it goes to (None: every link). No sockets,
 no clocks, no logging here: `sitl.server` owns those. Per-flavor differences are looked up in
 `sitl.flavors`; the autopilot-side controllers are in `sitl.control`, the physics in
-`sitl.dynamics`.
+`sitl.dynamics`, the telemetry messages in `sitl.telemetry`, the fence in `sitl.fence`.
 """
 
 from __future__ import annotations
@@ -33,7 +33,7 @@ from genex_companion.mavlink.autopilot import (
     mode_from_set_mode_params,
 )
 
-from . import control
+from . import control, telemetry
 from .config import FenceCircle, VehicleConfig
 from .dynamics import G_M_S2, BodyState, ConstantSpeed, Multirotor, wrap_pi
 from .fence import FenceItem, FenceServer
@@ -46,11 +46,8 @@ from .flavors import (
     GPS_GLOBAL_ORIGIN,
     HOME_POSITION,
     LOCAL_POSITION_NED,
-    ODOMETRY,
-    POSITION_TARGET_LOCAL_NED,
     STREAMABLE,
     SYS_STATUS,
-    SYSTEM_TIME,
 )
 from .outgoing import Out
 from .params import ParamStore, from_wire, wire_value
@@ -66,23 +63,6 @@ YAW_GAIN_PER_S = 3.5
 # Touchdown to "landed" (ArduCopter trace: ground hit at 20.4 s, disarmed in LAND at 22.5 s).
 LAND_DETECT_S = {Autopilot.ARDUPILOT: 2.1, Autopilot.PX4: 1.0}
 
-_SENSORS = (
-    M.MAV_SYS_STATUS_SENSOR_3D_GYRO
-    | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL
-    | M.MAV_SYS_STATUS_SENSOR_3D_MAG
-    | M.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
-    | M.MAV_SYS_STATUS_SENSOR_GPS
-    | M.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL
-    | M.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
-    | M.MAV_SYS_STATUS_SENSOR_YAW_POSITION
-    | M.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
-    | M.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL
-    | M.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
-    | M.MAV_SYS_STATUS_AHRS
-    | M.MAV_SYS_STATUS_SENSOR_BATTERY
-    | M.MAV_SYS_STATUS_PREARM_CHECK
-)
-_NEEDS_EKF = M.MAV_SYS_STATUS_SENSOR_GPS | M.MAV_SYS_STATUS_AHRS | M.MAV_SYS_STATUS_PREARM_CHECK
 
 # REQUEST_DATA_STREAM groups (ArduPilot's SRx_ streams), for MAVProxy-style clients.
 _DATA_STREAMS = {
@@ -234,7 +214,7 @@ class Vehicle:
                 if now_s < due:
                     continue
                 entry[1] = due + interval if due + interval > now_s else now_s + interval
-                m = self._build(mid, now_s)
+                m = telemetry.build(self, mid, now_s)
                 if m is not None:
                     out.append(Out(m, link))
         self.fence_server.tick(now_s, out)
@@ -348,157 +328,6 @@ class Vehicle:
             att[2] = wrap_pi(att[2])
         return tuple(pos), tuple(vel), tuple(att)
 
-    def _build(self, mid: int, now_s: float) -> Msg | None:
-        s = self.body
-        ms = self.time_boot_ms(now_s)
-        if mid == HEARTBEAT_ID:
-            return self._heartbeat(now_s)
-        if mid == LOCAL_POSITION_NED:
-            if not self.ekf_ready and self.autopilot is Autopilot.ARDUPILOT:
-                return None  # ArduCopter sends it only once the EKF uses GPS (trace)
-            pos, vel, _ = self._noisy()
-            return M.MAVLink_local_position_ned_message(ms, *pos, *vel)
-        if mid == ATTITUDE:
-            _, _, att = self._noisy()
-            return M.MAVLink_attitude_message(
-                ms, *att, s.roll_rate_rad_s, s.pitch_rate_rad_s, s.yaw_rate_rad_s
-            )
-        if mid == GLOBAL_POSITION_INT:
-            pos, vel, att = self._noisy()
-            lat, lon = self._latlon(pos[0], pos[1])
-            if not self.ekf_ready:
-                lat = lon = 0.0
-            alt_amsl = self.origin[2] - pos[2]
-            rel = (self.home[2] - alt_amsl) * -1.0
-            hdg = int(math.degrees(att[2]) % 360.0 * 100) % 36000
-            return M.MAVLink_global_position_int_message(
-                ms,
-                int(lat * 1e7),
-                int(lon * 1e7),
-                int(alt_amsl * 1000),
-                int(rel * 1000),
-                _i16(vel[0] * 100),
-                _i16(vel[1] * 100),
-                _i16(vel[2] * 100),
-                hdg,
-            )
-        if mid == SYS_STATUS:
-            health = (
-                _SENSORS if self._armable_now(now_s) else _SENSORS & ~M.MAV_SYS_STATUS_PREARM_CHECK
-            )
-            if not self.ekf_ready:
-                health &= ~_NEEDS_EKF
-            return M.MAVLink_sys_status_message(
-                _SENSORS,
-                _SENSORS,
-                health,
-                200,
-                12600,
-                500 if self.armed else 0,
-                95,
-                0,
-                0,
-                0,
-                0,
-                0,
-                0,
-                0,
-                0,
-                0,
-            )
-        if mid == EXTENDED_SYS_STATE:
-            return M.MAVLink_extended_sys_state_message(
-                M.MAV_VTOL_STATE_UNDEFINED, self.landed_state
-            )
-        if mid == HOME_POSITION:
-            if not self.ekf_ready:
-                return None
-            lat, lon, alt = self.home
-            return M.MAVLink_home_position_message(
-                int(lat * 1e7),
-                int(lon * 1e7),
-                int(alt * 1000),
-                *self.home_local,
-                [1.0, 0.0, 0.0, 0.0],
-                0.0,
-                0.0,
-                0.0,
-                self.time_usec(now_s),
-            )
-        if mid == GPS_GLOBAL_ORIGIN:
-            if not self.ekf_ready:
-                return None
-            lat, lon, alt = self.origin
-            return M.MAVLink_gps_global_origin_message(
-                int(lat * 1e7), int(lon * 1e7), int(alt * 1000), self.time_usec(now_s)
-            )
-        if mid == ODOMETRY:
-            pos, vel, att = self._noisy()
-            cy, sy = math.cos(att[2]), math.sin(att[2])
-            # Velocity in the child frame (body FRD, yaw only: the tilt is small).
-            vb = (vel[0] * cy + vel[1] * sy, -vel[0] * sy + vel[1] * cy, vel[2])
-            nan = float("nan")
-            return M.MAVLink_odometry_message(
-                self.time_usec(now_s),
-                M.MAV_FRAME_LOCAL_NED,
-                M.MAV_FRAME_BODY_FRD,
-                *pos,
-                _quat(*att),
-                *vb,
-                s.roll_rate_rad_s,
-                s.pitch_rate_rad_s,
-                s.yaw_rate_rad_s,
-                [nan] * 21,
-                [nan] * 21,
-                0,
-                M.MAV_ESTIMATOR_TYPE_VIO,
-                100,
-            )
-        if mid == SYSTEM_TIME:
-            unix_us = int((now_s + self.unix_offset_s) * 1e6)
-            return M.MAVLink_system_time_message(unix_us, ms)
-        if mid == AUTOPILOT_VERSION:
-            f = self.flavor
-            return M.MAVLink_autopilot_version_message(
-                f.capabilities,
-                f.flight_sw_version,
-                0,
-                0,
-                0,
-                list(f.flight_custom_version),
-                [0] * 8,
-                [0] * 8,
-                0,
-                0,
-                0,
-                [0] * 18,
-            )
-        if mid == POSITION_TARGET_LOCAL_NED:
-            sp = self.setpoint
-            if sp is None:
-                return None
-            p = sp.pos_ned_m or (0.0, 0.0, 0.0)
-            v = sp.vel_ned_m_s or (0.0, 0.0, 0.0)
-            a = sp.acc_ned_m_s2 or (0.0, 0.0, 0.0)
-            mask = (
-                (POS_IGNORE_BITS if sp.pos_ned_m is None else 0)
-                | (VEL_IGNORE_BITS if sp.vel_ned_m_s is None else 0)
-                | (ACC_IGNORE_BITS if sp.acc_ned_m_s2 is None else 0)
-                | (YAW_IGNORE_BIT if sp.yaw_rad is None else 0)
-                | (YAW_RATE_IGNORE_BIT if sp.yaw_rate_rad_s is None else 0)
-            )
-            return M.MAVLink_position_target_local_ned_message(
-                ms,
-                M.MAV_FRAME_LOCAL_NED,
-                mask,
-                *p,
-                *v,
-                *a,
-                sp.yaw_rad or 0.0,
-                sp.yaw_rate_rad_s or 0.0,
-            )
-        return None
-
     # ----------------------------------------------------------------- rules (per physics step)
     def _armable_now(self, now_s: float, mode: str | None = None) -> bool:
         return self._arm_refusal(now_s, mode or self.mode) is None
@@ -551,7 +380,7 @@ class Vehicle:
         if text:
             self._text(M.MAV_SEVERITY_INFO, text)
         for mid in (HOME_POSITION, GPS_GLOBAL_ORIGIN) if self._ap else (HOME_POSITION,):
-            m = self._build(mid, now_s)
+            m = telemetry.build(self, mid, now_s)
             if m is not None:
                 self.pending.append(Out(m))
 
@@ -1019,10 +848,10 @@ class Vehicle:
             self._cmd_request_message(_msg_id(p[0]), now_s, link, ack, out)
         elif cmd == M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
             ack(accepted)
-            out.append(Out(self._build(AUTOPILOT_VERSION, now_s), link))
+            out.append(Out(telemetry.build(self, AUTOPILOT_VERSION, now_s), link))
         elif cmd == M.MAV_CMD_GET_HOME_POSITION:
             ack(accepted)
-            m = self._build(HOME_POSITION, now_s)
+            m = telemetry.build(self, HOME_POSITION, now_s)
             if m is not None:
                 out.append(Out(m, link))
         else:
@@ -1083,7 +912,7 @@ class Vehicle:
             mid in STREAMABLE and mid not in self.flavor.denied_streams
         ):
             ack(M.MAV_RESULT_ACCEPTED)
-            m = self._build(mid, now_s)
+            m = telemetry.build(self, mid, now_s)
             if m is not None:  # HOME_POSITION before home is set: accepted, nothing sent (trace)
                 out.append(Out(m, link))
             return
@@ -1260,9 +1089,6 @@ class Vehicle:
             )
 
 
-HEARTBEAT_ID = 0
-
-
 def _kind(sp: Setpoint) -> str:
     if sp.pos_ned_m is not None:
         return "pos"
@@ -1287,19 +1113,3 @@ def _name(param_id) -> str:
     if isinstance(param_id, bytes):
         param_id = param_id.decode(errors="replace")
     return str(param_id).split("\x00", 1)[0]
-
-
-def _i16(x: float) -> int:
-    return int(max(-32768, min(32767, round(x))))
-
-
-def _quat(roll: float, pitch: float, yaw: float) -> list[float]:
-    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
-    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
-    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
-    return [
-        cr * cp * cy + sr * sp * sy,
-        sr * cp * cy - cr * sp * sy,
-        cr * sp * cy + sr * cp * sy,
-        cr * cp * sy - sr * sp * cy,
-    ]
