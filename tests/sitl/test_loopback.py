@@ -94,6 +94,14 @@ def sitl(tmp_path):
             s.stop()
 
 
+async def _wait_for_log(v: Sitl, text: str, timeout_s: float = 15.0) -> None:
+    """Until the vehicle's status log says `text` (it stamps events with its own clock)."""
+    end = time.monotonic() + timeout_s
+    while text not in v.log():
+        assert time.monotonic() < end, v.log()
+        await asyncio.sleep(0.05)
+
+
 class Monitor:
     """Our own codec on one of the vehicle's links: records what the vehicle sends."""
 
@@ -190,7 +198,8 @@ def test_px4_flavor_with_mavsdk_offboard_accel_and_offboard_loss_failsafe(sitl):
             task = asyncio.create_task(_mavsdk_fly(f"udpin://127.0.0.1:{port}", ardupilot=False))
             await monitor.open(f"udpout:127.0.0.1:{v.port(1)}")
             closed, found = await task
-            await asyncio.sleep(2.5)
+            await _wait_for_log(v, "offboard loss")  # on the vehicle's clock, however slow we are
+            await asyncio.sleep(0.3)  # for its STATUSTEXT to reach the monitor
             return closed, found
         finally:
             monitor.close()
@@ -202,7 +211,9 @@ def test_px4_flavor_with_mavsdk_offboard_accel_and_offboard_loss_failsafe(sitl):
     # AND when the stream stopped, the failsafe fired COM_OF_LOSS_T (1 s) later: AUTO.LOITER
     fs = [t for t, m in monitor.of("STATUSTEXT", since=closed - 1.0) if "Failsafe" in m.text]
     assert fs, v.log()
-    assert 0.85 <= fs[0] - closed <= 3.0  # MAVSDK may send a last setpoint while closing
+    # Not before the stream stopped (MAVSDK streams until it is torn down, after `closed`);
+    # the upper bound is checked on the vehicle's clock below, where load cannot stretch it.
+    assert fs[0] - closed >= 0.85
     last_hb = monitor.of("HEARTBEAT")[-1][1]
     assert last_hb.custom_mode == 50593792  # AUTO.LOITER
     # AND on the vehicle's own clock the failsafe came COM_OF_LOSS_T after the last setpoint
@@ -223,19 +234,17 @@ def test_ardupilot_flavor_with_mavsdk_guided_accel_and_guid_timeout_stop(sitl):
         try:
             await monitor.open(f"tcp:127.0.0.1:{port}")
             closed, found = await _mavsdk_fly(f"tcpout://127.0.0.1:{port}", ardupilot=True)
-            await asyncio.sleep(6.0)
+            await _wait_for_log(v, "GUID_TIMEOUT: stopping")
+            await asyncio.sleep(4.0)  # braking from < 6 m/s at WPNAV_ACCEL 2.5 m/s^2 takes < 3 s
             return closed, found
         finally:
             monitor.close()
 
-    closed, found = asyncio.run(scenario())
+    _closed, found = asyncio.run(scenario())
     # THEN MAVSDK saw an ArduPilot, and GUIDED accel 1 m/s^2 north moved it north
     assert 1.4 < found["dv_north"] < 2.2 and abs(found["dv_east"]) < 0.1
-    # AND after the stream stopped the last accel acted until GUID_TIMEOUT (3 s), then braking
-    lpn = monitor.of("LOCAL_POSITION_NED", since=closed - 0.5)
-    peak_t, peak = max(((t, m.vx) for t, m in lpn), key=lambda p: p[1])
-    assert 2.8 <= peak_t - closed <= 5.0, (peak_t - closed, peak)
-    assert abs(lpn[-1][1].vx) < 0.5
+    # AND after the stream stopped the last accel acted until GUID_TIMEOUT (3 s), then it
+    # braked to a stop; all on the vehicle's clock (log times and time_boot_ms share it)
     at, last = map(
         float,
         re.search(
@@ -245,6 +254,11 @@ def test_ardupilot_flavor_with_mavsdk_guided_accel_and_guid_timeout_stop(sitl):
         ).groups(),
     )
     assert at - last == pytest.approx(3.0, abs=0.03)
+    lpn = [(m.time_boot_ms / 1000.0, m.vx) for _, m in monitor.of("LOCAL_POSITION_NED")]
+    peak_t, peak = max(((t, vx) for t, vx in lpn if t >= last), key=lambda p: p[1])
+    assert at - 0.1 <= peak_t <= at + 0.6, (peak_t - at, peak)  # trace: peak 0.15 s after
+    stopped = [vx for t, vx in lpn if t >= at + 3.5]
+    assert stopped and all(abs(vx) < 0.5 for vx in stopped), stopped[:5]
     # AND it stayed in GUIDED (custom_mode 4)
     assert monitor.of("HEARTBEAT")[-1][1].custom_mode == 4
 
