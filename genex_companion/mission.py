@@ -9,6 +9,7 @@ Errors are MissionError, whose text names the file, the field and what was expec
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
 from pathlib import Path
@@ -22,6 +23,15 @@ from genex_companion.core.geometry import Obstacle, direction_from_angles, surfa
 from genex_companion.core.guidance import GuidanceParams
 
 DEFAULT_ALTITUDE_M = 10.0
+# Any number in a mission is at most this big: beyond it products in the law overflow (and no
+# real parameter is near it).
+MAX_MAGNITUDE = 1e6
+# Positions are in a local frame about the mission's origin [m]: 10 km is far beyond any
+# obstacle-avoidance leg, and it keeps a fly-out's step count finite.
+MAX_COORDINATE_M = 1e4
+# A barrier zone is metres to tens of metres (the paper: 5 and 9 m); the planner's detour
+# points stand off by it, so a huge one sends its fly-outs kilometres away.
+MAX_SAFETY_RADIUS_M = 1e3
 FRAMES = ("enu", "ned")
 
 
@@ -155,12 +165,16 @@ class _Parser:
         return m[key]
 
     def number(self, value: Any, fld: str, *, minimum: float | None = None,
-               exclusive: bool = False) -> float:  # fmt: skip
+               exclusive: bool = False, maximum: float = MAX_MAGNITUDE) -> float:  # fmt: skip
         if isinstance(value, bool) or not isinstance(value, int | float):
             self.fail(fld, "a number", value)
         x = float(value)
         if not math.isfinite(x):
             self.fail(fld, "a finite number", value)
+        if abs(x) > MAX_MAGNITUDE:
+            self.fail(fld, f"a number of magnitude <= {MAX_MAGNITUDE:g}", value)
+        if x > maximum:
+            self.fail(fld, f"a number <= {maximum:g}", value)
         if minimum is not None and (x <= minimum if exclusive else x < minimum):
             self.fail(fld, f"a number {'>' if exclusive else '>='} {minimum:g}", value)
         return x
@@ -176,7 +190,13 @@ class _Parser:
             self.fail(fld, want, value)
         if (dim is not None and len(value) != dim) or (dim is None and len(value) not in (2, 3)):
             self.fail(fld, want + (f" (this mission is {dim}D)" if dim else ""), value)
-        return tuple(self.number(x, f"{fld}[{k}]") for k, x in enumerate(value))
+        out = tuple(self.number(x, f"{fld}[{k}]") for k, x in enumerate(value))
+        if fld.endswith("_m"):
+            for k, x in enumerate(out):
+                if abs(x) > MAX_COORDINATE_M:
+                    self.fail(f"{fld}[{k}]", f"a coordinate within {MAX_COORDINATE_M:g} m of the "
+                              "mission's origin", x)  # fmt: skip
+        return out
 
 
 def _show(value: Any) -> str:
@@ -195,19 +215,50 @@ def load_mission(path: str | Path, *, local_frame: Any = None) -> Mission:
         raise MissionError(f"{source}: cannot read the file ({exc.strerror or exc})",
                            path=source) from None  # fmt: skip
     except UnicodeDecodeError:
-        raise MissionError(f"{source}: not a UTF-8 text file", path=source) from None
+        raise MissionError(f"{source}: (file): expected a UTF-8 text file", path=source) from None
     return parse_mission_text(text, source, local_frame=local_frame)
+
+
+class _MissionLoader(yaml.SafeLoader):
+    """SafeLoader that reads `1e-3` as a number (YAML 1.2; PyYAML's 1.1 rules make it the
+    string '1e-3', which a user cannot tell from a number in an error) and refuses duplicate
+    keys (YAML allows the last one to win silently, hiding a typo'd edit)."""
+
+    def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict:
+        seen: set = set()
+        for key_node, _ in node.value:
+            key = self.construct_object(key_node, deep=True)
+            try:
+                duplicate = key in seen
+                seen.add(key)
+            except TypeError:
+                continue  # unhashable: the base class reports it
+            if duplicate:
+                raise yaml.constructor.ConstructorError(
+                    None, None, f"duplicate key {key!r}", key_node.start_mark
+                )
+        return super().construct_mapping(node, deep=deep)
+
+
+_MissionLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?[eE][-+]?[0-9]+$"),
+    list("-+0123456789"),
+)
 
 
 def parse_mission_text(text: str, source: str = "<mission>", *, local_frame: Any = None) -> Mission:
     """Validate mission YAML text; `source` names it in errors."""
     try:
-        data = yaml.safe_load(text)
+        data = yaml.load(text, Loader=_MissionLoader)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
         problem = getattr(exc, "problem", None) or "invalid YAML"
         raise MissionError(f"{source}: (file): expected valid YAML, {problem}{where}",
+                           path=source) from None  # fmt: skip
+    except RecursionError:
+        raise MissionError(f"{source}: (file): expected valid YAML, nested too deeply",
                            path=source) from None  # fmt: skip
     return parse_mission(data, source, local_frame=local_frame)
 
@@ -255,7 +306,8 @@ def parse_mission(data: Any, source: str = "<mission>", *, local_frame: Any = No
         r = P.number(P.required(m, "radius_m", f"{fld}.radius_m"), f"{fld}.radius_m",
                      minimum=0.0, exclusive=True)  # fmt: skip
         rs = m.get("safety_radius_m")
-        rs = None if rs is None else P.number(rs, f"{fld}.safety_radius_m", minimum=0.0)
+        rs = None if rs is None else P.number(rs, f"{fld}.safety_radius_m", minimum=0.0,
+                                              maximum=MAX_SAFETY_RADIUS_M)  # fmt: skip
         mu = m.get("mu")
         mu = None if mu is None else P.number(mu, f"{fld}.mu", minimum=0.0)
         obstacles.append((c, r, rs, mu))
@@ -292,6 +344,10 @@ def parse_mission(data: Any, source: str = "<mission>", *, local_frame: Any = No
                show_got=False)  # fmt: skip
 
     guidance = _guidance(P, top)
+    if speed < guidance.min_speed_m_s:
+        P.fail("start.speed_m_s", f"a speed >= guidance.min_speed_m_s "
+               f"({guidance.min_speed_m_s:g} m/s; below it there is no velocity normal to steer)",
+               speed)  # fmt: skip
     vehicle = _section(P, top, "vehicle", VehicleParams, {"width_m": 0.0, "margin_m": 0.0})
     simulation = _simulation(P, top)
     route = _route(P, top, obstacle_objs, vehicle.min_gap_m)
@@ -348,6 +404,8 @@ def _guidance(P: _Parser, top: Mapping[str, Any]) -> GuidanceParams:
                 ):  # inf (no limit) is allowed offline
                     P.fail(fld, "a number > 0", value)
                 values[fname] = float(value)
+            elif fname == "barrier_safety_radius_m":
+                values[fname] = P.number(value, fld, maximum=MAX_SAFETY_RADIUS_M)
             else:
                 values[fname] = P.number(value, fld)
     try:

@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from genex_companion.core.guidance import GuidanceParams, Waypoint, waypoints_through_gates
-from genex_companion.core.simulator import Flight, clearance_along, fly
+from genex_companion.core.simulator import Flight, clearance_along, default_t_max_s, fly
 from genex_companion.mission import (
     Mission,
     MissionError,
@@ -34,6 +34,8 @@ from genex_companion.mission import (
 )
 
 PROG = "genex-companion simulate"
+# The sampled flight is kept in memory (~0.5 kB a step): refuse what would not fit.
+MAX_STEPS = 2_000_000
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -89,8 +91,22 @@ def run(args: argparse.Namespace) -> int:
     try:
         waypoints, route_source = plan_waypoints(mission, params)
     except NoRouteError as exc:
-        _error(f"{mission.source}: obstacles: expected a passable way to the destination, "
+        # name the obstacles only when they are what stops it (not e.g. an unflyable heading)
+        report = exc.report
+        blocked = report is None or report.wall or any(
+            c.hit_obstacle is not None for c in report.candidates
+        )
+        fld = "obstacles" if blocked else "destination"
+        _error(f"{mission.source}: {fld}: expected a flyable way to the destination, "
                f"found {exc}")  # fmt: skip
+        return 2
+    t_max_s = mission.simulation.t_max_s
+    if t_max_s is None:
+        t_max_s = default_t_max_s(mission.start.position_m, waypoints, mission.start.speed_m_s)
+    if t_max_s / dt_s > MAX_STEPS:
+        _error(f"{mission.source}: simulation: expected at most {MAX_STEPS} steps, found "
+               f"t_max_s {t_max_s:g} s / dt_s {dt_s:g} s = {t_max_s / dt_s:.3g} "
+               "(set simulation.t_max_s or a larger dt_s)")  # fmt: skip
         return 2
     flight = fly(mission.start.position_m, mission.start.velocity_m_s, waypoints,
                  mission.obstacles, params, dt_s=dt_s, t_max_s=mission.simulation.t_max_s,

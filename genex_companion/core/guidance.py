@@ -60,9 +60,11 @@ class GuidanceParams:
 
     def __post_init__(self) -> None:
         checks = (
-            ("n", self.n >= 0.0, "a number >= 0"),
+            # n > 10 gives no different behaviour worth having, and gains ~n³ that overflow
+            ("n", 0.0 <= self.n <= 10.0, "a number in [0, 10]"),
             ("t_go_mode", self.t_go_mode in T_GO_MODES, f"one of {', '.join(T_GO_MODES)}"),
-            ("t_go_floor_s", self.t_go_floor_s > 0.0, "a number > 0"),
+            # a floor of seconds would scale down the whole terminal phase, not just the 1/T²
+            ("t_go_floor_s", 0.0 < self.t_go_floor_s <= 10.0, "a number in (0, 10]"),
             ("accel_limit_m_s2", self.accel_limit_m_s2 > 0.0, "a number > 0"),
             ("t_switch_s", self.t_switch_s >= 0.0, "a number >= 0"),
             ("capture_radius_m", self.capture_radius_m >= 0.0, "a number >= 0"),

@@ -63,8 +63,9 @@ class Flight:
     dim: int
 
 
-def _auto_t_max_s(start_position_m: Sequence[float], waypoints: Sequence[Waypoint],
-                  speed_m_s: float) -> float:
+def default_t_max_s(start_position_m: Sequence[float], waypoints: Sequence[Waypoint],
+                    speed_m_s: float) -> float:
+    """fly's default time limit [s]: 10 s plus five times the polyline's length at speed_m_s."""
     length = 0.0
     prev = tuple(start_position_m)
     for wp in waypoints:
@@ -99,7 +100,7 @@ def fly(
     guidance = Guidance(waypoints, obstacles, params)
     wps = guidance.waypoints
     if t_max_s is None:
-        t_max_s = _auto_t_max_s(start_position_m, wps, speed)
+        t_max_s = default_t_max_s(start_position_m, wps, speed)
     n_steps = math.ceil(t_max_s / dt_s)
 
     pos = tuple(float(x) for x in start_position_m)

@@ -120,7 +120,16 @@ BAD = [
     ("pitch in 2D", lambda d: d["start"].update(pitch_deg=3), "start.pitch_deg", "2D"),
     ("bad frame", lambda d: d.update(frame="ecef"), "frame", "enu, ned"),
     ("obstacles not a list", lambda d: d.update(obstacles={"a": 1}), "obstacles", "a list"),
-    ("bad n", lambda d: d.update(guidance={"n": -1}), "guidance.n", ">= 0"),
+    ("bad n", lambda d: d.update(guidance={"n": -1}), "guidance.n", "[0, 10]"),
+    ("n too large", lambda d: d.update(guidance={"n": 11}), "guidance.n", "[0, 10]"),
+    ("huge radius", lambda d: d["obstacles"][0].update(radius_m=1e308), "obstacles[0].radius_m",
+     "magnitude <= 1e+06"),
+    ("far coordinate", lambda d: d["obstacles"][1].update(center_m=[2e4, 1]),
+     "obstacles[1].center_m[0]", "within 10000 m"),
+    ("huge safety radius", lambda d: d["obstacles"][0].update(safety_radius_m=5000),
+     "obstacles[0].safety_radius_m", "<= 1000"),
+    ("speed below the steering minimum", lambda d: d["start"].update(speed_m_s=0.01),
+     "start.speed_m_s", "min_speed_m_s"),
     ("bad mode", lambda d: d.update(guidance={"t_go_mode": "x"}), "guidance.t_go_mode",
      "path_corrected"),
     ("bad barrier flag", lambda d: d.update(barrier={"enabled": "yes"}), "barrier.enabled",
@@ -170,3 +179,16 @@ def test_not_yaml_and_missing_file(tmp_path):
     missing = tmp_path / "nope.yaml"
     with pytest.raises(MissionError, match="cannot read the file"):
         load_mission(missing)
+
+
+def test_yaml_pitfalls_are_caught_or_read_as_meant():
+    # GIVEN a key written twice WHEN loaded THEN an error naming it (YAML keeps the last silently)
+    with pytest.raises(MissionError, match=r"^d\.yaml: \(file\): .*duplicate key 'name' at line"):
+        parse_mission_text(GOOD_2D + "name: other\n", "d.yaml")
+    # GIVEN absurdly deep nesting WHEN loaded THEN one line, no RecursionError
+    with pytest.raises(MissionError, match="nested too deeply"):
+        parse_mission_text("x: " + "[" * 5000 + "]" * 5000 + "\n", "deep.yaml")
+    # GIVEN a number written 1e-3 / 2e1 (a string to PyYAML's YAML 1.1 rules)
+    # WHEN loaded THEN it is that number
+    m = parse_mission_text(GOOD_2D + "simulation: {dt_s: 1e-3, t_max_s: 2e1}\n", "e.yaml")
+    assert m.simulation.dt_s == 1e-3 and m.simulation.t_max_s == 20.0

@@ -80,12 +80,35 @@ def test_no_barrier_flag_on_barrier_walls(tmp_path, capsys):
     [("name: x\nstart: {position_m: [0, 0], speed_m_s: 10}\n", "start.heading_deg"),
      ("name: x\nstart: {position_m: [0, 0], speed_m_s: 10, heading_deg: 0}\n"
       "destination: {position_m: [9, 0], heading_deg: 0}\n"
-      "obstacles: [{center_m: [5, 0], radius_m: -1}]\n", "obstacles[0].radius_m")],
+      "obstacles: [{center_m: [5, 0], radius_m: -1}]\n", "obstacles[0].radius_m"),
+     ("", "(top level)"),
+     ("- a\n- b\n", "(top level)"),
+     (b"\xff\xfe\x00\x9c junk", "(file)"),
+     ("x: " + "[" * 5000 + "]" * 5000 + "\n", "(file)"),
+     ("name: x\nname: y\n", "(file)"),
+     ("name: x\nstart: {position_m: [0, 0], speed_m_s: 10, heading_deg: 0}\n"
+      "destination: {position_m: [9, 0], heading_deg: 0}\n"
+      "obstacles: [{center_m: [5, 3], radius_m: 1e308}]\n", "obstacles[0].radius_m"),
+     ("name: x\nstart: {position_m: [0, 0], speed_m_s: 10, heading_deg: 0}\n"
+      "destination: {position_m: [9, 0], heading_deg: 0}\n"
+      "obstacles: [{center_m: [5, 3], radius_m: 1, safety_radius_m: 1e6}]\n",
+      "obstacles[0].safety_radius_m"),
+     ("name: x\nstart: {position_m: [0, [0]], speed_m_s: 10, heading_deg: 0}\n",
+      "start.position_m[1]"),
+     # a slow vehicle over 9 km: hours of 1 ms steps, refused before flying
+     ("name: x\nstart: {position_m: [0, 0], speed_m_s: 0.2, heading_deg: 0}\n"
+      "destination: {position_m: [9000, 0], heading_deg: 0}\n", "simulation"),
+     # arriving heading back along the line of sight: GENEX cannot fly it in one leg
+     ("name: x\nstart: {position_m: [0, 0], speed_m_s: 10, heading_deg: 0}\n"
+      "destination: {position_m: [40, 0], heading_deg: 165}\n", "destination")],
 )  # fmt: skip
 def test_bad_mission_exit_2_one_line_no_traceback(tmp_path, text, field):
     # GIVEN a malformed mission file WHEN simulated in a real process
     path = tmp_path / "bad.yaml"
-    path.write_text(text)
+    if isinstance(text, bytes):
+        path.write_bytes(text)
+    else:
+        path.write_text(text)
     r = run_cli(str(path))
     # THEN exit 2 and one line on stderr naming the file and the field, no traceback
     assert r.returncode == 2
