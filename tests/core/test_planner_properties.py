@@ -65,6 +65,10 @@ def check_outcome(start, start_dir, dest, dest_dir, obstacles, speed_m_s):
         flight = fly(start, velocity, route, obstacles, PARAMS, step_m / speed_m_s)
         assert flight.reached
         assert flight.min_clearance_m > 0.0
+        # and it arrives pointing the way the destination asks (not reversed: planner.py)
+        v_end = flight.velocity_m_s[-1] / np.linalg.norm(flight.velocity_m_s[-1])
+        end_error_deg = math.degrees(math.acos(min(1.0, float(v_end @ np.asarray(dest_dir)))))
+        assert end_error_deg <= 5.0 + 1e-6, end_error_deg
         for arr in (flight.position_m, flight.velocity_m_s, flight.accel_m_s2):
             assert np.isfinite(arr).all()
         assert flight.peak_accel_m_s2 <= PARAMS.accel_limit_m_s2 * (1.0 + 1e-9)
