@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from genex_companion.core.geometry import Obstacle, wrap_angle_rad
+from genex_companion.core.geometry import Obstacle, heading_pitch_rad, wrap_angle_rad
 from genex_companion.core.guidance import Guidance, GuidanceParams, Waypoint
 from genex_companion.core.kinematics import planar_step, spatial_step
 
@@ -170,7 +170,7 @@ def _pack(ts, ps, vs, acc, gen, bar, idxs, wps, obstacles, reached_at, complete,
     last_leg = idx >= len(wps) - 1
     first = int(np.argmax(last_leg)) if last_leg.any() else len(t) - 1
     miss = float(_min_distance_to_polyline(np.asarray(dest.position_m), p[max(first - 1, 0):]))
-    fh, fp = _heading_pitch(np.asarray(dest.direction))
+    fh, fp = heading_pitch_rad(dest.direction)
     final_heading_error = wrap_angle_rad(float(heading[-1]) - fh)
     final_pitch_error = float(pitch[-1]) - fp if dim == 3 else 0.0
     return Flight(
@@ -186,13 +186,6 @@ def _pack(ts, ps, vs, acc, gen, bar, idxs, wps, obstacles, reached_at, complete,
         peak_accel_m_s2=float(np.max(np.hypot.reduce(a, axis=1))) if len(a) else 0.0,
         flight_time_s=float(t[-1]), dim=dim,
     )  # fmt: skip
-
-
-def _heading_pitch(direction: np.ndarray) -> tuple[float, float]:
-    h = float(np.arctan2(direction[1], direction[0]))
-    if len(direction) == 2:
-        return h, 0.0
-    return h, float(np.arctan2(direction[2], np.hypot(direction[0], direction[1])))
 
 
 def _min_distance_to_polyline(point: np.ndarray, path: np.ndarray) -> float:
