@@ -191,5 +191,6 @@ class SitlServer:
             c = self.counters()
             self._say(
                 f"stopped: rx {c.rx_messages} msgs, {c.rx_bad_data} bad, "
-                f"{c.rx_unknown_id} unknown id, {c.rx_unsigned_refused} unsigned refused"
+                f"{c.rx_unknown_id} unknown id, {c.rx_unsigned_refused} unsigned refused, "
+                f"{vehicle.input_errors} unusable, {self.crashes} internal errors"
             )

@@ -20,6 +20,7 @@ from genex_companion.mavlink.autopilot import (
 )
 from genex_companion.mavlink.codec import MavCodec
 from sitl.config import VehicleConfig
+from sitl.server import UNSIGNED_ALLOWED
 from sitl.vehicle import Vehicle
 
 M = mavlink2
@@ -51,9 +52,9 @@ class Pair:
         self.autopilot = autopilot
         self.t = 0.0
         self.vehicle = Vehicle(autopilot, cfg or config(), now_s=0.0)
-        allowed = frozenset({0})
+        # The same unsigned-allowed ids as the real runner (HEARTBEAT, RADIO_STATUS, ...).
         self.rx = [
-            MavCodec(1, 1, signing_key=signing_key, unsigned_allowed_ids=allowed)
+            MavCodec(1, 1, signing_key=signing_key, unsigned_allowed_ids=UNSIGNED_ALLOWED)
             for _ in range(links)
         ]
         self.tx = [MavCodec(1, 1, signing_key=signing_key) for _ in range(links)]
