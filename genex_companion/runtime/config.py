@@ -140,6 +140,8 @@ class ControlConfig:
     (docs/daemon.md derives it from the multirotor's dynamics).
     terminal_fade_s: the GENEX normal command fades to zero over the last this-many seconds of
     time-to-go to the destination (its 1/t_go² gain would turn telemetry noise into saturation).
+    max_final_heading_error_deg: the pre-flight fly-out must arrive within this of the
+    destination's heading (and pitch), or the mission is refused before arming.
     """
 
     speed_hold_gain_1_s: float = 1.0
@@ -153,6 +155,7 @@ class ControlConfig:
     clearance_margin_m: float = 0.2
     reach_tolerance_m: float = 1.0
     terminal_fade_s: float = 0.5
+    max_final_heading_error_deg: float = 5.0
 
 
 @dataclass(frozen=True)
@@ -257,6 +260,10 @@ _RULES: dict[str, tuple[Any, str]] = {
     "control.clearance_margin_m": (lambda v: v >= 0.0, _NONNEG),
     "control.handover_blend_s": (lambda v: v >= 0.0, _NONNEG),
     "control.terminal_fade_s": (lambda v: 0.0 <= v <= 5.0, "a number between 0 and 5"),
+    "control.max_final_heading_error_deg": (
+        lambda v: 0.0 < v <= 180.0,
+        "an angle in (0, 180] degrees",
+    ),
     "takeoff.min_altitude_m": (lambda v: v >= 1.0, "a height >= 1 m"),
     "keepout.obstacles_from": (
         lambda v: v in OBSTACLES_FROM,

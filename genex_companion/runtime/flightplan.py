@@ -173,6 +173,18 @@ def prepare_flight(
             f"obstacles (fly-out: reached={check.reached}, "
             f"min clearance {check.min_clearance_m:.2f} m)"
         )
+    # Arriving with the chosen heading is the point of the mission: a leg whose final direction
+    # is far off its line of sight can reach the point pointing the wrong way.
+    worst_deg = math.degrees(
+        max(abs(check.final_heading_error_rad), abs(check.final_pitch_error_rad))
+    )
+    if worst_deg > cfg.control.max_final_heading_error_deg:
+        raise FlightPlanError(
+            f"the route from the vehicle's position arrives {worst_deg:.1f} deg off the "
+            f"destination's heading/pitch (control.max_final_heading_error_deg = "
+            f"{cfg.control.max_final_heading_error_deg:g}); change the destination heading or "
+            f"the start"
+        )
     gates = tuple((w.gate.i + 1, w.gate.j + 1) for w in waypoints if w.gate is not None)
     return FlightPlan(
         dim=dim,

@@ -48,3 +48,16 @@ def test_a_speed_up_line_through_an_obstacle_is_refused():
     # WHEN planned THEN refused, naming the speed-up (not a flight into the obstacle)
     with pytest.raises(FlightPlanError, match="speed-up"):
         prepare_flight(load_mission(MISSION), (10.0, 12.0, 0.0), cfg)
+
+
+def test_a_fly_out_that_arrives_off_the_final_heading_is_refused():
+    # GIVEN a heading tolerance tighter than what the fly-out of paper-2d-two achieves
+    base = CompanionConfig()
+    ok = prepare_flight(load_mission(MISSION), (0.0, 0.0, 0.0), base)
+    assert ok.waypoints  # the default tolerance (5 deg) accepts it
+    tight = dataclasses.replace(
+        base, control=dataclasses.replace(base.control, max_final_heading_error_deg=1e-6)
+    )
+    # WHEN planned THEN refused before anything is flown, naming the heading error
+    with pytest.raises(FlightPlanError, match=r"arrives \d+\.\d deg off the destination"):
+        prepare_flight(load_mission(MISSION), (0.0, 0.0, 0.0), tight)
