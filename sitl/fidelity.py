@@ -117,22 +117,20 @@ def replay(records: list[Record], cfg: VehicleConfig | None = None) -> list[Even
     return out
 
 
-def trace_events(records: list[Record]) -> list[Event]:
+def _on_links(records: list[Record], links: tuple[int, ...]) -> list[Event]:
+    """The records on `links`, timed in seconds from the start of the recording."""
     t0 = records[0].t_s
-    return [
-        Event(r.t_s - t0, r.link, r.msg)
-        for r in records
-        if r.link in (VEHICLE_TO_COMPANION, VEHICLE_TO_GCS)
-    ]
+    return [Event(r.t_s - t0, r.link, r.msg) for r in records if r.link in links]
+
+
+def trace_events(records: list[Record]) -> list[Event]:
+    """What the real vehicle sent (to the companion and to the GCS)."""
+    return _on_links(records, (VEHICLE_TO_COMPANION, VEHICLE_TO_GCS))
 
 
 def trace_inputs(records: list[Record]) -> list[Event]:
-    t0 = records[0].t_s
-    return [
-        Event(r.t_s - t0, r.link, r.msg)
-        for r in records
-        if r.link in (COMPANION_TO_VEHICLE, GCS_TO_VEHICLE)
-    ]
+    """What the companion and the GCS sent to the real vehicle."""
+    return _on_links(records, (COMPANION_TO_VEHICLE, GCS_TO_VEHICLE))
 
 
 # --------------------------------------------------------------------------- measurements
