@@ -174,6 +174,8 @@ async def _pump(
             on_data(data, source)
     except (ConnectionError, OSError) as exc:
         on_eof(f"connection error: {exc}")
+    except Exception as exc:  # a dead reader task must not look like a live link
+        on_eof(f"receive handler failed: {exc!r}")
 
 
 def _writer_send(writer: asyncio.StreamWriter) -> Callable[[bytes], bool]:

@@ -191,3 +191,28 @@ def test_serial_bad_baud_is_refused_without_leaking_a_descriptor():
         asyncio.run(scenario())
     # THEN a clear error and no descriptor left open
     assert len(os.listdir("/proc/self/fd")) == before
+
+
+def test_tcp_receive_handler_failure_is_reported_as_a_lost_link():
+    async def scenario() -> tuple[list[str], bool]:
+        lost: list[str] = []
+        server = await open_link("tcpin:127.0.0.1:0", lambda d, s: None)
+
+        def broken(_data: bytes, _src: object) -> None:
+            raise RuntimeError("handler bug")
+
+        client = await open_link(f"tcp:127.0.0.1:{server.local_port}", broken, lost.append)
+        await asyncio.sleep(0.05)
+        # GIVEN a TCP client whose receive handler raises  WHEN bytes arrive
+        server.send(b"\xfd" * 10)
+        for _ in range(100):
+            await asyncio.sleep(0.01)
+            if lost:
+                break
+        server.close()
+        client.close()
+        return lost, client.closed
+
+    # THEN the link says it is lost (and why) instead of going silently deaf
+    lost, closed = asyncio.run(scenario())
+    assert lost and "handler bug" in lost[0] and closed
