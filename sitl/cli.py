@@ -16,7 +16,7 @@ from pathlib import Path
 from genex_companion.mavlink.autopilot import Autopilot
 from genex_companion.mavlink.transport import LinkUrlError, parse_url
 
-from .config import MODELS, VehicleConfigError, load_config, load_fence, parse_home
+from .config import MODELS, VehicleConfigError, _num, load_config, load_fence, parse_home
 from .server import LinkSpec, SitlServer, TruthWriter
 from .vehicle import Vehicle
 
@@ -131,7 +131,7 @@ def _config(args: argparse.Namespace, autopilot: Autopilot):
     if args.home:
         cfg = replace(cfg, home=parse_home(args.home))
     if args.heading is not None:
-        cfg = replace(cfg, heading_deg=args.heading)
+        cfg = replace(cfg, heading_deg=_num("--heading", args.heading))
     if args.model:
         cfg = replace(cfg, model=args.model)
     if args.fence:
@@ -158,9 +158,12 @@ def _config(args: argparse.Namespace, autopilot: Autopilot):
                 f"--param {item!r}: unknown {autopilot.value} parameter; known: {sorted(specs)}"
             )
         try:
-            params[name] = float(value)
+            number = float(value)
         except ValueError:
             raise VehicleConfigError(f"--param {item!r}: expected NAME=NUMBER") from None
+        # Checked like the config file's params: a NaN COM_OF_LOSS_T would disable the failsafe.
+        spec = specs[name]
+        params[name] = _num(f"--param {name}", number, lo=spec.min_value, hi=spec.max_value)
     fcfg = replace(fcfg, params=params)
     return replace(cfg, **{"px4" if autopilot is Autopilot.PX4 else "ardupilot": fcfg})
 

@@ -105,6 +105,8 @@ class ParamStore:
         for name, value in (overrides or {}).items():
             if name not in self.specs:
                 raise KeyError(name)
+            if not math.isfinite(value):  # NaN would make every timeout comparison false
+                raise ValueError(f"parameter {name}: expected a finite number, got {value!r}")
             self.values[name] = float(value)
 
     def __getitem__(self, name: str) -> float:

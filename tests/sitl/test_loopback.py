@@ -342,6 +342,9 @@ def test_cli_truth_file_is_readable_while_running_and_complete_at_exit(sitl, tmp
         (["--config", "/nonexistent.yaml"], "cannot read"),
         (["--connect", "udpin:0.0.0.0:1"], "--connect"),
         (["--signing-key", "abcd"], "64 hex digits"),
+        (["--param", "COM_OF_LOSS_T=nan"], "--param COM_OF_LOSS_T: expected a finite number"),
+        (["--param", "COM_OF_LOSS_T=1e9"], "expected a number in [0.0, 60.0]"),
+        (["--heading", "nan"], "--heading: expected a finite number"),
     ],
 )
 def test_cli_bad_input_exits_2_with_a_clear_message(args, text):
