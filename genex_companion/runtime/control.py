@@ -41,6 +41,12 @@ class Setpoint:
     kind: str
     value_ned: Vec3
 
+    def __post_init__(self) -> None:
+        # The last gate before the wire: a NaN/inf (a guidance singularity, a bad state) raises
+        # here, inside the per-tick step, so the runtime holds instead of sending it.
+        if not all(math.isfinite(x) for x in self.value_ned):
+            raise ValueError(f"non-finite {self.kind} setpoint {self.value_ned} (NED)")
+
     @property
     def type_mask(self) -> int:
         return TYPE_MASK_ACCEL_ONLY if self.kind == "accel" else TYPE_MASK_VELOCITY_ONLY

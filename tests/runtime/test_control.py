@@ -158,6 +158,27 @@ def test_guidance_never_returns_nan_for_a_nan_state():
         ctrl.step(State.GUIDING, 0.0, bad)
 
 
+def test_a_non_finite_command_never_becomes_a_setpoint(monkeypatch):
+    # GIVEN a controller in GUIDING whose guidance produces NaN from a finite state (a
+    # singularity; saturate() passes NaN through, since NaN > limit is False)
+    cfg = CompanionConfig()
+    mission = load_mission(f"{MISSIONS}/paper-2d-two.yaml")
+    ctrl = FlightController(mission, prepare_flight(mission, (0, 0, 0), cfg), cfg)
+    real = FlightController._guided_accel
+
+    def nan_accel(self, now_s, state):
+        _, clipped, cmd = real(self, now_s, state)
+        return (math.nan, 0.0, 0.0), clipped, cmd
+
+    monkeypatch.setattr(FlightController, "_guided_accel", nan_accel)
+    ok = VehicleState((0.0, 5.0, 10.0), (0.0, 3.0, 0.0), 0.0, 0)
+    # WHEN it steps THEN it raises (the daemon holds) instead of returning a NaN setpoint
+    with pytest.raises(ValueError, match="non-finite"):
+        ctrl.step(State.GUIDING, 0.0, ok)
+    with pytest.raises(ValueError, match="non-finite"):
+        Setpoint.accel_enu((0.0, math.inf, 0.0))
+
+
 def test_terminal_fade_scales_the_last_half_second_of_the_final_leg():
     from genex_companion.core.guidance import GuidanceCommand
     from genex_companion.runtime.control import _faded
