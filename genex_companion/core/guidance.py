@@ -246,13 +246,20 @@ class Guidance:
         switched = False
         rx = ry = rz = fx = fy = fz = rng = 0.0
         cap, t_sw, sw_r = p.capture_radius_m, p.t_switch_s, p.switch_radius_m
+        # sequencer.overshoot_radius_m, inlined: within the tightest turn radius a passed
+        # closest approach cannot be recovered without a loop (saturated, it would orbit)
+        ov_r = speed * speed / p.accel_limit_m_s2
+        if ov_r < sw_r:
+            ov_r = sw_r
         while idx < n_wp:
             wx, wy, wz, fx, fy, fz = wp3[idx]
             rx, ry, rz = wx - px, wy - py, wz - pz
             rng = sqrt(rx * rx + ry * ry + rz * rz)
-            if rng > cap and rng * inv_v > t_sw and (
-                rng > sw_r
-                or ((rx * vx + ry * vy + rz * vz) > 0.0 and (rx * fx + ry * fy + rz * fz) > 0.0)
+            if (
+                rng > cap
+                and rng * inv_v > t_sw
+                and (rng > ov_r or (rx * vx + ry * vy + rz * vz) > 0.0)
+                and (rng > sw_r or (rx * fx + ry * fy + rz * fz) > 0.0)
             ):
                 break  # same rule as sequencer.switch_reason(...) is None, inlined
             idx += 1

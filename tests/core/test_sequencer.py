@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from genex_companion.core.guidance import Guidance, GuidanceParams, Waypoint
-from genex_companion.core.sequencer import switch_reason
+from genex_companion.core.sequencer import overshoot_radius_m, switch_reason
+from genex_companion.core.simulator import fly
 
 P = GuidanceParams()
 ARGS = (P.capture_radius_m, P.t_switch_s, P.switch_radius_m)
@@ -73,5 +75,22 @@ def test_guidance_uses_the_documented_rule(wx, wy, fa, va, speed):
     rng = math.hypot(wx, wy)
     closing = (wx * v[0] + wy * v[1]) / rng if rng > 0 else 0.0
     past = -(wx * f[0] + wy * f[1])
-    expected = switch_reason(rng, closing, rng / speed, past, *ARGS) is not None
+    ov = overshoot_radius_m(P.switch_radius_m, speed, P.accel_limit_m_s2)
+    expected = switch_reason(rng, closing, rng / speed, past, *ARGS, ov) is not None
     assert (cmd.waypoint_index == 1) == expected
+
+
+def test_saturated_miss_wider_than_the_switch_radius_does_not_orbit():
+    """GIVEN a waypoint 8.5 m off the start, to be passed heading east, and an accel limit
+    (4 m/s² at 10 m/s: 25 m turn radius) too low to hit it: the vehicle misses by more than
+    switch_radius_m, and looping back misses again
+    WHEN flown THEN it gives the waypoint up at the closest approach and completes the route."""
+    params = dataclasses.replace(P, accel_limit_m_s2=4.0)
+    wps = [Waypoint((6.0, 6.0), (1.0, 0.0)), Waypoint((60.0, 20.0), (1.0, 0.0))]
+    flight = fly((0.0, 0.0), (10.0, 0.0), wps, (), params, dt_s=0.001, t_max_s=60.0)
+    assert flight.complete
+    assert flight.reached_at_s[0] is not None and flight.reached_at_s[0] < 3.0
+    # the switch was the overshoot rule: outside switch_radius_m, within the turn radius
+    k = round(flight.reached_at_s[0] / 0.001)
+    miss_m = math.dist(flight.position_m[k], wps[0].position_m)
+    assert P.switch_radius_m < miss_m < 25.0
