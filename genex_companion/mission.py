@@ -467,7 +467,7 @@ def _route(P: _Parser, top: Mapping[str, Any], obstacles: tuple[Obstacle, ...],
         i, j = pair
         if not (1 <= i <= n and 1 <= j <= n) or i == j:
             if n < 2:
-                P.fail(fld, f"no route: a gate needs two obstacles, the mission has {n}",
+                P.fail(fld, f"no route entries (a gate needs two obstacles, the mission has {n})",
                        show_got=False)  # fmt: skip
             P.fail(fld, f"two different obstacle numbers between 1 and {n}", pair)
         gate = make_gate(obstacles, i - 1, j - 1, min_gap_m)
