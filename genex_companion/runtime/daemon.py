@@ -208,7 +208,7 @@ class Daemon:
             self.log.error(
                 "internal_error", error=self.internal_error, exc_info=group.exceptions[0]
             )
-            if self.sup.engaged and self.flavor is not None and self.link is not None:
+            if self.sup.engaged and self.link is not None and self._in_our_mode():
                 hold = FLAVOR_MODES[self.flavor].hold
                 armed = bool(self.status and self.status.armed)
                 self._send_command(
@@ -240,11 +240,28 @@ class Daemon:
             self._engage_task.cancel()
         if self._final_action is Action.HOLD and self.flavor is not None and self.link_up:
             hold = FLAVOR_MODES[self.flavor].hold
-            try:
-                await self._set_mode(hold, retries=1)
-                self.log.info("hold_mode_set", mode=hold)
-            except CommandFailed as exc:
-                self.log.warning("hold_mode_failed", mode=hold, reason=str(exc))
+            for attempt in range(2):
+                # Checked before every attempt: once the pilot, a GCS or a failsafe has switched
+                # mode (or the vehicle never was in ours), a hold request would fight them.
+                if not self._in_our_mode():
+                    mode = self.status.mode if self.status else None
+                    self.log.info("hold_mode_skipped", mode=mode, reason="not in our mode")
+                    return
+                try:
+                    await self._set_mode(hold, retries=0)
+                    self.log.info("hold_mode_set", mode=hold)
+                    return
+                except CommandFailed as exc:
+                    if attempt:
+                        self.log.warning("hold_mode_failed", mode=hold, reason=str(exc))
+
+    def _in_our_mode(self) -> bool:
+        """The autopilot's last HEARTBEAT shows OFFBOARD (PX4) / GUIDED (ArduPilot)."""
+        return (
+            self.flavor is not None
+            and self.status is not None
+            and self.status.mode == FLAVOR_MODES[self.flavor].offboard
+        )
 
     # ===================================================================== state machine
 

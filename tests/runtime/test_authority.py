@@ -1,0 +1,58 @@
+"""Who commands the vehicle: the daemon's decisions on the autopilot's HEARTBEATs (in process).
+
+The daemon is built for real (codec, filter, state machine) and fed HEARTBEAT contents directly;
+nothing is sent over a link, so the checks are on what it decides to stream and to command.
+"""
+
+from __future__ import annotations
+
+import asyncio
+
+from genex_companion.mavlink.autopilot import Autopilot
+from genex_companion.mission import load_mission
+from genex_companion.runtime.config import CompanionConfig
+from genex_companion.runtime.daemon import Daemon
+from genex_companion.runtime.flightplan import prepare_flight
+from genex_companion.runtime.statemachine import Action
+from genex_companion.runtime.telemetry import status_from_heartbeat
+
+PX4, ARMED = 12, 128 | 1  # MAV_AUTOPILOT_PX4; SAFETY_ARMED | CUSTOM_MODE_ENABLED
+OFFBOARD, POSCTL = 6 << 16, 3 << 16
+
+
+def _daemon(engage: str = "operator") -> Daemon:
+    cfg = CompanionConfig().with_overrides(url="udpin:127.0.0.1:9", engage=engage)
+    mission = load_mission("config/missions/paper-2d-two.yaml")
+    d = Daemon(mission, cfg)
+    d.flavor = Autopilot.PX4
+    d.plan = prepare_flight(mission, (0.0, 0.0, 0.0), cfg)
+    return d
+
+
+def _heartbeat(d: Daemon, custom_mode: int, armed: bool) -> None:
+    d.status = status_from_heartbeat(PX4, ARMED if armed else 1, custom_mode, 4, d.clock())
+    d._check_authority(d.status)
+
+
+def test_no_hold_request_once_the_pilot_has_switched_mode():
+    async def scenario():
+        # GIVEN a daemon that aborted with HOLD (stale telemetry) while the pilot has
+        # meanwhile switched to POSCTL
+        d = _daemon()
+        d.link_up = True
+        sent: list[int] = []
+        d._send_command = lambda command, *p, confirmation=0: sent.append(command)
+        _heartbeat(d, POSCTL, armed=True)
+        d._final_action = Action.HOLD
+        # WHEN it carries out the final action
+        await asyncio.wait_for(d._finish(), 5)
+        # THEN no DO_SET_MODE is sent (it would take the vehicle back from the pilot)
+        assert sent == []
+        # AND while the vehicle is still in OFFBOARD the hold is asked for
+        _heartbeat(d, OFFBOARD, armed=True)
+        task = asyncio.create_task(d._finish())
+        await asyncio.sleep(0.05)
+        assert sent == [176]
+        task.cancel()
+
+    asyncio.run(scenario())
