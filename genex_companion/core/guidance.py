@@ -135,8 +135,8 @@ class Guidance:
     overhead would dominate at this size.
     """
 
-    __slots__ = ("_bar", "_dim", "_index", "_k1", "_k2", "_obstacles", "_params", "_pf0", "_pf1",
-                 "_pf2", "_pf3", "_waypoints", "_wp3", "_zero")  # fmt: skip
+    __slots__ = ("_bar", "_dim", "_index", "_k1", "_k2", "_obstacles", "_params", "_pf1", "_pf2",
+                 "_pf3", "_waypoints", "_wp3", "_zero")  # fmt: skip
 
     def __init__(
         self,
@@ -164,10 +164,9 @@ class Guidance:
         self._obstacles = tuple(obstacles)
         self._params = params
         self._k1, self._k2 = gains(params.n)
-        # path_length_factor(n, θ0, θf, cos φ) = pf0 + pf1 θ0² - pf2 θ0 θf cos φ + pf3 θf²
+        # path_length_factor(n, θ0, θf, cos φ) = 1 + pf1 θ0² - pf2 θ0 θf cos φ + pf3 θf²
         n = params.n
         den = 2.0 * (2.0 * n + 3.0) * (2.0 * n + 5.0)
-        self._pf0 = 1.0
         self._pf1 = (n + 2.0) / den
         self._pf2 = (n + 1.0) / den
         self._pf3 = (n + 1.0) ** 2 * (n + 2.0) / den
@@ -284,7 +283,7 @@ class Guidance:
             thf = math.atan2(nf, cf)
             den = n0 * nf
             cphi = (d0x * dfx + d0y * dfy + d0z * dfz) / den if den > 1e-18 else 0.0
-            t_go *= self._pf0 + (
+            t_go *= 1.0 + (
                 self._pf1 * th0 * th0 - self._pf2 * th0 * thf * cphi + self._pf3 * thf * thf
             )
         t = t_go if t_go > p.t_go_floor_s else p.t_go_floor_s
