@@ -645,7 +645,9 @@ class Daemon:
             if state is State.ENGAGING:
                 return True
             if state is State.WAITING_ENGAGE and self._operator_engagement():
-                return True
+                # Only once the vehicle was seen NOT armed in OFFBOARD: one already flown in
+                # OFFBOARD by another program must not get our velocity-zero stream.
+                return self.pilot_ready_edge
             return state is State.TAKING_OFF
         # ArduPilot: NAV_TAKEOFF climbs on its own; only a pilot's airborne engagement climbs
         # with setpoints.

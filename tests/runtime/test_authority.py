@@ -13,7 +13,7 @@ from genex_companion.mission import load_mission
 from genex_companion.runtime.config import CompanionConfig
 from genex_companion.runtime.daemon import Daemon
 from genex_companion.runtime.flightplan import prepare_flight
-from genex_companion.runtime.statemachine import Action
+from genex_companion.runtime.statemachine import Action, Event, State
 from genex_companion.runtime.telemetry import status_from_heartbeat
 
 PX4, ARMED = 12, 128 | 1  # MAV_AUTOPILOT_PX4; SAFETY_ARMED | CUSTOM_MODE_ENABLED
@@ -32,6 +32,28 @@ def _daemon(engage: str = "operator") -> Daemon:
 def _heartbeat(d: Daemon, custom_mode: int, armed: bool) -> None:
     d.status = status_from_heartbeat(PX4, ARMED if armed else 1, custom_mode, 4, d.clock())
     d._check_authority(d.status)
+
+
+def test_a_vehicle_already_flown_in_offboard_gets_no_stream_and_is_not_taken():
+    async def scenario():
+        # GIVEN an operator-mode daemon ready on PX4, the vehicle armed in OFFBOARD by another
+        # program when the daemon starts
+        d = _daemon()
+        d.sup.handle(Event.READY, "test", d.clock())
+        _heartbeat(d, OFFBOARD, armed=True)
+        # THEN it neither streams its velocity-zero hold into it nor takes it
+        assert not d._streams(State.WAITING_ENGAGE)
+        assert d.sup.state is State.WAITING_ENGAGE
+        # WHEN the vehicle leaves OFFBOARD  THEN the hold is streamed (PX4 needs it before a
+        # pilot's switch)
+        _heartbeat(d, POSCTL, armed=True)
+        assert d._streams(State.WAITING_ENGAGE)
+        # WHEN the pilot switches to OFFBOARD  THEN that edge is the engagement
+        _heartbeat(d, OFFBOARD, armed=True)
+        assert d.sup.state is State.TAKING_OFF
+        d._engage_task.cancel()
+
+    asyncio.run(scenario())
 
 
 def test_no_hold_request_once_the_pilot_has_switched_mode():
