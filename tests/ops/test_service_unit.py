@@ -153,12 +153,13 @@ def test_execstart_uses_etc_config_and_never_engages_by_itself(service):
     options = dict(zip(argv[2::2], argv[3::2], strict=True))
     assert options["--config"] == "/etc/genex-companion/companion.yaml"
     assert options["--mission"] == "/etc/genex-companion/mission.yaml"
-    # ... and never overrides the engage mode: a restarted daemon waits for the operator
-    assert "--engage" not in options
-    assert not any(a.startswith("--engage") for a in argv)
+    # ... and pins the engage mode to operator whatever the config says: a restarted daemon
+    # waits for the pilot
+    assert options["--engage"] == "operator"
+    assert [a for a in argv if a.startswith("--engage")] == ["--engage"]
 
 
-def test_execstart_is_a_command_line_the_daemon_accepts_and_defaults_to_operator(service):
+def test_execstart_is_a_command_line_the_daemon_accepts_and_pins_operator(service):
     # GIVEN the unit's ExecStart arguments, parsed by the real CLI
     from genex_companion.cli import build_parser
     from genex_companion.runtime.config import load_config
@@ -166,7 +167,8 @@ def test_execstart_is_a_command_line_the_daemon_accepts_and_defaults_to_operator
     (exec_start,) = service["ExecStart"]
     parser, _ = build_parser()
     args = parser.parse_args(shlex.split(exec_start)[1:])
-    # THEN it runs the daemon, leaves the engage mode to the config, whose shipped default is
-    # operator: after any restart the daemon waits for the pilot
-    assert (args.command, args.engage) == ("run", None)
+    # THEN it runs the daemon with the engage mode pinned to operator (the CLI overrides the
+    # config), and the shipped config's default is operator too: after any restart the daemon
+    # waits for the pilot
+    assert (args.command, args.engage) == ("run", "operator")
     assert load_config(ROOT / "config" / "companion.yaml").engage.mode == "operator"
