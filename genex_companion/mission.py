@@ -26,9 +26,11 @@ DEFAULT_ALTITUDE_M = 10.0
 # Any number in a mission is at most this big: beyond it products in the law overflow (and no
 # real parameter is near it).
 MAX_MAGNITUDE = 1e6
-# Positions are in a local frame about the mission's origin [m]: 10 km is far beyond any
-# obstacle-avoidance leg, and it keeps a fly-out's step count finite.
-MAX_COORDINATE_M = 1e4
+# Positions are in a local frame about the mission's (or the EKF's) origin [m].
+MAX_COORDINATE_M = 1e5
+# Start to destination [m]: far beyond any obstacle-avoidance leg; it bounds the planner's
+# fly-outs (their step count grows with the leg's length).
+MAX_LEG_M = 1e4
 # A barrier zone is metres to tens of metres (the paper: 5 and 9 m); the planner's detour
 # points stand off by it, so a huge one sends its fly-outs kilometres away.
 MAX_SAFETY_RADIUS_M = 1e3
@@ -341,6 +343,10 @@ def parse_mission(data: Any, source: str = "<mission>", *, local_frame: Any = No
                        show_got=False)  # fmt: skip
     if math.dist(start_pos, dest_pos) < 1e-6:
         P.fail("destination.position_m", "a point different from start.position_m",
+               show_got=False)  # fmt: skip
+    if math.dist(start_pos, dest_pos) > MAX_LEG_M:
+        P.fail("destination.position_m", f"a point within {MAX_LEG_M:g} m of start.position_m "
+               f"(it is {math.dist(start_pos, dest_pos):.0f} m away; split a longer mission)",
                show_got=False)  # fmt: skip
 
     guidance = _guidance(P, top)
