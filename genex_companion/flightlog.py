@@ -67,6 +67,8 @@ def read_truth_csv(path: str | Path) -> FlightLog:
             rows = list(reader)
     except OSError as exc:
         raise FlightLogError(f"{source}: cannot read the file ({exc.strerror or exc})") from None
+    except (UnicodeDecodeError, csv.Error) as exc:
+        raise FlightLogError(f"{source}: not a truth CSV ({exc})") from None
     if not rows:
         raise FlightLogError(f"{source}: no samples")
     try:
@@ -74,6 +76,10 @@ def read_truth_csv(path: str | Path) -> FlightLog:
         armed = np.array([int(float(r["armed"])) != 0 for r in rows])
     except (TypeError, ValueError) as exc:
         raise FlightLogError(f"{source}: a row that is not numbers: {exc}") from None
+    bad = np.flatnonzero(~np.isfinite(num).all(axis=1))
+    if bad.size:
+        # the vehicle writes finite numbers only: NaN/inf is a damaged file, never plotted
+        raise FlightLogError(f"{source}: data row {bad[0] + 1} has a non-finite number")
     return FlightLog(
         num[:, 0], num[:, 1:4], num[:, 4:7], tuple(r["mode"] for r in rows), armed, source
     )

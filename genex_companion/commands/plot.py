@@ -39,7 +39,7 @@ def route_from_summary(path: str, dim: int):
     from genex_companion.core.guidance import Waypoint
 
     data = json.loads(Path(path).read_text(encoding="utf-8"))
-    route = data.get("route")
+    route = data.get("route") if isinstance(data, dict) else None
     if not route:
         raise ValueError(f"{path}: no route in the summary (the flight never started)")
     return tuple(Waypoint(tuple(w["position_m"][:dim]), tuple(w["direction"][:dim])) for w in route)
@@ -57,9 +57,12 @@ def run(args: argparse.Namespace) -> int:
         return _error(str(exc))
     try:
         log = flightlog.read_flight_log(args.flight)
+    except flightlog.FlightLogError as exc:  # the file itself: bad input
+        return _error(str(exc), 2)
+    try:
         window = flightlog.controlled_window(log)
-    except flightlog.FlightLogError as exc:
-        return _error(str(exc), 2 if "cannot" in str(exc) or "not a" in str(exc) else 1)
+    except flightlog.FlightLogError as exc:  # a readable log of no controlled flight
+        return _error(str(exc), 1)
     dim = mission.dim
     from genex_companion import frames
 

@@ -80,3 +80,21 @@ def test_a_csv_without_the_truth_columns_is_refused_with_its_name(tmp_path):
     f.write_text("a,b\n1,2\n")
     with pytest.raises(flightlog.FlightLogError, match=r"x\.csv: not a truth CSV"):
         flightlog.read_truth_csv(f)
+
+
+@pytest.mark.parametrize(
+    ("body", "message"),
+    [
+        (b"0,nan,0,0,0,0,0,OFFBOARD,1\n", "data row 1 has a non-finite number"),
+        (b"0,0,0,0,0,0,0,OFFBOARD,1\n1,0,inf,0,0,0,0,OFFBOARD,1\n", "data row 2"),
+        (b"\xff\xfe\x00\n", "not a truth CSV"),
+    ],
+)
+def test_a_damaged_truth_csv_is_one_clear_error(tmp_path, body, message):
+    # GIVEN a truth CSV with a NaN/inf sample, or bytes that are not UTF-8 text
+    path = tmp_path / "truth.csv"
+    path.write_bytes(b"t_s,north_m,east_m,down_m,vn_m_s,ve_m_s,vd_m_s,mode,armed\n" + body)
+    # WHEN it is read  THEN FlightLogError names the file and the problem (no NaN plotted)
+    with pytest.raises(flightlog.FlightLogError, match=message) as info:
+        flightlog.read_truth_csv(path)
+    assert str(path) in str(info.value)
