@@ -357,6 +357,8 @@ def load_config(path: str | Path | None = None) -> CompanionConfig:
         text = Path(path).read_text(encoding="utf-8")
     except OSError as exc:
         raise ConfigError(f"{source}: cannot read the file ({exc.strerror or exc})") from None
+    except UnicodeDecodeError:
+        raise ConfigError(f"{source}: (file): expected UTF-8 text (a YAML file)") from None
     try:
         data = yaml.safe_load(text)
     except yaml.YAMLError as exc:

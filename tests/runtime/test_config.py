@@ -54,9 +54,15 @@ def test_command_line_overrides_win_over_the_file(tmp_path):
 
 
 def test_unreadable_or_invalid_yaml_is_a_config_error(tmp_path):
+    # GIVEN a missing file, broken YAML, binary junk  WHEN loaded  THEN one ConfigError each
     with pytest.raises(ConfigError, match="cannot read"):
         load_config(tmp_path / "missing.yaml")
     bad = tmp_path / "bad.yaml"
     bad.write_text("tick: [1,\n")
     with pytest.raises(ConfigError, match="valid YAML"):
         load_config(bad)
+    # AND bytes that are not UTF-8 text are one error too (not a UnicodeDecodeError traceback)
+    binary = tmp_path / "binary.yaml"
+    binary.write_bytes(b"\xff\xfe\x00tick")
+    with pytest.raises(ConfigError, match="UTF-8"):
+        load_config(binary)
