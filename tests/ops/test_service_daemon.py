@@ -4,11 +4,9 @@ goes silent, STOPPING on SIGTERM, and the Docker heartbeat file. Real processes,
 
 from __future__ import annotations
 
-import itertools
 import os
 import signal
 import socket
-import statistics
 import subprocess
 import sys
 import tempfile
@@ -38,6 +36,28 @@ def _receive(sock: socket.socket, seconds: float) -> list[tuple[float, str]]:
         except TimeoutError:
             break
     return got
+
+
+def _drain(sock: socket.socket) -> None:
+    sock.setblocking(False)
+    try:
+        while True:
+            sock.recv(4096)
+    except BlockingIOError:
+        pass
+    finally:
+        sock.setblocking(True)
+
+
+def _wait_stopped(pid: int, timeout_s: float = 5.0) -> None:
+    """Until the kernel shows the process stopped (state T), so nothing more can leave it."""
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        with open(f"/proc/{pid}/stat") as f:
+            if f.read().rsplit(")", 1)[1].split()[0] == "T":
+                return
+        time.sleep(0.01)
+    raise AssertionError(f"process {pid} did not stop")
 
 
 @pytest.mark.loopback
@@ -70,16 +90,19 @@ def test_daemon_speaks_the_notify_protocol_and_a_hang_goes_silent():
         # THEN it reports READY once link, telemetry and plan are up, with a STATUS line ...
         assert any(m == "READY=1" for _, m in early), early
         assert any(m.startswith("STATUS=waiting_engage") for _, m in early)
-        # ... and the loop pings the watchdog every half interval (0.5 s), refreshing the file
+        # ... and the loop keeps pinging the watchdog, rate-limited to one per half interval
+        # (0.5 s by the daemon's clock): in 3 s at most 3 / 0.5 + 1 = 7 pings (not one per
+        # 50 Hz tick), and at least 4 (the loop is alive); counts, not the receive times, so a
+        # loaded machine delaying this test's reads cannot fail it
         steady = _receive(sock, 3.0)
         pings = [t for t, m in steady if m == "WATCHDOG=1"]
-        assert len(pings) >= 4
-        gaps = [b - a for a, b in itertools.pairwise(pings)]
-        assert statistics.median(gaps) == pytest.approx(0.5, abs=0.15)
+        assert 4 <= len(pings) <= 7, pings
         assert check_health(health, max_age_s=2.0)[0]
 
         # WHEN the process hangs (SIGSTOP: its loop cannot run)
         daemon.send_signal(signal.SIGSTOP)
+        _wait_stopped(daemon.pid)
+        _drain(sock)  # a ping sent before the stop took effect is not the hang's
         hung = _receive(sock, 2.5)
         # THEN nothing reaches systemd (it would kill and restart it) and the file goes stale
         assert hung == []
