@@ -172,6 +172,7 @@ class Daemon:
         self._next_heartbeat_s = -math.inf
         self._phase: PhaseLock | None = None
         self.internal_error: str | None = None
+        self._crash: Exception | None = None  # an exception in the receive callback
         self.summary: dict[str, Any] = {}
 
     # ===================================================================== lifecycle
@@ -197,6 +198,8 @@ class Daemon:
                     tg.create_task(self._tick_loop()),
                 ]
                 await self._done.wait()
+                if self._crash is not None:
+                    raise self._crash
                 await self._finish()
                 for t in tasks:
                     t.cancel()
@@ -288,7 +291,9 @@ class Daemon:
             self._cpu_engaged_s += time.process_time() - self._cpu_mark[0]
             self._wall_engaged_s += now - self._cpu_mark[1]
             self._cpu_mark = None
-        if tr.source is State.ENGAGING and self._engage_task is not None:
+        if self._engage_task is not None and (
+            tr.source is State.ENGAGING or not engaged_now
+        ):  # no command resent (a NAV_TAKEOFF retry) once the vehicle is no longer ours
             self._engage_task.cancel()
             self._engage_task = None
         if target is State.WAITING_ENGAGE:
@@ -391,6 +396,15 @@ class Daemon:
     # ===================================================================== receive
 
     def _on_data(self, data: bytes, _source: object) -> None:
+        try:
+            self._receive(data)
+        except Exception as exc:
+            # The event loop would log and swallow it, and the daemon would go on without
+            # seeing mode changes or disarms: a bug here ends the run like one in the tick.
+            self._crash = self._crash or exc
+            self._done.set()
+
+    def _receive(self, data: bytes) -> None:
         now = self.clock()
         self._rx_cpu0 = time.thread_time()
         for msg in self.codec.decode(data):
