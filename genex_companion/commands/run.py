@@ -75,6 +75,7 @@ def run(args: argparse.Namespace) -> int:
     if args.tlog:
         try:
             Path(args.tlog).parent.mkdir(parents=True, exist_ok=True)
+            open(args.tlog, "ab").close()  # writable here, not a traceback in the daemon
         except OSError as exc:
             return _error(f"--tlog {args.tlog}: {exc.strerror or exc}")
     logs.configure(json={"auto": None, "json": True, "console": False}[args.log_format])

@@ -52,3 +52,9 @@ def test_plot_of_a_file_that_is_not_a_log_is_exit_2(tmp_path, capsys):
     bad.write_text("a,b\n")
     assert main(["plot", str(bad), "--mission", MISSION, "--out", str(tmp_path / "p.png")]) == 2
     assert "not a truth CSV" in capsys.readouterr().err
+
+
+def test_run_with_an_unwritable_tlog_is_exit_2(tmp_path, capsys):
+    # GIVEN a --tlog path that is a directory  WHEN run  THEN one line naming --tlog, exit 2
+    assert main(["run", "--mission", MISSION, "--tlog", str(tmp_path)]) == 2
+    assert f"--tlog {tmp_path}: " in capsys.readouterr().err
