@@ -30,9 +30,9 @@ from .tlog import (
 )
 from .vehicle import Vehicle
 
-DEFAULT_TLOG = (
-    Path(__file__).resolve().parents[2] / "shared/reference/traces/ardupilot-copter-4.7-guided.tlog"
-)
+# The recording ships with the tests (tests/data/, copied from shared/reference/traces/), so the
+# replay runs on any checkout.
+DEFAULT_TLOG = Path(__file__).resolve().parents[1] / "tests/data/ardupilot-copter-4.7-guided.tlog"
 
 
 @dataclass(frozen=True)

@@ -12,10 +12,6 @@ import pytest
 
 from sitl import fidelity
 
-pytestmark = pytest.mark.skipif(
-    not fidelity.DEFAULT_TLOG.exists(), reason="reference recording not present"
-)
-
 
 @pytest.fixture(scope="module")
 def facts() -> dict[str, fidelity.Fact]:
