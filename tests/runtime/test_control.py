@@ -158,6 +158,7 @@ def test_guidance_never_returns_nan_for_a_nan_state():
         ctrl.step(State.GUIDING, 0.0, bad)
 
 
+@pytest.mark.filterwarnings("ignore:invalid value encountered:RuntimeWarning")
 def test_a_non_finite_command_never_becomes_a_setpoint(monkeypatch):
     # GIVEN a controller in GUIDING whose guidance produces NaN from a finite state (a
     # singularity; saturate() passes NaN through, since NaN > limit is False)
