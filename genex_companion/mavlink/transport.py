@@ -60,9 +60,14 @@ def parse_url(url: str) -> Endpoint:
             "tcpin:HOST:PORT or serial:DEVICE[:BAUD]"
         )
     if kind == "serial":
-        device, _, baud = rest.rpartition(":")
-        if not device or not baud.isdigit():
+        device, sep, baud = rest.rpartition(":")
+        if not sep:
             device, baud = rest, "57600"
+        elif not baud.isdigit() or int(baud) <= 0:
+            raise LinkUrlError(
+                f"connection URL {url!r}: expected serial:DEVICE[:BAUD] with BAUD a positive "
+                f"whole number, got {baud!r}"
+            )
         if not device.startswith("/"):
             raise LinkUrlError(f"connection URL {url!r}: serial device must be an absolute path")
         return Endpoint(kind, device=device, baud=int(baud))
@@ -71,6 +76,11 @@ def parse_url(url: str) -> Endpoint:
     lowest = 0 if kind in ("udpin", "tcpin") else 1
     if not host or not port.isdigit() or not lowest <= int(port) < 65536:
         raise LinkUrlError(f"connection URL {url!r}: expected {kind}:HOST:PORT with PORT 1-65535")
+    if host.startswith("[") != host.endswith("]"):
+        raise LinkUrlError(f"connection URL {url!r}: unbalanced brackets in host {host!r}")
+    host = host.strip("[]")  # [::1] is the IPv6 loopback
+    if not host or any(c.isspace() or c in "[]/" for c in host):
+        raise LinkUrlError(f"connection URL {url!r}: {host!r} is not a host name or address")
     return Endpoint(kind, host=host, port=int(port))
 
 

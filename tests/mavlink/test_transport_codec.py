@@ -25,6 +25,7 @@ def _heartbeat(codec: MavCodec) -> bytes:
         ("tcp:127.0.0.1:5760", "tcp", 5760),
         ("serial:/dev/ttyACM0:921600", "serial", 921600),
         ("serial:/dev/ttyAMA0", "serial", 57600),
+        ("udpin:[::1]:14540", "udpin", 14540),
     ],
 )
 def test_parse_url_accepts_the_usual_forms(url, kind, where):
@@ -34,7 +35,20 @@ def test_parse_url_accepts_the_usual_forms(url, kind, where):
     assert where in (ep.port, ep.baud)
 
 
-@pytest.mark.parametrize("url", ["", "udpin", "http:x:1", "tcp:host", "udpout:h:0", "serial:tty0"])
+@pytest.mark.parametrize(
+    "url",
+    [
+        "",
+        "udpin",
+        "http:x:1",
+        "tcp:host",
+        "udpout:h:0",
+        "serial:tty0",
+        "serial:/dev/ttyACM0:abc",
+        "udpin:[::1:5",
+        "tcp: :5760",
+    ],
+)
 def test_parse_url_rejects_bad_urls_with_a_clear_message(url):
     with pytest.raises(LinkUrlError, match="connection URL"):
         parse_url(url)
