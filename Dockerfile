@@ -45,4 +45,4 @@ HEALTHCHECK --interval=10s --timeout=5s --start-period=60s --retries=3 \
 # Engage mode comes from the config (default operator): a restarted container never resumes a
 # mission by itself.
 ENTRYPOINT ["genex-companion"]
-CMD ["run", "--config", "/etc/genex-companion/companion.yaml", "--mission", "/etc/genex-companion/mission.yaml"]
+CMD ["run", "--config", "/etc/genex-companion/companion.yaml", "--mission", "/etc/genex-companion/mission.yaml", "--engage", "operator"]

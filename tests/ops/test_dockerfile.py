@@ -80,14 +80,15 @@ def test_slim_base_and_non_root_user(final_stage):
     assert re.search(rf"useradd .*--uid {re.escape(user)} .*--groups dialout", run_steps)
 
 
-def test_entrypoint_is_the_daemon_with_etc_config_and_no_auto_engage(final_stage):
+def test_entrypoint_is_the_daemon_with_etc_config_and_operator_engagement(final_stage):
     assert json.loads(_one(final_stage, "ENTRYPOINT")) == ["genex-companion"]
     cmd = json.loads(_one(final_stage, "CMD"))
     assert cmd[0] == "run"
     options = dict(zip(cmd[1::2], cmd[2::2], strict=True))
     assert options["--config"] == "/etc/genex-companion/companion.yaml"
     assert options["--mission"] == "/etc/genex-companion/mission.yaml"
-    assert not any(arg.startswith("--engage") for arg in cmd)
+    # a container restarted by --restart on-failure must wait for the pilot, whatever the config
+    assert options["--engage"] == "operator"
     copied_to = [shlex.split(args)[-1] for word, args in final_stage if word == "COPY"]
     assert "/etc/genex-companion/companion.yaml" in copied_to
 
