@@ -30,23 +30,13 @@ if __package__ in (None, ""):
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from genex_companion.runtime.loopback import (
+    LOW_MISSION,
     Procs,
     daemon_args,
     daemon_url,
     free_port,
     sitl_args,
 )
-
-MISSION = """\
-name: bench-2d-two-low
-frame: enu
-altitude_m: 3
-start: {position_m: [0, 0], speed_m_s: 10, heading_deg: 90}
-destination: {position_m: [25, 45], heading_deg: 0}
-obstacles:
-  - {center_m: [20, 27], radius_m: 5}
-  - {center_m: [10, 25], radius_m: 4}
-"""
 
 
 def run_once(
@@ -55,7 +45,7 @@ def run_once(
     import socket
 
     mission = workdir / "mission.yaml"
-    mission.write_text(MISSION)
+    mission.write_text(LOW_MISSION)
     port = free_port(socket.SOCK_DGRAM if autopilot == "px4" else socket.SOCK_STREAM)
     summary = workdir / f"summary-{autopilot}-{int(rate_hz)}.json"
     with Procs() as procs:

@@ -19,6 +19,19 @@ from pathlib import Path
 
 PYTHON = sys.executable
 
+# A short version of the paper's two-obstacle map: 3 m up, so the climb takes seconds
+# (the loopback tests and the daemon benchmark fly it).
+LOW_MISSION = """\
+name: paper-2d-two-low
+frame: enu
+altitude_m: 3
+start: {position_m: [0, 0], speed_m_s: 10, heading_deg: 90}
+destination: {position_m: [25, 45], heading_deg: 0}
+obstacles:
+  - {center_m: [20, 27], radius_m: 5}
+  - {center_m: [10, 25], radius_m: 4}
+"""
+
 
 def free_port(kind: int = socket.SOCK_DGRAM) -> int:
     """An unused loopback port (UDP by default; SOCK_STREAM for TCP)."""

@@ -28,17 +28,6 @@ from genex_companion.runtime.loopback import (
 
 MSG_LOCAL_POSITION_NED = 32
 
-# A short version of the paper's two-obstacle map: 3 m up, so the climb takes seconds.
-LOW_MISSION = """\
-name: paper-2d-two-low
-frame: enu
-altitude_m: 3
-start: {position_m: [0, 0], speed_m_s: 10, heading_deg: 90}
-destination: {position_m: [25, 45], heading_deg: 0}
-obstacles:
-  - {center_m: [20, 27], radius_m: 5}
-  - {center_m: [10, 25], radius_m: 4}
-"""
 
 
 def read_log(path: Path) -> list[dict]:
