@@ -94,35 +94,25 @@ def bench(count: int, repeats: int, dim: int, maps: int, options: dict) -> dict:
 
 
 def paper_maps() -> dict:
-    """The paper's four maps: (start, start_dir, speed, destination, destination_dir, obstacles)."""
-    from genex_companion.core.geometry import direction_from_angles
+    """The paper's four maps, from config/missions/ (the files the tests and the daemon fly):
+    (start, start_dir, speed, destination, destination_dir, obstacles)."""
+    from pathlib import Path
 
-    def d2(deg):
-        return direction_from_angles(2, math.radians(deg))
+    from genex_companion.mission import load_mission
 
-    def d3(deg, pitch_deg):
-        return direction_from_angles(3, math.radians(deg), math.radians(pitch_deg))
-
-    two = [Obstacle((20.0, 27.0), 5.0), Obstacle((10.0, 25.0), 4.0)]
-    five = [*two, Obstacle((15.0, 10.0), 11.0), Obstacle((-7.0, 20.0), 7.0)]
-    five.append(Obstacle((30.0, 25.0), 5.0))
-    eight = [
-        Obstacle((float(x), float(y), float(z)), float(r))
-        for x, y, z, r in zip(
-            (38, 0, 20, 12, 23, 22, 33, 44),
-            (38, 20, 10, 28, 24, 23, 33, 44),
-            (33, 15, 0, 20, 10, 28, 17, 20),
-            (7, 7, 10, 8, 6, 7, 7, 5),
-            strict=True,
+    missions = Path(__file__).resolve().parents[1] / "config" / "missions"
+    maps = {}
+    for name in ("paper-2d-two", "paper-2d-five", "paper-3d-two", "paper-3d-eight"):
+        m = load_mission(missions / f"{name}.yaml")
+        maps[name] = (
+            m.start.position_m,
+            m.start.direction,
+            m.start.speed_m_s,
+            m.destination.position_m,
+            m.destination.direction,
+            list(m.obstacles),
         )
-    ]
-    three_d_two = [Obstacle((20.0, 30.0, 20.0), 7.0), Obstacle((5.0, 15.0, 10.0), 5.0)]
-    return {
-        "paper-2d-two": ((0.0, 0.0), d2(90), 10.0, (25.0, 45.0), d2(0), two),
-        "paper-2d-five": ((0.0, 0.0), d2(90), 10.0, (35.0, 35.0), d2(0), five),
-        "paper-3d-two": ((0.0,) * 3, d3(20, 20), 10.0, (15.0, 45.0, 25.0), d3(45, 45), three_d_two),
-        "paper-3d-eight": ((0.0,) * 3, d3(20, 20), 5.0, (47.0, 47.0, 33.0), d3(45, 45), eight),
-    }
+    return maps
 
 
 def paper(repeats: int, options: dict) -> None:
