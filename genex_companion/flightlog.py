@@ -19,7 +19,7 @@ import numpy as np
 from genex_companion import frames
 from genex_companion.core.geometry import Obstacle
 from genex_companion.core.guidance import Waypoint
-from genex_companion.core.simulator import Flight, clearance_along
+from genex_companion.core.simulator import Flight, clearance_along, normal_components
 
 OFFBOARD_MODES = ("OFFBOARD", "GUIDED")
 TRUTH_COLUMNS = (
@@ -180,20 +180,7 @@ def to_flight(
     kernel = np.ones(k) / k
     a3 = np.stack([np.convolve(a3[:, i], kernel, mode="same") for i in range(3)], axis=1)
     p, v, a = p3[:, :dim], v3[:, :dim], a3[:, :dim]
-    heading = np.arctan2(v3[:, 1], v3[:, 0])
-    if dim == 3:
-        pitch = np.arctan2(v3[:, 2], np.hypot(v3[:, 0], v3[:, 1]))
-        e_psi = np.stack([-np.sin(heading), np.cos(heading), np.zeros_like(heading)], axis=1)
-        e_gam = np.stack(
-            [-np.sin(pitch) * np.cos(heading), -np.sin(pitch) * np.sin(heading), np.cos(pitch)],
-            axis=1,
-        )
-        a_h = np.einsum("ij,ij->i", a3, e_psi)
-        a_v = np.einsum("ij,ij->i", a3, e_gam)
-    else:
-        pitch = np.zeros_like(heading)
-        a_h = -np.sin(heading) * a[:, 0] + np.cos(heading) * a[:, 1]
-        a_v = np.zeros_like(heading)
+    heading, pitch, a_h, a_v = normal_components(v, a)
     wps = tuple(waypoints)
     dest = np.asarray(wps[-1].position_m, dtype=float)
     dist = np.linalg.norm(p - dest, axis=1)

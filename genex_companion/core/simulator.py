@@ -147,24 +147,33 @@ def fly(
                  complete, reach_tolerance_m, dim)  # fmt: skip
 
 
+def normal_components(
+    velocity_m_s: np.ndarray, accel_m_s2: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Heading, pitch [rad] and the accelerations u_h, u_v [m/s²] along e_psi, e_gamma (§2).
+
+    velocity_m_s, accel_m_s2: shape (N, 2) or (N, 3), math frame. In 2D pitch and u_v are zero.
+    """
+    v = np.asarray(velocity_m_s, dtype=float)
+    a = np.asarray(accel_m_s2, dtype=float)
+    heading = np.arctan2(v[:, 1], v[:, 0])
+    if v.shape[1] == 3:
+        pitch = np.arctan2(v[:, 2], np.hypot(v[:, 0], v[:, 1]))
+        e_psi = np.stack([-np.sin(heading), np.cos(heading), np.zeros_like(heading)], axis=1)
+        e_gam = np.stack([-np.sin(pitch) * np.cos(heading), -np.sin(pitch) * np.sin(heading),
+                          np.cos(pitch)], axis=1)  # fmt: skip
+        return heading, pitch, np.einsum("ij,ij->i", a, e_psi), np.einsum("ij,ij->i", a, e_gam)
+    zero = np.zeros_like(heading)
+    return heading, zero, -np.sin(heading) * a[:, 0] + np.cos(heading) * a[:, 1], zero
+
+
 def _pack(ts, ps, vs, acc, gen, bar, idxs, wps, obstacles, reached_at, complete, tol, dim):
     t = np.asarray(ts)
     p = np.asarray(ps, dtype=float)
     v = np.asarray(vs, dtype=float)
     a = np.asarray(acc, dtype=float)
     idx = np.asarray(idxs, dtype=int)
-    heading = np.arctan2(v[:, 1], v[:, 0])
-    if dim == 3:
-        pitch = np.arctan2(v[:, 2], np.hypot(v[:, 0], v[:, 1]))
-        e_psi = np.stack([-np.sin(heading), np.cos(heading), np.zeros_like(heading)], axis=1)
-        e_gam = np.stack([-np.sin(pitch) * np.cos(heading), -np.sin(pitch) * np.sin(heading),
-                          np.cos(pitch)], axis=1)  # fmt: skip
-        a_h = np.einsum("ij,ij->i", a, e_psi)
-        a_v = np.einsum("ij,ij->i", a, e_gam)
-    else:
-        pitch = np.zeros_like(heading)
-        a_h = -np.sin(heading) * a[:, 0] + np.cos(heading) * a[:, 1]
-        a_v = np.zeros_like(heading)
+    heading, pitch, a_h, a_v = normal_components(v, a)
 
     dest = wps[-1]
     last_leg = idx >= len(wps) - 1
