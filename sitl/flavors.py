@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-from genex_companion.mavlink.autopilot import Autopilot
+from genex_companion.mavlink.autopilot import FLAVOR_MODES, Autopilot
 
 from .params import ARDUPILOT_PARAMS, PX4_PARAMS, ParamSpec
 
@@ -174,10 +174,11 @@ ARDUPILOT = Flavor(
     autopilot=Autopilot.ARDUPILOT,
     params=ARDUPILOT_PARAMS,
     boot_mode="STABILIZE",
-    offboard_mode="GUIDED",
-    hold_mode="BRAKE",
-    land_mode="LAND",
-    rtl_mode="RTL",
+    # the mode names the companion uses too: one table (genex_companion/mavlink/autopilot.py)
+    offboard_mode=FLAVOR_MODES[Autopilot.ARDUPILOT].offboard,
+    hold_mode=FLAVOR_MODES[Autopilot.ARDUPILOT].hold,
+    land_mode=FLAVOR_MODES[Autopilot.ARDUPILOT].land,
+    rtl_mode=FLAVOR_MODES[Autopilot.ARDUPILOT].rtl,
     takeoff_mode=None,
     accepted_frames=frozenset({1, 7, 8, 9}),
     bad_setpoint_stops=True,
@@ -210,10 +211,11 @@ PX4 = Flavor(
     autopilot=Autopilot.PX4,
     params=PX4_PARAMS,
     boot_mode="AUTO.LOITER",
-    offboard_mode="OFFBOARD",
-    hold_mode="AUTO.LOITER",
-    land_mode="AUTO.LAND",
-    rtl_mode="AUTO.RTL",
+    # the mode names the companion uses too: one table (genex_companion/mavlink/autopilot.py)
+    offboard_mode=FLAVOR_MODES[Autopilot.PX4].offboard,
+    hold_mode=FLAVOR_MODES[Autopilot.PX4].hold,
+    land_mode=FLAVOR_MODES[Autopilot.PX4].land,
+    rtl_mode=FLAVOR_MODES[Autopilot.PX4].rtl,
     takeoff_mode="AUTO.TAKEOFF",
     accepted_frames=frozenset({1, 8}),
     bad_setpoint_stops=False,
