@@ -16,9 +16,9 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 # The daemon flies the default mission against the built-in vehicle (two processes over
-# loopback); the picture is drawn from the vehicle's ground truth (genex_companion/runtime/demo.py).
+# loopback); the picture is drawn from the vehicle's ground truth (tools/demo.py).
 demo: $(STAMP)
-	$(PY) -m genex_companion.runtime.demo --mission config/missions/paper-2d-two.yaml --out out
+	$(PY) -m tools.demo --mission config/missions/paper-2d-two.yaml --out out
 
 test: $(STAMP)
 	$(VENV)/bin/ruff check .

@@ -29,7 +29,7 @@ from pathlib import Path
 if __package__ in (None, ""):
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from genex_companion.runtime.loopback import (
+from tools.loopback import (
     LOW_MISSION,
     Procs,
     daemon_args,

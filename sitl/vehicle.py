@@ -7,9 +7,10 @@ Messages and the time go in, messages come out:
     outs += vehicle.tick(now_s)                 # advance physics, failsafes, streams
 
 Each `Out` carries a pymavlink message and the link it goes to (None: every link). No sockets,
-no clocks, no logging here: `sitl.server` owns those. Per-flavor differences are looked up in
-`sitl.flavors`; the autopilot-side controllers are in `sitl.control`, the physics in
-`sitl.dynamics`, the telemetry messages in `sitl.telemetry`, the fence in `sitl.fence`.
+no clocks, no logging here: `genex_sitl.server` owns those. Per-flavor differences are looked up in
+`genex_sitl.flavors`; the autopilot-side controllers are in `genex_sitl.control`, the physics in
+`genex_sitl.dynamics`, the telemetry messages in `genex_sitl.telemetry`, the fence in
+`genex_sitl.fence`.
 """
 
 from __future__ import annotations
@@ -1050,7 +1051,7 @@ class Vehicle:
         # Both autopilots broadcast the new value on every link.
         out.append(Out(self._param_value(name, self.params.names.index(name))))
 
-    # fence (mission protocol, mission_type FENCE): sitl.fence
+    # fence (mission protocol, mission_type FENCE): genex_sitl.fence
     @property
     def fence(self) -> list[FenceItem]:
         return self.fence_server.items

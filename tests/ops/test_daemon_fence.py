@@ -19,8 +19,8 @@ from genex_companion.mavlink.autopilot import Autopilot
 from genex_companion.mission import load_mission
 from genex_companion.runtime.config import load_config
 from genex_companion.runtime.flightplan import prepare_flight
-from sitl.config import VehicleConfig
-from sitl.vehicle import Vehicle
+from genex_sitl.config import VehicleConfig
+from genex_sitl.vehicle import Vehicle
 from tests.runtime.harness import Flight, read_log, states
 
 pytestmark = pytest.mark.loopback

@@ -24,9 +24,9 @@ from genex_companion.mavlink.fence import (
     FenceDownloadError,
     fetch_fence,
 )
-from sitl.config import FenceCircle as SitlCircle
-from sitl.config import VehicleConfig
-from sitl.vehicle import Vehicle
+from genex_sitl.config import FenceCircle as SitlCircle
+from genex_sitl.config import VehicleConfig
+from genex_sitl.vehicle import Vehicle
 
 M = mavlink2
 FENCE = M.MAV_MISSION_TYPE_FENCE
@@ -230,7 +230,7 @@ def test_fetch_fence_from_a_real_genex_sitl_process(tmp_path):
         probe.bind(("127.0.0.1", 0))
         port = probe.getsockname()[1]
     sitl = subprocess.Popen(
-        [sys.executable, "-m", "sitl.cli", "--autopilot", "px4", "--fence", str(plan),
+        [sys.executable, "-m", "genex_sitl.cli", "--autopilot", "px4", "--fence", str(plan),
          "--listen", f"udpin:127.0.0.1:{port}", "--quiet", "--duration", "60"],
         cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
         env={**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[2])},

@@ -23,9 +23,9 @@ from genex_companion.runtime.keepout import (
     mission_for_vehicle,
     resolve_keepout,
 )
-from sitl.config import FenceCircle as SitlCircle
-from sitl.config import VehicleConfig
-from sitl.vehicle import Vehicle
+from genex_sitl.config import FenceCircle as SitlCircle
+from genex_sitl.config import VehicleConfig
+from genex_sitl.vehicle import Vehicle
 
 MISSIONS = Path(__file__).resolve().parents[2] / "config" / "missions"
 HOME = GeodeticPoint(47.397742, 8.545594, 488.0)  # the built-in vehicle's default home
@@ -207,7 +207,7 @@ def test_a_geodetic_mission_is_placed_about_the_vehicles_own_origin(tmp_path):
     # GIVEN a mission imported from a QGC plan (origin_lla = the plan's home) and a vehicle
     # whose EKF origin is 10 m south of that home
     from genex_companion.cli import main
-    from sitl.config import Home
+    from genex_sitl.config import Home
 
     plan = Path(__file__).parent / "data" / "zurich-keepout.plan"
     path = tmp_path / "m.yaml"

@@ -17,7 +17,7 @@ from pathlib import Path
 
 from genex_companion import flightlog
 from genex_companion.mavlink.codec import MavCodec
-from genex_companion.runtime.loopback import (
+from tools.loopback import (
     Procs,
     daemon_args,
     daemon_url,

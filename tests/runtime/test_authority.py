@@ -14,9 +14,9 @@ from genex_companion.mission import load_mission
 from genex_companion.runtime.config import CompanionConfig
 from genex_companion.runtime.daemon import Daemon
 from genex_companion.runtime.flightplan import prepare_flight
-from genex_companion.runtime.loopback import free_port
 from genex_companion.runtime.statemachine import Action, Event, State
 from genex_companion.runtime.telemetry import status_from_heartbeat
+from tools.loopback import free_port
 
 PX4, ARMED = 12, 128 | 1  # MAV_AUTOPILOT_PX4; SAFETY_ARMED | CUSTOM_MODE_ENABLED
 OFFBOARD, POSCTL = 6 << 16, 3 << 16

@@ -19,8 +19,8 @@ from genex_companion.runtime import logs
 from genex_companion.runtime.config import CompanionConfig
 from genex_companion.runtime.control import FlightController
 from genex_companion.runtime.daemon import Daemon
-from genex_companion.runtime.loopback import LOW_MISSION, Procs, free_port, sitl_args, wait_for
 from tests.runtime.harness import tlog_messages
+from tools.loopback import LOW_MISSION, Procs, free_port, sitl_args, wait_for
 
 pytestmark = pytest.mark.loopback
 

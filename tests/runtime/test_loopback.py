@@ -21,8 +21,8 @@ from genex_companion import flightlog, frames
 from genex_companion.mavlink.autopilot import Autopilot, set_mode_params
 from genex_companion.mavlink.codec import MavCodec
 from genex_companion.mission import load_mission
-from genex_companion.runtime.loopback import LOW_MISSION, wait_for
 from tests.runtime.harness import Flight, Gcs, states, tlog_messages
+from tools.loopback import LOW_MISSION, wait_for
 
 pytestmark = pytest.mark.loopback
 

@@ -19,9 +19,9 @@ from genex_companion.mavlink.autopilot import (
     set_mode_params,
 )
 from genex_companion.mavlink.codec import MavCodec
-from sitl.config import VehicleConfig
-from sitl.server import UNSIGNED_ALLOWED
-from sitl.vehicle import Vehicle
+from genex_sitl.config import VehicleConfig
+from genex_sitl.server import UNSIGNED_ALLOWED
+from genex_sitl.vehicle import Vehicle
 
 M = mavlink2
 STEP_S = 0.01

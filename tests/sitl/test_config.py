@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from sitl.config import (
+from genex_sitl.config import (
     VehicleConfig,
     VehicleConfigError,
     load_config,

@@ -10,8 +10,8 @@ import pytest
 from numpy.testing import assert_allclose
 
 from genex_companion.mavlink.autopilot import Autopilot
-from sitl.config import Noise
-from sitl.dynamics import G_M_S2, BodyState, ConstantSpeed, Multirotor, MultirotorParams
+from genex_sitl.config import Noise
+from genex_sitl.dynamics import G_M_S2, BodyState, ConstantSpeed, Multirotor, MultirotorParams
 from tests.sitl.harness import Pair, config
 
 DT = 0.005

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import pytest
 
-from sitl import fidelity
+from tools import fidelity
 
 
 @pytest.fixture(scope="module")

@@ -41,7 +41,7 @@ class Sitl:
         self.stderr_path = tmp / f"sitl-{time.monotonic_ns()}.log"
         self._err = self.stderr_path.open("w")
         self.proc = subprocess.Popen(
-            [sys.executable, "-m", "sitl.cli", *args],
+            [sys.executable, "-m", "genex_sitl.cli", *args],
             cwd=ROOT,
             stdout=subprocess.DEVNULL,
             stderr=self._err,
@@ -349,7 +349,7 @@ def test_cli_truth_file_is_readable_while_running_and_complete_at_exit(sitl, tmp
 )
 def test_cli_bad_input_exits_2_with_a_clear_message(args, text):
     r = subprocess.run(
-        [sys.executable, "-m", "sitl.cli", *args],
+        [sys.executable, "-m", "genex_sitl.cli", *args],
         cwd=ROOT,
         capture_output=True,
         text=True,
@@ -368,7 +368,7 @@ def test_cli_port_in_use_exits_1(sitl):
             [
                 sys.executable,
                 "-m",
-                "sitl.cli",
+                "genex_sitl.cli",
                 "--autopilot",
                 "ardupilot",
                 "--listen",
@@ -384,7 +384,7 @@ def test_cli_port_in_use_exits_1(sitl):
 
 def test_cli_help_lists_every_option():
     r = subprocess.run(
-        [sys.executable, "-m", "sitl.cli", "--help"],
+        [sys.executable, "-m", "genex_sitl.cli", "--help"],
         cwd=ROOT,
         capture_output=True,
         text=True,

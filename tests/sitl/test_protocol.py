@@ -267,7 +267,7 @@ def test_px4_param_list_uses_bytewise_int_encoding():
 def _fence_cfg():
     from dataclasses import replace
 
-    from sitl.config import FenceCircle
+    from genex_sitl.config import FenceCircle
     from tests.sitl.harness import config
 
     return replace(

@@ -15,8 +15,8 @@ from genex_companion.mavlink.autopilot import (
     VEL_IGNORE_BITS,
     Autopilot,
 )
-from sitl.config import VehicleConfig
-from sitl.vehicle import Vehicle
+from genex_sitl.config import VehicleConfig
+from genex_sitl.vehicle import Vehicle
 
 M = mavlink2
 FRAMES = st.integers(min_value=0, max_value=21)

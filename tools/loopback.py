@@ -44,7 +44,7 @@ def sitl_args(
     autopilot: str, port: int, truth: str | Path | None = None, extra: Sequence[str] = ()
 ) -> list[str]:
     """genex-sitl command line: PX4 sends to udp `port`, ArduPilot serves tcp `port`."""
-    args = [PYTHON, "-m", "sitl.cli", "--autopilot", autopilot, "--quiet"]
+    args = [PYTHON, "-m", "genex_sitl.cli", "--autopilot", autopilot, "--quiet"]
     if autopilot == "px4":
         args += ["--connect", f"udpout:127.0.0.1:{port}", "--local-port", "0"]
     else:

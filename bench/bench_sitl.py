@@ -1,6 +1,6 @@
 """Measure the built-in vehicle: COMMAND_ACK round trip over loopback UDP, CPU, replay speed.
 
-python -m sitl.bench            # prints one line per measurement (docs/benchmarks.md)
+python -m bench.bench_sitl            # prints one line per measurement (docs/benchmarks.md)
 """
 
 from __future__ import annotations
@@ -16,9 +16,8 @@ from pathlib import Path
 
 from genex_companion.mavlink.autopilot import Autopilot
 from genex_companion.mavlink.codec import MavCodec
-
-from .config import VehicleConfig
-from .vehicle import Vehicle
+from genex_sitl.config import VehicleConfig
+from genex_sitl.vehicle import Vehicle
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -29,7 +28,7 @@ def ack_round_trip(n: int = 200) -> tuple[float, float, float]:
     sock.bind(("127.0.0.1", 0))
     port = sock.getsockname()[1]
     proc = subprocess.Popen(
-        [sys.executable, "-m", "sitl.cli", "--autopilot", "px4", "--quiet",
+        [sys.executable, "-m", "genex_sitl.cli", "--autopilot", "px4", "--quiet",
          "--connect", f"udpout:127.0.0.1:{port}", "--local-port", "0"],
         cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
     )  # fmt: skip
@@ -61,7 +60,7 @@ def cpu_per_second(seconds: float = 10.0) -> float:
     """CPU seconds per wall second of a PX4-flavored vehicle with its default streams."""
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     subprocess.run(
-        [sys.executable, "-m", "sitl.cli", "--autopilot", "px4", "--quiet", "--duration",
+        [sys.executable, "-m", "genex_sitl.cli", "--autopilot", "px4", "--quiet", "--duration",
          str(seconds), "--connect", "udpout:127.0.0.1:9", "--local-port", "0"],
         cwd=ROOT, check=True,
     )  # fmt: skip

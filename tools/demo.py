@@ -1,6 +1,6 @@
 """`make demo`: the built-in vehicle, the daemon with engage auto on a mission, the picture.
 
-    python -m genex_companion.runtime.demo [--autopilot px4|ardupilot] [--mission FILE] [--out DIR]
+    python -m tools.demo [--autopilot px4|ardupilot] [--mission FILE] [--out DIR]
 
 Starts `genex-sitl` and `genex-companion run --engage auto` as two processes on a free loopback
 port, waits for the daemon to finish, and draws the flight from the vehicle's ground truth:
@@ -18,7 +18,7 @@ import sys
 import time
 from pathlib import Path
 
-from genex_companion.runtime.loopback import (
+from tools.loopback import (
     Procs,
     daemon_args,
     daemon_url,
@@ -31,7 +31,7 @@ DEFAULT_MISSION = "config/missions/paper-2d-two.yaml"
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(
-        prog="python -m genex_companion.runtime.demo", description=__doc__.split("\n")[0]
+        prog="python -m tools.demo", description=__doc__.split("\n")[0]
     )
     ap.add_argument("--autopilot", choices=("px4", "ardupilot"), default="px4")
     ap.add_argument("--mission", default=DEFAULT_MISSION)

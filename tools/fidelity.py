@@ -1,6 +1,6 @@
 """Replay the companion side of a real ArduCopter recording against the built-in vehicle.
 
-    python -m sitl.fidelity [TLOG]     # prints the fact table: trace value, built-in value
+    python -m tools.fidelity [TLOG]     # prints the fact table: trace value, built-in value
 
 The companion's (link 1) and the GCS's (link 3) messages are fed to an in-memory ArduPilot
 `Vehicle` at their recorded times (an injected clock: 226 s of recording replay in seconds).
@@ -18,9 +18,8 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 from genex_companion.mavlink.autopilot import Autopilot
-
-from .config import VehicleConfig
-from .tlog import (
+from genex_sitl.config import VehicleConfig
+from genex_sitl.tlog import (
     COMPANION_TO_VEHICLE,
     GCS_TO_VEHICLE,
     VEHICLE_TO_COMPANION,
@@ -28,7 +27,7 @@ from .tlog import (
     Record,
     read_tlog,
 )
-from .vehicle import Vehicle
+from genex_sitl.vehicle import Vehicle
 
 # The recording ships with the tests (tests/data/, copied from shared/reference/traces/), so the
 # replay runs on any checkout.
