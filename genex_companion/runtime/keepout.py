@@ -28,7 +28,7 @@ from genex_companion.core.geometry import Obstacle, surface_distance_m
 from genex_companion.geodesy import GeodeticPoint, LocalFrame, model_for_autopilot
 from genex_companion.mavlink.codec import MavCodec, MAVLinkMessage
 from genex_companion.mavlink.fence import FenceContents, FenceDownloadError, download_fence
-from genex_companion.mission import Mission, MissionError
+from genex_companion.mission import MAX_OBSTACLES, Mission, MissionError, place_mission
 from genex_companion.runtime.config import OBSTACLES_FROM
 
 MSG_GPS_GLOBAL_ORIGIN = mavlink2.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN  # 49
@@ -183,10 +183,8 @@ def mission_for_vehicle(
     if geodetic is not None:
         if frame is None:
             raise KeepoutError(f"{mission.source}: geodetic fields need the vehicle's origin")
-        from genex_companion.mission import parse_mission
-
         try:
-            mission = parse_mission(geodetic.raw, mission.source, local_frame=frame)
+            mission = place_mission(mission, frame)
         except MissionError as exc:
             raise KeepoutError(f"placed about the vehicle's origin: {exc}") from None
         lines.append(
@@ -225,6 +223,11 @@ def mission_for_vehicle(
                 f"{c.radius_m:g} m -> centre {_fmt(ob.center_m)} m (x east, y north)"
             )
         lines += [f"not used: {line}" for line in fence.not_supported]
+    if len(obstacles) > MAX_OBSTACLES:
+        raise KeepoutError(
+            f"{len(obstacles)} obstacles with the fence's circles: expected at most "
+            f"{MAX_OBSTACLES} (the planner's limit); remove fence circles or mission obstacles"
+        )
     return dataclasses.replace(mission, obstacles=tuple(obstacles)), lines
 
 

@@ -8,7 +8,12 @@ import pytest
 from numpy.testing import assert_allclose
 
 from genex_companion.geodesy import GeodeticPoint, LocalFrame, geodesic_distance_m
-from genex_companion.mission import MissionError, parse_mission, parse_mission_text
+from genex_companion.mission import (
+    MissionError,
+    parse_mission,
+    parse_mission_text,
+    place_mission,
+)
 
 ORIGIN = GeodeticPoint(47.397742, 8.545594, 488.0)
 WGS84 = LocalFrame(ORIGIN, "wgs84")
@@ -65,10 +70,10 @@ def test_ned_files_get_north_east_and_3d_altitudes():
 
 
 def test_placing_again_about_the_vehicles_frame():
-    # GIVEN the parsed mission's raw geodetic form and PX4's frame about a shifted origin
+    # GIVEN the parsed mission's geodetic fields and PX4's frame about a shifted origin
     mission = parse_mission(_mission(), "geo.yaml")
     shifted = GeodeticPoint(*_lla(-10.0, 5.0), ORIGIN.alt_m)
-    again = parse_mission(mission.geodetic.raw, "geo.yaml", local_frame=LocalFrame(shifted, "px4"))
+    again = place_mission(mission, LocalFrame(shifted, "px4"))
     # THEN the geodetic entries move by the origin's shift (within PX4's sphere, 0.3 %) and the
     # metric one stays put
     assert_allclose(again.obstacles[0].center_m, (15.0, 37.0), atol=0.15)

@@ -1,4 +1,4 @@
-"""Mission files: YAML, validated once at the edge into frozen dataclasses (docs/missions.md).
+"""Mission files: read (genex_companion.files), validated once into mission.model's dataclasses.
 
 Everything downstream works in the mission's math frame (x east, y north, z up, heading from +x
 toward +y, pitch up positive). A file written with `frame: ned` (x north, y east, z down,
@@ -9,116 +9,33 @@ Errors are MissionError, whose text names the file, the field and what was expec
 from __future__ import annotations
 
 import math
-import re
 from collections.abc import Mapping
-from dataclasses import dataclass, field, fields
+from dataclasses import fields
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from genex_companion import frames
-from genex_companion.core.gates import Gate, make_gate
-from genex_companion.core.geometry import Obstacle, direction_from_angles, surface_distance_m
+from genex_companion.core.gates import Gate
+from genex_companion.core.geometry import Obstacle
 from genex_companion.core.guidance import GuidanceParams
-
-DEFAULT_ALTITUDE_M = 10.0
-# Any number in a mission is at most this big: beyond it products in the law overflow (and no
-# real parameter is near it).
-MAX_MAGNITUDE = 1e6
-# Positions are in a local frame about the mission's (or the EKF's) origin [m].
-MAX_COORDINATE_M = 1e5
-# Start to destination [m]: far beyond any obstacle-avoidance leg; it bounds the planner's
-# fly-outs (their step count grows with the leg's length).
-MAX_LEG_M = 1e4
-# A barrier zone is metres to tens of metres (the paper: 5 and 9 m); the planner's detour
-# points stand off by it, so a huge one sends its fly-outs kilometres away.
-MAX_SAFETY_RADIUS_M = 1e3
-FRAMES = ("enu", "ned")
-
-
-class MissionError(ValueError):
-    """A mission file that cannot be flown as written. str() is one line: file, field, expected."""
-
-    def __init__(self, message: str, *, path: str | None = None, field: str | None = None):
-        super().__init__(message)
-        self.path = path
-        self.field = field
-
-
-@dataclass(frozen=True)
-class StartState:
-    """position_m [m], speed_m_s [m/s] (> 0), heading_rad (math frame), pitch_rad (0 in 2D)."""
-
-    position_m: tuple[float, ...]
-    speed_m_s: float
-    heading_rad: float
-    pitch_rad: float = 0.0
-
-    @property
-    def direction(self) -> tuple[float, ...]:
-        return direction_from_angles(len(self.position_m), self.heading_rad, self.pitch_rad)
-
-    @property
-    def velocity_m_s(self) -> tuple[float, ...]:
-        return tuple(self.speed_m_s * d for d in self.direction)
-
-
-@dataclass(frozen=True)
-class Destination:
-    """position_m [m]; the final heading_rad / pitch_rad (math frame) to arrive with."""
-
-    position_m: tuple[float, ...]
-    heading_rad: float
-    pitch_rad: float = 0.0
-
-    @property
-    def direction(self) -> tuple[float, ...]:
-        return direction_from_angles(len(self.position_m), self.heading_rad, self.pitch_rad)
-
-
-@dataclass(frozen=True)
-class VehicleParams:
-    """width_m: the vehicle's span [m]; margin_m: extra room a gap must leave [m].
-    A gap narrower than width_m + margin_m is not a gate."""
-
-    width_m: float = 0.5
-    margin_m: float = 0.3
-
-    @property
-    def min_gap_m(self) -> float:
-        return self.width_m + self.margin_m
-
-
-@dataclass(frozen=True)
-class SimulationParams:
-    """Offline simulation settings: dt_s [s] RK4 step; t_max_s [s] (None: from the route
-    length); reach_tolerance_m [m]: largest miss distance that counts as reached."""
-
-    dt_s: float = 0.001
-    t_max_s: float | None = None
-    reach_tolerance_m: float = 0.5
-
-
-@dataclass(frozen=True)
-class Mission:
-    """A validated mission, math frame. route: gates forced by the file (None: the planner
-    chooses). altitude_m: the height a 2D mission is flown at by the daemon [m, up]."""
-
-    name: str
-    dim: int
-    frame: str
-    start: StartState
-    destination: Destination
-    obstacles: tuple[Obstacle, ...]
-    altitude_m: float
-    guidance: GuidanceParams
-    vehicle: VehicleParams
-    simulation: SimulationParams
-    route: tuple[Gate, ...] | None = None
-    source: str = field(default="<mission>", compare=False)
-    geodetic: GeodeticMission | None = field(default=None, compare=False)  # see _resolve_geodetic
-
+from genex_companion.files.fields import Fields
+from genex_companion.files.yaml12 import load_yaml, parse_yaml
+from genex_companion.mission.checks import check_coordinates, check_endpoints, route_gates
+from genex_companion.mission.model import (
+    DEFAULT_ALTITUDE_M,
+    FRAMES,
+    MAX_MAGNITUDE,
+    MAX_OBSTACLES,
+    MAX_SAFETY_RADIUS_M,
+    Destination,
+    GeodeticMission,
+    Mission,
+    MissionError,
+    SimulationParams,
+    StartState,
+    VehicleParams,
+)
+from genex_companion.mission.placement import lla_to_file_m
 
 # --- parsing ------------------------------------------------------------------------------
 
@@ -141,50 +58,22 @@ _BARRIER_KEYS = {
 }  # fmt: skip
 
 
-class _Parser:
+class _Parser(Fields):
+    """Fields with the mission's conventions: every number within MAX_MAGNITUDE, `*_m`
+    vectors within MAX_COORDINATE_M of the origin."""
+
     def __init__(self, source: str) -> None:
-        self.source = source
+        super().__init__(source, MissionError)
 
     def fail(self, fld: str, expected: str, got: Any = None, *, show_got: bool = True) -> None:
-        tail = f", got {_show(got)}" if show_got else ""
-        raise MissionError(
-            f"{self.source}: {fld}: expected {expected}{tail}", path=self.source, field=fld
-        )
-
-    def mapping(self, value: Any, fld: str, allowed: tuple[str, ...]) -> Mapping[str, Any]:
-        if not isinstance(value, Mapping):
-            self.fail(fld, "a mapping (key: value)", value)
-        for key in value:
-            if key not in allowed:
-                where = f"{fld}.{key}" if fld != "(top level)" else str(key)
-                self.fail(where, f"a known key (one of: {', '.join(allowed)})",
-                          show_got=False)  # fmt: skip
-        return value
-
-    def required(self, m: Mapping[str, Any], key: str, fld: str) -> Any:
-        if key not in m:
-            self.fail(fld, "this key to be present", show_got=False)
-        return m[key]
+        if show_got:
+            super().fail(fld, expected, got)
+        super().fail(fld, expected)
 
     def number(self, value: Any, fld: str, *, minimum: float | None = None,
-               exclusive: bool = False, maximum: float = MAX_MAGNITUDE) -> float:  # fmt: skip
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            self.fail(fld, "a number", value)
-        x = float(value)
-        if not math.isfinite(x):
-            self.fail(fld, "a finite number", value)
-        if abs(x) > MAX_MAGNITUDE:
-            self.fail(fld, f"a number of magnitude <= {MAX_MAGNITUDE:g}", value)
-        if x > maximum:
-            self.fail(fld, f"a number <= {maximum:g}", value)
-        if minimum is not None and (x <= minimum if exclusive else x < minimum):
-            self.fail(fld, f"a number {'>' if exclusive else '>='} {minimum:g}", value)
-        return x
-
-    def boolean(self, value: Any, fld: str) -> bool:
-        if not isinstance(value, bool):
-            self.fail(fld, "true or false", value)
-        return value
+               exclusive: bool = False, maximum: float | None = None) -> float:  # fmt: skip
+        return super().number(value, fld, minimum=minimum, exclusive=exclusive,
+                              maximum=maximum, magnitude=MAX_MAGNITUDE)  # fmt: skip
 
     def vector(self, value: Any, fld: str, dim: int | None) -> tuple[float, ...]:
         want = f"a list of {dim} numbers" if dim else "a list of 2 or 3 numbers"
@@ -194,75 +83,22 @@ class _Parser:
             self.fail(fld, want + (f" (this mission is {dim}D)" if dim else ""), value)
         out = tuple(self.number(x, f"{fld}[{k}]") for k, x in enumerate(value))
         if fld.endswith("_m"):
-            for k, x in enumerate(out):
-                if abs(x) > MAX_COORDINATE_M:
-                    self.fail(f"{fld}[{k}]", f"a coordinate within {MAX_COORDINATE_M:g} m of the "
-                              "mission's origin", x)  # fmt: skip
+            check_coordinates(self, fld, out)
         return out
-
-
-def _show(value: Any) -> str:
-    text = repr(value)
-    return text if len(text) <= 60 else text[:57] + "..."
 
 
 def load_mission(path: str | Path, *, local_frame: Any = None) -> Mission:
     """Read and validate a mission file. Raises MissionError (never anything else for bad
-    content; a missing or unreadable file is a MissionError too). `local_frame`: a
-    geodesy.LocalFrame to place `*_lla` fields in (default: about the file's origin_lla)."""
-    source = str(path)
-    try:
-        text = Path(path).read_text(encoding="utf-8")
-    except OSError as exc:
-        raise MissionError(f"{source}: cannot read the file ({exc.strerror or exc})",
-                           path=source) from None  # fmt: skip
-    except UnicodeDecodeError:
-        raise MissionError(f"{source}: (file): expected a UTF-8 text file", path=source) from None
-    return parse_mission_text(text, source, local_frame=local_frame)
-
-
-class _MissionLoader(yaml.SafeLoader):
-    """SafeLoader that reads `1e-3` as a number (YAML 1.2; PyYAML's 1.1 rules make it the
-    string '1e-3', which a user cannot tell from a number in an error) and refuses duplicate
-    keys (YAML allows the last one to win silently, hiding a typo'd edit)."""
-
-    def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict:
-        seen: set = set()
-        for key_node, _ in node.value:
-            key = self.construct_object(key_node, deep=True)
-            try:
-                duplicate = key in seen
-                seen.add(key)
-            except TypeError:
-                continue  # unhashable: the base class reports it
-            if duplicate:
-                raise yaml.constructor.ConstructorError(
-                    None, None, f"duplicate key {key!r}", key_node.start_mark
-                )
-        return super().construct_mapping(node, deep=deep)
-
-
-_MissionLoader.add_implicit_resolver(
-    "tag:yaml.org,2002:float",
-    re.compile(r"^[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?[eE][-+]?[0-9]+$"),
-    list("-+0123456789"),
-)
+    content; a missing, unreadable, oversized or non-regular file is a MissionError too).
+    `local_frame`: a geodesy.LocalFrame to place `*_lla` fields in (default: about the file's
+    origin_lla). File limits and the YAML dialect: genex_companion.files (docs/missions.md)."""
+    data = load_yaml(path, MissionError)
+    return parse_mission(data, str(path), local_frame=local_frame)
 
 
 def parse_mission_text(text: str, source: str = "<mission>", *, local_frame: Any = None) -> Mission:
     """Validate mission YAML text; `source` names it in errors."""
-    try:
-        data = yaml.load(text, Loader=_MissionLoader)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
-        problem = getattr(exc, "problem", None) or "invalid YAML"
-        raise MissionError(f"{source}: (file): expected valid YAML, {problem}{where}",
-                           path=source) from None  # fmt: skip
-    except RecursionError:
-        raise MissionError(f"{source}: (file): expected valid YAML, nested too deeply",
-                           path=source) from None  # fmt: skip
-    return parse_mission(data, source, local_frame=local_frame)
+    return parse_mission(parse_yaml(text, source, MissionError), source, local_frame=local_frame)
 
 
 def parse_mission(data: Any, source: str = "<mission>", *, local_frame: Any = None) -> Mission:
@@ -298,8 +134,8 @@ def parse_mission(data: Any, source: str = "<mission>", *, local_frame: Any = No
     raw_obs = top.get("obstacles", [])
     if raw_obs is None:
         raw_obs = []
-    if not isinstance(raw_obs, list):
-        P.fail("obstacles", "a list of {center_m, radius_m} entries", raw_obs)
+    raw_obs = P.sequence(raw_obs, "obstacles", "a list of {center_m, radius_m} entries",
+                         max_items=MAX_OBSTACLES)  # fmt: skip
     obstacles = []
     for k, ob in enumerate(raw_obs):
         fld = f"obstacles[{k}]"
@@ -335,19 +171,7 @@ def parse_mission(data: Any, source: str = "<mission>", *, local_frame: Any = No
 
     start = StartState(start_pos, speed, start_heading_rad, math.radians(start_pitch))
     destination = Destination(dest_pos, dest_heading_rad, math.radians(dest_pitch))
-    for label, point in (("start.position_m", start_pos), ("destination.position_m", dest_pos)):
-        for k, ob in enumerate(obstacle_objs):
-            if surface_distance_m(point, ob) <= 0.0:
-                P.fail(label, f"a point outside every obstacle, but it is inside obstacles[{k}] "
-                       f"(centre {list(raw_obs[k]['center_m'])}, radius {ob.radius_m:g} m)",
-                       show_got=False)  # fmt: skip
-    if math.dist(start_pos, dest_pos) < 1e-6:
-        P.fail("destination.position_m", "a point different from start.position_m",
-               show_got=False)  # fmt: skip
-    if math.dist(start_pos, dest_pos) > MAX_LEG_M:
-        P.fail("destination.position_m", f"a point within {MAX_LEG_M:g} m of start.position_m "
-               f"(it is {math.dist(start_pos, dest_pos):.0f} m away; split a longer mission)",
-               show_got=False)  # fmt: skip
+    check_endpoints(P, frame, start_pos, dest_pos, obstacle_objs)
 
     guidance = _guidance(P, top)
     if speed < guidance.min_speed_m_s:
@@ -463,7 +287,7 @@ def _route(P: _Parser, top: Mapping[str, Any], obstacles: tuple[Obstacle, ...],
     want = "a list of [i, j] obstacle-number pairs (numbered from 1 in file order)"
     if not isinstance(raw, list):
         P.fail("route", want, raw)
-    gates = []
+    pairs = []
     n = len(obstacles)
     for k, pair in enumerate(raw):
         fld = f"route[{k}]"
@@ -476,30 +300,11 @@ def _route(P: _Parser, top: Mapping[str, Any], obstacles: tuple[Obstacle, ...],
                 P.fail(fld, f"no route entries (a gate needs two obstacles, the mission has {n})",
                        show_got=False)  # fmt: skip
             P.fail(fld, f"two different obstacle numbers between 1 and {n}", pair)
-        gate = make_gate(obstacles, i - 1, j - 1, min_gap_m)
-        if gate is None:
-            P.fail(fld, f"a gap wider than vehicle width + margin ({min_gap_m:g} m) between "
-                   f"obstacles {i} and {j}", show_got=False)  # fmt: skip
-        gates.append(gate)
-    return tuple(gates)
+        pairs.append((i - 1, j - 1))
+    return route_gates(P, pairs, obstacles, min_gap_m)
 
 
-# --- geodetic fields: origin_lla, *_lla (docs/keep-out-zones.md; added by the ops helper) ---------
-
-
-@dataclass(frozen=True)
-class GeodeticMission:
-    """How a mission written with `*_lla` fields was placed, kept so that the daemon can place
-    it again about the vehicle's own EKF origin with the autopilot's projection.
-
-    origin: the file's origin_lla (None for `origin_lla: vehicle`). frame: the LocalFrame its
-    metric fields were computed in. raw: the file's parsed YAML.
-    """
-
-    origin: Any
-    frame: Any
-    raw: Any = field(compare=False, repr=False)
-
+# --- geodetic fields: origin_lla, *_lla (docs/keep-out-zones.md) ----------------------------
 
 _LLA_KEYS = (("start", "position_lla", "position_m"), ("destination", "position_lla", "position_m"))
 
@@ -518,7 +323,7 @@ def _resolve_geodetic(
     P: _Parser, data: Any, local_frame: Any
 ) -> tuple[Any, GeodeticMission | None]:
     """Replace `*_lla` positions by metric ones in the file's frame (about `local_frame`, or
-    origin_lla with the WGS84 projection). Returns (data to validate, how it was placed)."""
+    origin_lla with the WGS84 projection). Returns (data to validate, the geodetic fields)."""
     if not isinstance(data, Mapping) or not _has_lla(data):
         return data, None
     from genex_companion.geodesy import GeodeticPoint, LocalFrame
@@ -543,19 +348,17 @@ def _resolve_geodetic(
         frame = LocalFrame(origin, "wgs84")
     ned_file = data.get("frame", "enu") == "ned"
 
-    def place(value: Any, fld: str) -> list[float]:
-        lla = P.vector(value, fld, None)
+    def lla(value: Any, fld: str) -> tuple[float, ...]:
+        out = P.vector(value, fld, None)
         for k, lo, hi in ((0, -90.0, 90.0), (1, -180.0, 180.0)):
-            if not lo <= lla[k] <= hi:
+            if not lo <= out[k] <= hi:
                 P.fail(f"{fld}[{k}]", f"a {'latitude' if k == 0 else 'longitude'} in "
-                       f"{lo:g}..{hi:g} degrees", lla[k])  # fmt: skip
-        alt = lla[2] if len(lla) == 3 else frame.origin.alt_m
-        n, e, d = (float(x) for x in frame.to_ned(lla[0], lla[1], alt))
-        point = [n, e, d] if ned_file else [e, n, -d]
-        return point[: len(lla)]
+                       f"{lo:g}..{hi:g} degrees", out[k])  # fmt: skip
+        return out
 
     out = dict(data)
     out.pop("origin_lla")
+    placed_lla: dict[str, tuple[float, ...]] = {}
     for section, lla_key, m_key in _LLA_KEYS:
         entry = data.get(section)
         if isinstance(entry, Mapping) and lla_key in entry:
@@ -563,45 +366,26 @@ def _resolve_geodetic(
                 P.fail(f"{section}.{lla_key}", f"either {m_key} or {lla_key}, not both",
                        show_got=False)  # fmt: skip
             entry = dict(entry)
-            entry[m_key] = place(entry.pop(lla_key), f"{section}.{lla_key}")
+            placed_lla[section] = lla(entry.pop(lla_key), f"{section}.{lla_key}")
+            entry[m_key] = lla_to_file_m(frame, placed_lla[section], ned_file)
             out[section] = entry
+    obstacle_lla: list[tuple[float, ...] | None] = []
     if isinstance(data.get("obstacles"), list):
         placed = []
-        for k, ob in enumerate(data["obstacles"]):
+        for k, ob in enumerate(data["obstacles"][: MAX_OBSTACLES + 1]):
+            center = None
             if isinstance(ob, Mapping) and "center_lla" in ob:
                 if "center_m" in ob:
                     P.fail(f"obstacles[{k}].center_lla", "either center_m or center_lla, not both",
                            show_got=False)  # fmt: skip
                 ob = dict(ob)
-                ob["center_m"] = place(ob.pop("center_lla"), f"obstacles[{k}].center_lla")
+                center = lla(ob.pop("center_lla"), f"obstacles[{k}].center_lla")
+                ob["center_m"] = lla_to_file_m(frame, center, ned_file)
             placed.append(ob)
-        out["obstacles"] = placed
-    return out, GeodeticMission(origin, frame, data)
+            obstacle_lla.append(center)
+        out["obstacles"] = placed + data["obstacles"][MAX_OBSTACLES + 1 :]
+    geodetic = GeodeticMission(origin, frame, placed_lla.get("start"),
+                               placed_lla.get("destination"), tuple(obstacle_lla))  # fmt: skip
+    return out, geodetic
 
 
-# --- back to the file's frame (for outputs the user compares with the file) ------------------
-
-
-def vectors_to_file_frame(mission: Mission, vectors_m: Any) -> Any:
-    """Math-frame vector(s), shape (D,) or (N, D), in the frame the file was written in."""
-    import numpy as np
-
-    v = np.asarray(vectors_m, dtype=float)
-    if mission.frame == "enu":
-        return v
-    if v.shape[-1] == 3:
-        return frames.enu_to_ned(v)
-    padded = np.concatenate([v, np.zeros((*v.shape[:-1], 1))], axis=-1)
-    return frames.enu_to_ned(padded)[..., :2]
-
-
-def heading_to_file_frame_rad(mission: Mission, heading_rad: Any) -> Any:
-    """Math heading(s) [rad] in the file's convention (NED files: compass yaw from north)."""
-    import numpy as np
-
-    if mission.frame == "enu":
-        return heading_rad
-    if np.ndim(heading_rad) == 0:
-        return frames.heading_enu_rad_to_yaw_ned_rad(float(heading_rad))
-    # frames' converter is scalar; keep the one place for the convention
-    return np.array([frames.heading_enu_rad_to_yaw_ned_rad(float(h)) for h in heading_rad])
