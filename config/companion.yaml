@@ -98,3 +98,10 @@ keepout:
   origin_timeout_s: 15.0     # wait this long for GPS_GLOBAL_ORIGIN / HOME_POSITION
   fence_timeout_s: 1.5       # resend a fence request after this long without an answer ...
   fence_retries: 5           # ... at most this many times
+
+altitude:
+  # Heights the vehicle may be sent to, metres up from the local (EKF) origin: a mission's z,
+  # a 2D mission's altitude_m, the takeoff height and the pre-flight fly-out must stay within.
+  # `check` and `run` refuse a mission outside them (exit 2) before anything flies.
+  floor_m: 0.0               # nothing planned below the origin's height (no underground points)
+  ceiling_m: 120.0           # the usual limit for small drones; raise it only where allowed

@@ -35,7 +35,12 @@ from genex_companion.mission import (
     vectors_to_file_frame,
 )
 from genex_companion.runtime.config import CompanionConfig, ConfigError, load_config
-from genex_companion.runtime.flightplan import FlightPlan, FlightPlanError, prepare_flight
+from genex_companion.runtime.flightplan import (
+    FlightPlan,
+    FlightPlanError,
+    check_altitudes,
+    prepare_flight,
+)
 
 PROG = "genex-companion check"
 
@@ -141,8 +146,12 @@ def run(args: argparse.Namespace) -> int:
             raise MissionError("--projection needs --origin (the vehicle's EKF origin)")
         mission = load_mission(args.mission, local_frame=frame)
         cfg = load_config(args.config)
+        check_altitudes(mission, cfg)
     except (MissionError, ConfigError) as exc:
         print(f"{PROG}: error: {exc}", file=sys.stderr)
+        return 2
+    except FlightPlanError as exc:
+        print(f"{PROG}: error: {mission.source}: {exc}", file=sys.stderr)
         return 2
     start = mission.start.position_m
     live = (start[0], start[1], start[2] if mission.dim == 3 else 0.0)

@@ -63,6 +63,7 @@ def run(args: argparse.Namespace) -> int:
     from genex_companion.runtime import logs
     from genex_companion.runtime.config import ConfigError, load_config
     from genex_companion.runtime.daemon import Daemon
+    from genex_companion.runtime.flightplan import FlightPlanError, check_altitudes
 
     try:
         mission = load_mission(args.mission)
@@ -72,6 +73,11 @@ def run(args: argparse.Namespace) -> int:
         parse_url(cfg.connection.url)
     except (MissionError, ConfigError, LinkUrlError) as exc:
         return _error(str(exc))
+    if mission.geodetic is None:  # a geodetic mission is checked once placed on the vehicle
+        try:
+            check_altitudes(mission, cfg)
+        except FlightPlanError as exc:
+            return _error(f"{mission.source}: {exc}")
     if args.tlog:
         try:
             Path(args.tlog).parent.mkdir(parents=True, exist_ok=True)

@@ -3,7 +3,9 @@
 Every tunable of the runtime lives here with its unit in its name; the YAML file documents each
 one. A bad file gives one ConfigError naming the file, the field and what was expected.
 Sections: connection, engage, tick, telemetry, vehicle, speed, control, takeoff, brake, keepout,
-logging.
+altitude. Values that would switch a safety check off (a telemetry staleness of hours, jump
+limits of kilometres, ...) are bounded (_SAFETY_BOUNDS; the table is in docs/daemon.md).
+The file is read by genex_companion.files (YAML 1.2, size and nesting bounded).
 """
 
 from __future__ import annotations
@@ -15,7 +17,9 @@ from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
-import yaml
+from genex_companion.files.errors import FileError
+from genex_companion.files.fields import Fields
+from genex_companion.files.yaml12 import load_yaml
 
 DEFAULT_CONFIG_PATH = Path(__file__).resolve().parents[2] / "config" / "companion.yaml"
 ENGAGE_MODES = ("auto", "operator")
@@ -23,7 +27,7 @@ SPEED_POLICIES = ("fit", "refuse")
 OBSTACLES_FROM = ("mission", "fence", "both")
 
 
-class ConfigError(ValueError):
+class ConfigError(FileError):
     """A configuration that cannot be used; str() names the file, the field and the expectation."""
 
 
@@ -197,6 +201,17 @@ class KeepoutConfig:
 
 
 @dataclass(frozen=True)
+class AltitudeConfig:
+    """The heights the vehicle may be sent to, metres up from the local origin (the EKF origin;
+    the mission's z and a 2D mission's altitude_m are measured from it). floor_m: nothing is
+    planned below it (a destination underground is refused); ceiling_m: nor above it (120 m is
+    the usual limit for small drones). Checked by `check` and `run` before anything flies."""
+
+    floor_m: float = 0.0
+    ceiling_m: float = 120.0
+
+
+@dataclass(frozen=True)
 class CompanionConfig:
     connection: ConnectionConfig = field(default_factory=ConnectionConfig)
     engage: EngageConfig = field(default_factory=EngageConfig)
@@ -208,6 +223,7 @@ class CompanionConfig:
     takeoff: TakeoffConfig = field(default_factory=TakeoffConfig)
     brake: BrakeConfig = field(default_factory=BrakeConfig)
     keepout: KeepoutConfig = field(default_factory=KeepoutConfig)
+    altitude: AltitudeConfig = field(default_factory=AltitudeConfig)
     source: str = field(default="<defaults>", compare=False)
 
     def with_overrides(
@@ -239,6 +255,7 @@ _SECTIONS: dict[str, type] = {
     "takeoff": TakeoffConfig,
     "brake": BrakeConfig,
     "keepout": KeepoutConfig,
+    "altitude": AltitudeConfig,
 }
 
 # (section.field) -> (test, what was expected). Numbers are also checked finite.
@@ -273,6 +290,50 @@ _RULES: dict[str, tuple[Any, str]] = {
 }
 
 
+# (section.field) -> (lowest, highest, lowest allowed): values beyond these would switch a safety
+# check off (a stale_s of 1e9 never calls telemetry stale, jump limits of 1e9 accept any
+# sample). docs/daemon.md lists them with the reasons.
+_SAFETY_BOUNDS: dict[str, tuple[float, float, bool]] = {
+    "connection.heartbeat_period_s": (0.0, 5.0, False),
+    "connection.link_timeout_s": (0.0, 30.0, False),
+    "engage.timeout_s": (0.0, 600.0, False),
+    "engage.command_timeout_s": (0.0, 10.0, False),
+    "engage.command_retries": (0, 20, True),
+    "tick.status_period_s": (0.0, 60.0, False),
+    "telemetry.stale_s": (0.0, 2.0, False),
+    "telemetry.max_position_jump_m": (0.0, 20.0, False),
+    "telemetry.max_velocity_jump_m_s": (0.0, 20.0, False),
+    "telemetry.max_accel_m_s2": (0.0, 50.0, False),
+    "vehicle.max_accel_horizontal_m_s2": (0.0, 30.0, False),
+    "vehicle.max_accel_vertical_m_s2": (0.0, 30.0, False),
+    "vehicle.max_speed_m_s": (0.0, 50.0, False),
+    "speed.guidance_accel_budget_m_s2": (0.0, 30.0, False),
+    "control.clearance_margin_m": (0.0, 50.0, True),
+    "control.reach_tolerance_m": (0.0, 10.0, False),
+    "takeoff.min_altitude_m": (1.0, 500.0, True),
+    "takeoff.timeout_s": (0.0, 600.0, False),
+    "brake.stop_speed_m_s": (0.0, 2.0, False),
+    "brake.settle_s": (0.0, 10.0, False),
+    "brake.timeout_s": (0.0, 60.0, False),
+    "keepout.origin_timeout_s": (0.0, 120.0, False),
+    "keepout.fence_timeout_s": (0.0, 10.0, False),
+    "keepout.fence_retries": (0, 20, True),
+    "altitude.floor_m": (-1000.0, 10000.0, True),
+    "altitude.ceiling_m": (0.0, 10000.0, False),
+}
+
+
+def _check_bounds(F: Fields, fld: str, v: Any) -> None:
+    bounds = _SAFETY_BOUNDS.get(fld)
+    if bounds is None:
+        return
+    lo, hi, lo_allowed = bounds
+    if not ((v >= lo if lo_allowed else v > lo) and v <= hi):
+        kind = "an integer" if isinstance(v, int) else "a number"
+        F.fail(fld, f"{kind} {'>=' if lo_allowed else '>'} {lo:g} and <= {hi:g} (beyond, a "
+               "safety check would be disabled: docs/daemon.md)", v)  # fmt: skip
+
+
 def _check_signing_key(value: Any) -> bool:
     return value is None or (isinstance(value, str) and re.fullmatch(r"[0-9a-fA-F]{64}", value))
 
@@ -292,9 +353,12 @@ def _expected_type(default: Any, name: str) -> type | tuple[type, ...]:
 def parse_config(data: Any, source: str = "<config>") -> CompanionConfig:
     """Validate an already-parsed mapping (missing keys keep their documented defaults)."""
 
+    F = Fields(source, ConfigError)
+
     def fail(fld: str, expected: str, got: Any = None, show: bool = True) -> None:
-        tail = f", got {got!r}" if show else ""
-        raise ConfigError(f"{source}: {fld}: expected {expected}{tail}")
+        if show:
+            F.fail(fld, expected, got)
+        F.fail(fld, expected)
 
     if data is None:
         data = {}
@@ -336,33 +400,26 @@ def parse_config(data: Any, source: str = "<config>") -> CompanionConfig:
             if rule is not None:
                 if not rule[0](v):
                     fail(fld, rule[1], v)
-            elif isinstance(v, float) and not v > 0.0:
+            elif fld not in _SAFETY_BOUNDS and isinstance(v, float) and not v > 0.0:
                 fail(fld, _POSITIVE, v)
             if key == "signing_key_hex" and not _check_signing_key(v):
                 fail(fld, "64 hex digits or null", "<hidden>", show=False)
+            _check_bounds(F, fld, v)
             values[key] = v
         sections[name] = cls(**values)
+    altitude = sections.get("altitude", AltitudeConfig())
+    if not altitude.floor_m < altitude.ceiling_m:
+        fail("altitude.ceiling_m", f"a ceiling above altitude.floor_m ({altitude.floor_m:g} m)",
+             altitude.ceiling_m)  # fmt: skip
     return CompanionConfig(**sections, source=source)
 
 
 def load_config(path: str | Path | None = None) -> CompanionConfig:
     """Read and validate a config file (default: config/companion.yaml; built-in defaults when
-    that file is absent). Raises ConfigError."""
+    that file is absent). Raises ConfigError (also for a missing, unreadable, oversized or
+    non-regular file, or YAML beyond genex_companion.files' bounds)."""
     if path is None:
         if not DEFAULT_CONFIG_PATH.exists():
             return CompanionConfig()
         path = DEFAULT_CONFIG_PATH
-    source = str(path)
-    try:
-        text = Path(path).read_text(encoding="utf-8")
-    except OSError as exc:
-        raise ConfigError(f"{source}: cannot read the file ({exc.strerror or exc})") from None
-    except UnicodeDecodeError:
-        raise ConfigError(f"{source}: (file): expected UTF-8 text (a YAML file)") from None
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f" at line {mark.line + 1}" if mark else ""
-        raise ConfigError(f"{source}: (file): expected valid YAML{where}") from None
-    return parse_config(data, source)
+    return parse_config(load_yaml(path, ConfigError), str(path))

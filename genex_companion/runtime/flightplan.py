@@ -68,6 +68,29 @@ def takeoff_altitude_m(mission: Mission, cfg: CompanionConfig) -> float:
     return max(mission.start.position_m[2], cfg.takeoff.min_altitude_m)
 
 
+def check_altitudes(mission: Mission, cfg: CompanionConfig) -> None:
+    """Every height the mission asks for (2D: altitude_m and the takeoff height; 3D: start,
+    gates, destination and the takeoff height) within cfg.altitude's floor and ceiling [m up
+    from the local origin]. Raises FlightPlanError `FIELD: expected ..., got ...`."""
+    floor_m, ceiling_m = cfg.altitude.floor_m, cfg.altitude.ceiling_m
+    heights: list[tuple[str, float]] = []
+    if mission.dim == 2:
+        heights.append(("altitude_m", mission.altitude_m))
+    else:
+        heights.append(("start.position_m[2]", mission.start.position_m[2]))
+        heights += [(f"route[{k}] (gate middle point z)", g.gmp_m[2])
+                    for k, g in enumerate(mission.route or ())]  # fmt: skip
+        heights.append(("destination.position_m[2]", mission.destination.position_m[2]))
+    heights.append(("the takeoff height (takeoff.min_altitude_m or more)",
+                    takeoff_altitude_m(mission, cfg)))  # fmt: skip
+    for fld, z in heights:
+        if not floor_m <= z <= ceiling_m:
+            raise FlightPlanError(
+                f"{fld}: expected a height within altitude.floor_m..ceiling_m of {cfg.source} "
+                f"({floor_m:g}..{ceiling_m:g} m up from the origin), got {z:g} m"
+            )
+
+
 def handover_distance_m(speed_m_s: float, cfg: CompanionConfig) -> float:
     """Distance flown from hover to the end of the handover blend at `speed_m_s` [m]."""
     c = cfg.control
@@ -95,6 +118,7 @@ def prepare_flight(
     fit the limits and the policy is `refuse`, or the fitted speed is below speed.min_speed_m_s).
     """
     dim = mission.dim
+    check_altitudes(mission, cfg)
     alt = takeoff_altitude_m(mission, cfg)
     p0 = (float(live_position_m[0]), float(live_position_m[1]), alt)
     d = mission.start.direction
@@ -173,6 +197,14 @@ def prepare_flight(
             f"obstacles (fly-out: reached={check.reached}, "
             f"min clearance {check.min_clearance_m:.2f} m)"
         )
+    if dim == 3:
+        low_m, high_m = float(check.position_m[:, 2].min()), float(check.position_m[:, 2].max())
+        if low_m < cfg.altitude.floor_m or high_m > cfg.altitude.ceiling_m:
+            raise FlightPlanError(
+                f"the route from the vehicle's position flies between {low_m:.1f} and "
+                f"{high_m:.1f} m up, outside altitude.floor_m..ceiling_m "
+                f"({cfg.altitude.floor_m:g}..{cfg.altitude.ceiling_m:g} m)"
+            )
     # Arriving with the chosen heading is the point of the mission: a leg whose final direction
     # is far off its line of sight can reach the point pointing the wrong way.
     worst_deg = math.degrees(
