@@ -11,7 +11,12 @@ Parsed and validated once into frozen dataclasses. What a keep-out-zone importer
   (JSON null = NaN) and ComplexItems (surveys, ...). The last SimpleItem with a position is the
   planned destination.
 
+Format versions (the `version` keys QGroundControl writes) are checked: a version this reader
+does not know is refused rather than read as if it were a known one (SUPPORTED_VERSIONS); a
+missing version is read as the current one (hand-written files).
+
 Errors are PlanError, whose text is one line naming the file, the field and what was expected.
+The file is read by genex_companion.files (regular file, size cap, bounded JSON).
 """
 
 from __future__ import annotations
@@ -23,7 +28,20 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from genex_companion.files.errors import FileError
+from genex_companion.files.fields import show
+from genex_companion.files.jsonfile import load_json
 from genex_companion.geodesy import GeodeticPoint
+
+# field -> the versions of it this reader knows (QGroundControl 4.x writes the last of each).
+SUPPORTED_VERSIONS: dict[str, tuple[int, ...]] = {
+    "version": (1,),
+    "mission.version": (2,),
+    "geoFence.version": (1, 2),
+    "geoFence.circles[].version": (1,),
+    "geoFence.polygons[].version": (1,),
+    "rallyPoints.version": (1, 2),
+}
 
 # MAV_FRAME values QGC writes for positioned items.
 FRAME_GLOBAL = 0  # altitude AMSL
@@ -54,7 +72,7 @@ _POSITIONED_NAV_COMMANDS = {
 _HOVERING_TYPES = {2, 3, 4, 13, 14, 15}
 
 
-class PlanError(ValueError):
+class PlanError(FileError):
     """A .plan file that cannot be read as written. str() is one line: file, field, expected."""
 
 
@@ -164,6 +182,16 @@ class _Reader:
             self.fail(fld, "a finite number > 0" if positive else "a finite number", value)
         return x
 
+    def version(self, m: Mapping[str, Any], fld: str, key: str | None = None) -> None:
+        """m's `version`, when present, is one SUPPORTED_VERSIONS[key or fld] lists."""
+        if "version" not in m:
+            return
+        known = SUPPORTED_VERSIONS[key or fld]
+        value = m["version"]
+        if isinstance(value, bool) or value not in known:
+            self.fail(fld, f"a format version this reader knows ({', '.join(map(str, known))}; "
+                      "re-save the plan with QGroundControl 4)", value)  # fmt: skip
+
     def lat_lon(self, value: Any, fld: str) -> tuple[float, float]:
         if not isinstance(value, list) or len(value) < 2:
             self.fail(fld, "[latitude, longitude] in degrees", value)
@@ -177,26 +205,16 @@ class _Reader:
 
 
 def _show(value: Any) -> str:
-    text = json.dumps(value) if isinstance(value, list | dict) else repr(value)
+    if isinstance(value, list | dict) and len(value) <= 8:
+        text = json.dumps(value)[:200]
+    else:
+        text = show(value)
     return text if len(text) <= 60 else text[:57] + "..."
 
 
 def load_plan(path: str | Path) -> QgcPlan:
     """Read and validate a .plan file. Raises PlanError for anything unreadable or malformed."""
-    source = str(path)
-    try:
-        text = Path(path).read_text(encoding="utf-8")
-    except OSError as exc:
-        raise PlanError(f"{source}: cannot read the file ({exc.strerror or exc})") from None
-    except UnicodeDecodeError:
-        raise PlanError(f"{source}: not a UTF-8 text file (a .plan is JSON)") from None
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise PlanError(
-            f"{source}: (file): expected JSON, {exc.msg} at line {exc.lineno}, column {exc.colno}"
-        ) from None
-    return parse_plan(data, source)
+    return parse_plan(load_json(path, PlanError), str(path))
 
 
 def parse_plan(data: Any, source: str = "<plan>") -> QgcPlan:
@@ -205,8 +223,10 @@ def parse_plan(data: Any, source: str = "<plan>") -> QgcPlan:
     top = r.mapping(data, "(top level)")
     if top.get("fileType") != "Plan":
         r.fail("fileType", '"Plan" (a QGroundControl plan file)', top.get("fileType"))
+    r.version(top, "version")
 
     mission = r.mapping(top.get("mission", {}), "mission")
+    r.version(mission, "mission.version")
     home = None
     if mission.get("plannedHomePosition") is not None:
         raw_home = mission["plannedHomePosition"]
@@ -220,8 +240,9 @@ def parse_plan(data: Any, source: str = "<plan>") -> QgcPlan:
     rally = top.get("rallyPoints")
     rally_points = 0
     if rally is not None:
-        rally_points = len(r.array(r.mapping(rally, "rallyPoints").get("points", []),
-                                   "rallyPoints.points"))  # fmt: skip
+        rally = r.mapping(rally, "rallyPoints")
+        r.version(rally, "rallyPoints.version")
+        rally_points = len(r.array(rally.get("points", []), "rallyPoints.points"))
 
     def optional_speed(key: str) -> float | None:
         value = mission.get(key)
@@ -287,10 +308,12 @@ def _geofence(r: _Reader, raw: Any) -> tuple[tuple[FenceCircle, ...], tuple[Fenc
     if raw is None:
         return (), ()
     fence = r.mapping(raw, "geoFence")
+    r.version(fence, "geoFence.version")
     circles: list[FenceCircle] = []
     for k, raw_circle in enumerate(r.array(fence.get("circles", []), "geoFence.circles")):
         fld = f"geoFence.circles[{k}]"
         entry = r.mapping(raw_circle, fld)
+        r.version(entry, f"{fld}.version", "geoFence.circles[].version")
         circle = r.mapping(entry.get("circle"), f"{fld}.circle")
         lat, lon = r.lat_lon(circle.get("center"), f"{fld}.circle.center")
         radius = r.number(circle.get("radius"), f"{fld}.circle.radius", positive=True)
@@ -308,6 +331,8 @@ def _geofence(r: _Reader, raw: Any) -> tuple[tuple[FenceCircle, ...], tuple[Fenc
         raw_polygons.append(("geoFence.polygon", {"polygon": fence["polygon"], "inclusion": True}))
     for fld, raw_polygon in raw_polygons:
         entry = r.mapping(raw_polygon, fld)
+        if fld != "geoFence.polygon":
+            r.version(entry, f"{fld}.version", "geoFence.polygons[].version")
         vertices = r.array(entry.get("polygon"), f"{fld}.polygon")
         points = tuple(r.lat_lon(v, f"{fld}.polygon[{i}]") for i, v in enumerate(vertices))
         inclusion = entry.get("inclusion", True)

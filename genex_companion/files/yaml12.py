@@ -159,8 +159,11 @@ def parse_yaml(text: str, source: str, error: type[FileError] = FileError) -> An
                     path=source) from None  # fmt: skip
     except yaml.reader.ReaderError as exc:
         char = exc.character if isinstance(exc.character, int) else ord(exc.character)
-        raise error(f"{source}: (file): expected valid YAML, a character YAML does not allow "
-                    f"(#x{char:04x}) at character {exc.position + 1}", path=source) from None
+        raise error(
+            f"{source}: (file): expected valid YAML, a character YAML does not allow "
+            f"(#x{char:04x}) at character {exc.position + 1}",
+            path=source,
+        ) from None
     except yaml.YAMLError as exc:
         raise error(f"{source}: (file): expected valid YAML, {exc}", path=source) from None
     except RecursionError:  # a deep structure below the composer's depth bound

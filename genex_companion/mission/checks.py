@@ -32,8 +32,11 @@ def check_endpoints(F: Fields, frame: str, start_m: Sequence[float], destination
     for label, point in ((start_field, start_m), (destination_field, destination_m)):
         for k, ob in enumerate(obstacles):
             if surface_distance_m(point, ob) <= 0.0:
-                F.fail(label, f"a point outside every obstacle, but it is inside obstacles[{k}] "
-                       f"(centre {_shown(frame, ob.center_m)}, radius {ob.radius_m:g} m)")
+                F.fail(
+                    label,
+                    f"a point outside every obstacle, but it is inside obstacles[{k}] "
+                    f"(centre {_shown(frame, ob.center_m)}, radius {ob.radius_m:g} m)",
+                )
     leg_m = math.dist(start_m, destination_m)
     if leg_m < 1e-6:
         F.fail(destination_field, f"a point different from {start_field}")

@@ -229,8 +229,8 @@ def _guidance(P: _Parser, top: Mapping[str, Any]) -> GuidanceParams:
             elif fname == "barrier_reference_speed_m_s" and value is None:
                 values[fname] = None  # no speed scaling
             elif fname == "accel_limit_m_s2":
-                if isinstance(value, bool) or not isinstance(value, int | float) or not (
-                    value > 0
+                if (
+                    isinstance(value, bool) or not isinstance(value, int | float) or not (value > 0)
                 ):  # inf (no limit) is allowed offline
                     P.fail(fld, "a number > 0", value)
                 values[fname] = float(value)
@@ -291,8 +291,11 @@ def _route(P: _Parser, top: Mapping[str, Any], obstacles: tuple[Obstacle, ...],
     n = len(obstacles)
     for k, pair in enumerate(raw):
         fld = f"route[{k}]"
-        if (not isinstance(pair, list) or len(pair) != 2
-                or not all(isinstance(x, int) and not isinstance(x, bool) for x in pair)):
+        if (
+            not isinstance(pair, list)
+            or len(pair) != 2
+            or not all(isinstance(x, int) and not isinstance(x, bool) for x in pair)
+        ):
             P.fail(fld, "a pair [i, j] of obstacle numbers", pair)  # fmt: skip
         i, j = pair
         if not (1 <= i <= n and 1 <= j <= n) or i == j:
@@ -387,5 +390,3 @@ def _resolve_geodetic(
     geodetic = GeodeticMission(origin, frame, placed_lla.get("start"),
                                placed_lla.get("destination"), tuple(obstacle_lla))  # fmt: skip
     return out, geodetic
-
-
