@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import csv
 import math
+from array import array
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -20,6 +21,9 @@ from genex_companion import frames
 from genex_companion.core.geometry import Obstacle
 from genex_companion.core.guidance import Waypoint
 from genex_companion.core.simulator import Flight, clearance_along, normal_components
+from genex_companion.files.errors import FileError
+from genex_companion.files.fields import show
+from genex_companion.files.reading import MAX_TLOG_BYTES, open_stream, require_regular_file
 
 OFFBOARD_MODES = ("OFFBOARD", "GUIDED")
 TRUTH_COLUMNS = (
@@ -35,7 +39,7 @@ TRUTH_COLUMNS = (
 )
 
 
-class FlightLogError(ValueError):
+class FlightLogError(FileError):
     """A file that is not a readable truth CSV or .tlog; the message names it."""
 
 
@@ -56,33 +60,60 @@ class FlightLog:
 
 
 def read_truth_csv(path: str | Path) -> FlightLog:
-    """The built-in vehicle's `--truth` CSV (header t_s,north_m,...,mode,armed)."""
+    """The built-in vehicle's `--truth` CSV (header t_s,north_m,...,mode,armed), streamed row by
+    row into compact arrays (memory ~ 60 bytes a row, not the text). Read by
+    genex_companion.files.reading.open_stream: a regular file of at most MAX_TRUTH_CSV_BYTES.
+    Raises FlightLogError naming the line for a row that is not finite numbers."""
     source = str(path)
+    numbers = array("d")
+    armed = array("b")
+    modes: list[str] = []
+    names: dict[str, str] = {}  # one string per mode name, however many rows
+    line = 0  # lines read whole so far
     try:
-        with open(path, newline="", encoding="utf-8") as f:
-            reader = csv.DictReader(f)
-            missing = [c for c in TRUTH_COLUMNS if c not in (reader.fieldnames or [])]
+        with open_stream(path, FlightLogError) as f:
+            reader = csv.reader(f)
+            header = next(reader, None) or []
+            line = reader.line_num
+            missing = [c for c in TRUTH_COLUMNS if c not in header]
             if missing:
                 raise FlightLogError(f"{source}: not a truth CSV: missing columns {missing}")
-            rows = list(reader)
-    except OSError as exc:
-        raise FlightLogError(f"{source}: cannot read the file ({exc.strerror or exc})") from None
+            index = [header.index(c) for c in TRUTH_COLUMNS]
+            width = max(index) + 1
+            for row in reader:
+                line = reader.line_num
+                if not row:
+                    continue
+                if len(row) < width:
+                    raise FlightLogError(f"{source}: line {line}: expected {len(header)} columns, "
+                                         f"got {len(row)} (data row {len(modes) + 1})")  # fmt: skip
+                values = [_finite(source, line, len(modes) + 1, TRUTH_COLUMNS[k], row[i])
+                          for k, i in enumerate(index[:7])]  # fmt: skip
+                numbers.extend(values)
+                flag = _finite(source, line, len(modes) + 1, "armed", row[index[8]])
+                armed.append(flag != 0.0)
+                mode = row[index[7]]
+                modes.append(names.setdefault(mode, mode))
     except (UnicodeDecodeError, csv.Error) as exc:
-        raise FlightLogError(f"{source}: not a truth CSV ({exc})") from None
-    if not rows:
+        raise FlightLogError(f"{source}: line {line + 1}: not a truth CSV ({exc})") from None
+    if not modes:
         raise FlightLogError(f"{source}: no samples")
+    num = np.frombuffer(numbers, dtype=float).reshape(-1, 7)
+    return FlightLog(num[:, 0], num[:, 1:4], num[:, 4:7], tuple(modes),
+                     np.frombuffer(armed, dtype=np.int8) != 0, source)  # fmt: skip
+
+
+def _finite(source: str, line: int, row: int, column: str, text: str) -> float:
     try:
-        num = np.array([[float(r[c]) for c in TRUTH_COLUMNS[:7]] for r in rows], dtype=float)
-        armed = np.array([int(float(r["armed"])) != 0 for r in rows])
-    except (TypeError, ValueError) as exc:
-        raise FlightLogError(f"{source}: a row that is not numbers: {exc}") from None
-    bad = np.flatnonzero(~np.isfinite(num).all(axis=1))
-    if bad.size:
+        x = float(text)
+    except ValueError:
+        raise FlightLogError(f"{source}: line {line}: {column}: expected a number, got "
+                             f"{show(text)} (data row {row} is not numbers)") from None  # fmt: skip
+    if not math.isfinite(x):
         # the vehicle writes finite numbers only: NaN/inf is a damaged file, never plotted
-        raise FlightLogError(f"{source}: data row {bad[0] + 1} has a non-finite number")
-    return FlightLog(
-        num[:, 0], num[:, 1:4], num[:, 4:7], tuple(r["mode"] for r in rows), armed, source
-    )
+        raise FlightLogError(f"{source}: line {line}: {column}: expected a finite number, got "
+                             f"{show(text)} (data row {row} has a non-finite number)")  # fmt: skip
+    return x
 
 
 def read_tlog(path: str | Path, system_id: int = 1, component_id: int = 1) -> FlightLog:
@@ -92,8 +123,7 @@ def read_tlog(path: str | Path, system_id: int = 1, component_id: int = 1) -> Fl
     from genex_companion.mavlink.autopilot import Autopilot, mode_name
 
     source = str(path)
-    if not Path(path).is_file():
-        raise FlightLogError(f"{source}: no such file")
+    require_regular_file(path, FlightLogError, max_bytes=MAX_TLOG_BYTES)
     try:
         conn = mavutil.mavlink_connection(source, dialect="common")
     except Exception as exc:

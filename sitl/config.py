@@ -156,7 +156,7 @@ def parse_fence(where: str, raw: Any) -> tuple[FenceCircle, ...]:
         from genex_companion.qgc_plan import PlanError, parse_plan
 
         try:
-            plan = parse_plan(raw, _label(where))
+            plan = parse_plan({"fileType": "Plan", **raw}, _label(where))
         except PlanError as exc:
             raise VehicleConfigError(str(exc)) from None
         if len(plan.circles) > MAX_FENCE_CIRCLES:

@@ -13,7 +13,6 @@ Exit status: 0 written; 1 the file holds no controlled flight or the PNG cannot 
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 from pathlib import Path
@@ -37,8 +36,9 @@ def _error(message: str, code: int = 2) -> int:
 def route_from_summary(path: str, dim: int):
     """The waypoints the daemon flew, from its summary JSON."""
     from genex_companion.core.guidance import Waypoint
+    from genex_companion.files.jsonfile import load_json
 
-    data = json.loads(Path(path).read_text(encoding="utf-8"))
+    data = load_json(path)
     route = data.get("route") if isinstance(data, dict) else None
     if not route:
         raise ValueError(f"{path}: no route in the summary (the flight never started)")

@@ -23,6 +23,8 @@ MAX_PLAN_BYTES = 8 * 1024 * 1024
 """QGroundControl .plan files (JSON) [bytes]: surveys hold their generated items."""
 MAX_TRUTH_CSV_BYTES = 512 * 1024 * 1024
 """The built-in vehicle's truth CSV [bytes]: streamed, about 10 h at 200 Hz."""
+MAX_TLOG_BYTES = 2 * 1024 * 1024 * 1024
+"""A .tlog [bytes]: streamed by pymavlink."""
 
 _KINDS = (
     (stat.S_ISDIR, "a directory"),
@@ -39,6 +41,14 @@ def _kind(mode: int) -> str:
 
 def _size(n: int) -> str:
     return f"{n // (1024 * 1024)} MiB" if n % (1024 * 1024) == 0 else f"{n} bytes"
+
+
+def require_regular_file(path: str | Path, error: type[FileError] = FileError, *,
+                         max_bytes: int) -> None:  # fmt: skip
+    """For files a library opens itself (a .tlog through pymavlink): a regular file of at
+    most `max_bytes`, or `error`."""
+    with _open_regular(path, error, max_bytes):
+        pass
 
 
 @contextlib.contextmanager
