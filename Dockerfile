@@ -33,6 +33,10 @@ RUN --mount=type=bind,from=build,source=/wheels,target=/wheels \
  && useradd --system --uid 10001 --user-group --groups dialout \
       --home-dir /var/lib/genex-companion --create-home --shell /usr/sbin/nologin genex
 COPY config/companion.yaml /etc/genex-companion/companion.yaml
+# Examples only: the default command's /etc/genex-companion/mission.yaml is not shipped (an
+# example flown where the operator expected their own mission would avoid the wrong obstacles).
+# Without it the daemon exits 2 once with one line saying what to mount; run with
+# --restart on-failure:3 so a bad mount is not retried for ever (docker cannot skip exit 2).
 COPY config/missions /etc/genex-companion/missions
 # Numeric, so Kubernetes' runAsNonRoot can check it; uid 10001 is `genex`, in group dialout.
 USER 10001

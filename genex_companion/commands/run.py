@@ -65,6 +65,12 @@ def run(args: argparse.Namespace) -> int:
     from genex_companion.runtime.daemon import Daemon
     from genex_companion.runtime.flightplan import FlightPlanError, check_altitudes
 
+    if not Path(args.mission).exists():
+        return _error(
+            f"{args.mission}: cannot read the file (no such file): mount or install your mission "
+            "there (examples: config/missions/, in the container image /etc/genex-companion/"
+            "missions/)"
+        )
     try:
         mission = load_mission(args.mission)
         cfg = load_config(args.config).with_overrides(

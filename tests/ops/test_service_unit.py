@@ -172,3 +172,33 @@ def test_execstart_is_a_command_line_the_daemon_accepts_and_pins_operator(servic
     # waits for the pilot
     assert (args.command, args.engage) == ("run", "operator")
     assert load_config(ROOT / "config" / "companion.yaml").engage.mode == "operator"
+
+
+def _seconds(value: str) -> float:
+    return float(value.removesuffix("s"))
+
+
+def test_a_repeating_failure_gives_up_but_waiting_for_the_vehicle_does_not():
+    # GIVEN the unit's start limits, restart delay and start timeout
+    unit = parse_unit(UNIT.read_text())
+    limits, service = unit["Unit"], unit["Service"]
+    burst = int(limits["StartLimitBurst"][-1])
+    interval_s = _seconds(limits["StartLimitIntervalSec"][-1])
+    restart_s = _seconds(service["RestartSec"][-1])
+    start_timeout_s = _seconds(service["TimeoutStartSec"][-1])
+    # THEN a daemon failing at once on every start (exit 1, crash) makes `burst` starts within
+    # the interval, so systemd stops restarting it (start-limit-hit in the journal) ...
+    assert interval_s > 0 and burst >= 2
+    assert (burst - 1) * restart_s < interval_s
+    # ... while a daemon waiting for an autopilot that is not powered yet (each start times out
+    # after TimeoutStartSec) never makes `burst` starts within the interval: it retries for ever
+    assert (burst - 1) * (start_timeout_s + restart_s) > interval_s
+
+
+def test_memory_and_task_limits_leave_room_above_the_measured_peak(service):
+    # GIVEN the resource limits  THEN they exist and leave a margin over the measured peak of
+    # 65-70 MB and 3 threads (docs/deployment.md), so only a runaway is killed
+    memory = service["MemoryMax"][-1]
+    assert memory.endswith("M") and int(memory[:-1]) >= 4 * 70
+    assert service["MemorySwapMax"] == ["0"]
+    assert 16 <= int(service["TasksMax"][-1]) <= 256
