@@ -58,6 +58,9 @@ _BARRIER_KEYS = {
 }  # fmt: skip
 
 
+_NO_VALUE = object()
+
+
 class _Parser(Fields):
     """Fields with the mission's conventions: every number within MAX_MAGNITUDE, `*_m`
     vectors within MAX_COORDINATE_M of the origin."""
@@ -65,8 +68,8 @@ class _Parser(Fields):
     def __init__(self, source: str) -> None:
         super().__init__(source, MissionError)
 
-    def fail(self, fld: str, expected: str, got: Any = None, *, show_got: bool = True) -> None:
-        if show_got:
+    def fail(self, fld: str, expected: str, got: Any = _NO_VALUE, *, show_got: bool = True) -> None:
+        if show_got and got is not _NO_VALUE:
             super().fail(fld, expected, got)
         super().fail(fld, expected)
 

@@ -225,7 +225,7 @@ def test_a_circle_with_a_nan_radius_is_reported_not_used():
 def test_fetch_fence_from_a_real_genex_sitl_process(tmp_path):
     # GIVEN a real genex-sitl process (PX4 flavor) with the QGC plan's fence preloaded,
     # listening on a UDP port (it learns our address from our first HEARTBEAT)
-    plan = Path(__file__).parent / "data" / "zurich-keepout.plan"
+    plan = Path(__file__).resolve().parents[1] / "data" / "zurich-keepout.plan"
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
         probe.bind(("127.0.0.1", 0))
         port = probe.getsockname()[1]

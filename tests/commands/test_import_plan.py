@@ -17,7 +17,7 @@ from genex_companion.cli import main
 from genex_companion.geodesy import GeodeticPoint, LocalFrame, geodesic_distance_m
 from genex_companion.mission import load_mission
 
-PLAN = Path(__file__).parent / "data" / "zurich-keepout.plan"
+PLAN = Path(__file__).resolve().parents[1] / "data" / "zurich-keepout.plan"
 HOME = GeodeticPoint(47.3977419, 8.545594, 487.989)
 
 

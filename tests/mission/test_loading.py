@@ -3,13 +3,21 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import pytest
 import yaml
 
 from genex_companion.mission import MissionError, load_mission, parse_mission_text
 
-from .conftest import PAPER_MISSIONS, mission_path
+MISSIONS_DIR = Path(__file__).resolve().parents[2] / "config" / "missions"
+PAPER_MISSIONS = ("paper-2d-two", "paper-2d-five", "paper-3d-two", "paper-3d-eight",
+                  "barrier-walls")  # fmt: skip
+
+
+def mission_path(name: str) -> Path:
+    return MISSIONS_DIR / f"{name}.yaml"
+
 
 GOOD_2D = """
 name: t

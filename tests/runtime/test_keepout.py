@@ -209,7 +209,7 @@ def test_a_geodetic_mission_is_placed_about_the_vehicles_own_origin(tmp_path):
     from genex_companion.cli import main
     from genex_sitl.config import Home
 
-    plan = Path(__file__).parent / "data" / "zurich-keepout.plan"
+    plan = Path(__file__).resolve().parents[1] / "data" / "zurich-keepout.plan"
     path = tmp_path / "m.yaml"
     assert main(["import-plan", str(plan), "-o", str(path)]) == 0
     mission = load_mission(path)

@@ -11,7 +11,7 @@ import pytest
 from genex_companion.geodesy import GeodeticPoint
 from genex_companion.qgc_plan import PlanError, load_plan, parse_plan
 
-PLAN = Path(__file__).parent / "data" / "zurich-keepout.plan"
+PLAN = Path(__file__).resolve().parent / "data" / "zurich-keepout.plan"
 
 
 @pytest.fixture
