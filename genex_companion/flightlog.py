@@ -72,7 +72,7 @@ def read_truth_csv(path: str | Path) -> FlightLog:
     line = 0  # lines read whole so far
     try:
         with open_stream(path, FlightLogError) as f:
-            reader = csv.reader(f)
+            reader = csv.reader(_bounded_lines(f, source))
             header = next(reader, None) or []
             line = reader.line_num
             missing = [c for c in TRUTH_COLUMNS if c not in header]
@@ -101,6 +101,19 @@ def read_truth_csv(path: str | Path) -> FlightLog:
     num = np.frombuffer(numbers, dtype=float).reshape(-1, 7)
     return FlightLog(num[:, 0], num[:, 1:4], num[:, 4:7], tuple(modes),
                      np.frombuffer(armed, dtype=np.int8) != 0, source)  # fmt: skip
+
+
+MAX_CSV_LINE_CHARS = 4096  # a truth row is about 80 characters
+
+
+def _bounded_lines(f, source: str):
+    """The stream's lines, refusing one longer than MAX_CSV_LINE_CHARS (a file without line
+    breaks would otherwise be read whole as one line)."""
+    for number, line in enumerate(iter(lambda: f.readline(MAX_CSV_LINE_CHARS + 1), ""), 1):
+        if len(line) > MAX_CSV_LINE_CHARS:
+            raise FlightLogError(f"{source}: line {number}: expected a line of at most "
+                                 f"{MAX_CSV_LINE_CHARS} characters (not a truth CSV)")  # fmt: skip
+        yield line
 
 
 def _finite(source: str, line: int, row: int, column: str, text: str) -> float:
