@@ -21,7 +21,7 @@ from typing import Any
 import yaml
 from yaml.composer import ComposerError
 from yaml.constructor import ConstructorError
-from yaml.events import AliasEvent
+from yaml.events import AliasEvent, ScalarEvent
 
 from genex_companion.files.errors import FileError
 from genex_companion.files.reading import MAX_DOCUMENT_BYTES, read_text
@@ -64,14 +64,15 @@ class Yaml12Loader(yaml.SafeLoader):
             self._count(self._sizes.get(event.anchor, 0), event.start_mark)
             return super().compose_node(parent, index)
         event = self.peek_event()
-        self._depth += 1
+        level = 0 if isinstance(event, ScalarEvent) else 1  # depth counts containers
+        self._depth += level
         if self._depth > MAX_DEPTH:
             raise _Refused(None, None, f"nested too deeply (more than {MAX_DEPTH} levels)",
                            event.start_mark)  # fmt: skip
         before = self._nodes
         self._count(1, event.start_mark)
         node = super().compose_node(parent, index)
-        self._depth -= 1
+        self._depth -= level
         if event.anchor is not None:
             self._sizes[event.anchor] = self._nodes - before
         return node
