@@ -113,6 +113,8 @@ def parse_mission(data: Any, source: str = "<mission>", *, local_frame: Any = No
     name = P.required(top, "name", "name")
     if not isinstance(name, str) or not name.strip():
         P.fail("name", "a non-empty string", name)
+    if not name.isprintable():  # it is printed and logged: no newline, no terminal escape
+        P.fail("name", "a name of printable characters (no newline, tab or escape)", name)
     frame = top.get("frame", "enu")
     if frame not in FRAMES:
         P.fail("frame", f"one of {', '.join(FRAMES)}", frame)

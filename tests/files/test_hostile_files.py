@@ -178,6 +178,14 @@ def test_unknown_key_with_newline_and_ansi_escape_prints_one_escaped_line(tmp_pa
     assert "\x1b" not in line
 
 
+def test_a_mission_name_with_a_terminal_escape_is_refused(tmp_path):
+    # GIVEN a mission name holding an ANSI escape (check prints the name, the daemon logs it)
+    bad = write(tmp_path / "name.yaml", GOOD_2D.replace("name: t", 'name: "t\\e[2J"'))
+    # WHEN checked  THEN refused, shown escaped
+    line = refused(genex("check", bad), "name.yaml: name: expected a name of printable")
+    assert "\\x1b[2J" in line
+
+
 @pytest.mark.parametrize(
     ("value", "kind"),
     [("1:30", "sexagesimal number"), ("0777", "number"), ("1_000", "number")],

@@ -117,3 +117,25 @@ def test_metric_missions_are_untouched():
     text = "name: m\nstart: {position_m: [0, 0], speed_m_s: 5, heading_deg: 0}\n" \
            "destination: {position_m: [9, 9], heading_deg: 0}\n"  # fmt: skip
     assert parse_mission_text(text, "m.yaml").geodetic is None
+
+
+def test_placing_about_another_origin_rechecks_the_geometry():
+    # GIVEN a geodetic mission: start at the file's origin (lat/lon), obstacle 2 in metres at
+    # (10 E, 25 N) of whatever origin the vehicle has
+    mission = parse_mission(_mission(), "geo.yaml")
+    # WHEN placed about a vehicle origin 25 m S, 10 m W of the file's: the start's lat/lon is
+    # then at (10 E, 25 N) of the vehicle's origin, the centre of the metric obstacle
+    shifted = GeodeticPoint(*_lla(-25.0, -10.0), ORIGIN.alt_m)
+    # THEN the placement is refused with the field, as a file written that way would be
+    with pytest.raises(MissionError, match=r"^geo\.yaml: start\.position_m: expected a point "
+                       r"outside every obstacle, but it is inside obstacles\[1\]"):  # fmt: skip
+        place_mission(mission, LocalFrame(shifted, "wgs84"))
+
+
+def test_the_model_keeps_latitudes_not_the_file():
+    # GIVEN a geodetic mission  THEN its model holds the lat/lon it needs to be placed again
+    mission = parse_mission(_mission(), "geo.yaml")
+    geo = mission.geodetic
+    assert geo.start_lla == tuple(_lla(0, 0)) and geo.destination_lla == tuple(_lla(45, 25))
+    assert geo.obstacle_lla[0] == tuple(_lla(27, 20)) and geo.obstacle_lla[1] is None
+    assert not hasattr(geo, "raw")

@@ -93,6 +93,26 @@ def test_entrypoint_is_the_daemon_with_etc_config_and_operator_engagement(final_
     assert "/etc/genex-companion/companion.yaml" in copied_to
 
 
+def test_default_command_without_a_mounted_mission_fails_once_with_one_line(final_stage):
+    # GIVEN the image: example missions shipped, the default command's mission.yaml not (an
+    # example flown where the operator expected their own would avoid the wrong obstacles)
+    copied_to = [shlex.split(args)[-1] for word, args in final_stage if word == "COPY"]
+    assert "/etc/genex-companion/missions" in copied_to
+    assert "/etc/genex-companion/mission.yaml" not in copied_to
+    # WHEN the default command runs without a mounted mission (the path does not exist here)
+    cmd = json.loads(_one(final_stage, "CMD"))
+    assert not Path("/etc/genex-companion/mission.yaml").exists()
+    result = subprocess.run([str(Path(sys.executable).parent / "genex-companion"), *cmd],
+                            capture_output=True, text=True, timeout=60)  # fmt: skip
+    # THEN it exits 2 with one line saying what to mount, before any connection is tried
+    assert result.returncode == 2
+    assert result.stderr.splitlines() == [
+        "genex-companion run: error: /etc/genex-companion/mission.yaml: cannot read the file "
+        "(no such file): mount or install your mission there (examples: config/missions/, in the "
+        "container image /etc/genex-companion/missions/)"
+    ]
+
+
 def _healthcheck(final_stage) -> tuple[list[str], str, str]:
     """(command argv, HEALTHCHECK options, the heartbeat file the image's ENV names)."""
     options, _, command = _one(final_stage, "HEALTHCHECK").partition(" CMD ")

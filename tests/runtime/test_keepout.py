@@ -234,3 +234,21 @@ def test_a_geodetic_mission_is_placed_about_the_vehicles_own_origin(tmp_path):
                     atol=0.5)  # fmt: skip
     assert any("placed about the vehicle's origin" in line and "px4 projection" in line
                for line in lines)  # fmt: skip
+
+
+def test_mission_and_fence_obstacles_together_are_bounded():
+    # GIVEN a mission's 2 obstacles and a fence of 199 exclusion circles far from the route
+    frame = LocalFrame(HOME, "px4")
+    circles = []
+    for k in range(199):
+        lat, lon, _ = frame.to_geodetic([-500.0 - 30.0 * (k // 20), 30.0 * (k % 20), 0.0])
+        circles.append((float(lat), float(lon), 5.0))
+    # WHEN both are asked for  THEN refused with the planner's limit (201 > 200), never planned
+    with pytest.raises(KeepoutError, match="201 obstacles with the fence's circles: expected at "
+                       "most 200"):  # fmt: skip
+        mission_for_vehicle(_paper_2d_two_unrouted(), obstacles_from="both", frame=frame,
+                            fence=_fence(*circles))  # fmt: skip
+    # ... and one circle fewer is accepted
+    flown, _ = mission_for_vehicle(_paper_2d_two_unrouted(), obstacles_from="both", frame=frame,
+                                   fence=_fence(*circles[:-1]))  # fmt: skip
+    assert len(flown.obstacles) == 200
