@@ -28,8 +28,9 @@ from genex_companion.files.reading import MAX_DOCUMENT_BYTES, read_text
 
 MAX_DEPTH = 64
 """Nesting levels of sequences and mappings."""
-MAX_NODES = 100_000
-"""Values in a document, every alias counted as the values it stands for."""
+MAX_NODES = 20_000
+"""Values in a document, every alias counted as the values it stands for (the largest shipped
+file holds a few hundred; parsing 20 000 takes about a second, docs/benchmarks.md)."""
 MAX_INT_DIGITS = 20
 """Digits in an integer (2**64 has 20)."""
 
@@ -54,7 +55,8 @@ class Yaml12Loader(yaml.SafeLoader):
     def _count(self, n: int, mark: Any) -> None:
         self._nodes += n
         if self._nodes > MAX_NODES:
-            raise _Refused(None, None, f"more than {MAX_NODES} values (aliases expanded)", mark)
+            raise _Refused(None, None, f"more than {MAX_NODES} values (an alias counts what it "
+                           "expands to)", mark)  # fmt: skip
 
     def compose_node(self, parent: Any, index: Any) -> Any:
         if self.check_event(AliasEvent):

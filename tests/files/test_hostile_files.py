@@ -74,21 +74,21 @@ def test_alias_bomb_mission(tmp_path, command):
     # WHEN checked, simulated or run
     args = ["--mission", bomb] if command == "run" else [bomb]
     # THEN one line naming the bound, before anything expands
-    refused(genex(command, *args), "bomb.yaml", "more than 100000 values (aliases expanded)")
+    refused(genex(command, *args), "bomb.yaml", "more than 20000 values (an alias counts")
 
 
 def test_alias_bomb_daemon_config(tmp_path):
     # GIVEN an alias bomb as the daemon's config WHEN a good mission is checked with it
     bomb = write(tmp_path / "bomb-config.yaml", ALIAS_BOMB)
     # THEN the config is refused in one line
-    refused(genex("check", MISSION_2D, "--config", bomb), "bomb-config.yaml", "aliases expanded")
+    refused(genex("check", MISSION_2D, "--config", bomb), "bomb-config.yaml", "more than 20000")
 
 
 def test_alias_bomb_vehicle_config(tmp_path):
     # GIVEN an alias bomb as the built-in vehicle's config WHEN the vehicle starts
     bomb = write(tmp_path / "vehicle.yaml", ALIAS_BOMB)
     # THEN it exits 2 with one line
-    refused(sitl("--config", bomb), "vehicle.yaml", "aliases expanded")
+    refused(sitl("--config", bomb), "vehicle.yaml", "more than 20000 values")
 
 
 @pytest.mark.parametrize("where", ["mission", "config", "vehicle"])
@@ -213,13 +213,22 @@ def test_yaml_1_2_numbers_are_numbers(tmp_path):
     assert "flyable: yes" in result.stdout
 
 
+def _obstacles(n: int) -> str:
+    return "obstacles:\n" + "".join(f"  - {{center_m: [{k % 100 * 20 + 100}, "
+                                    f"{k // 100 * 20 + 100}], radius_m: 1}}\n" for k in range(n))
+
+
 def test_ten_thousand_obstacles_are_refused_at_load(tmp_path):
     # GIVEN a mission with 10 000 obstacles (the planner's gate graph grows with their pairs)
-    rows = "".join(f"  - {{center_m: [{k % 100 * 20 + 100}, {k // 100 * 20 + 100}], "
-                   f"radius_m: 1}}\n" for k in range(10_000))  # fmt: skip
-    many = write(tmp_path / "many.yaml", GOOD_2D + "obstacles:\n" + rows)
-    # WHEN checked  THEN refused at load with the documented maximum
-    refused(genex("check", many), "many.yaml", "obstacles: expected at most 200 entries, got 10000")
+    many = write(tmp_path / "many.yaml", GOOD_2D + _obstacles(10_000))
+    # WHEN checked  THEN refused while parsing, by the values bound (never planned)
+    refused(genex("check", many), "many.yaml", "more than 20000 values")
+
+
+def test_one_obstacle_more_than_the_documented_maximum_is_refused(tmp_path):
+    # GIVEN 201 obstacles, one more than MAX_OBSTACLES  WHEN checked  THEN refused with it
+    many = write(tmp_path / "many.yaml", GOOD_2D + _obstacles(201))
+    refused(genex("check", many), "many.yaml", "obstacles: expected at most 200 entries, got 201")
 
 
 def test_duplicate_keys_in_the_daemon_config(tmp_path):
