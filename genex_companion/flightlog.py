@@ -61,9 +61,10 @@ class FlightLog:
 
 def read_truth_csv(path: str | Path) -> FlightLog:
     """The built-in vehicle's `--truth` CSV (header t_s,north_m,...,mode,armed), streamed row by
-    row into compact arrays (memory ~ 60 bytes a row, not the text). Read by
-    genex_companion.files.reading.open_stream: a regular file of at most MAX_TRUTH_CSV_BYTES.
-    Raises FlightLogError naming the line for a row that is not finite numbers."""
+    row into compact arrays: memory about 75 bytes a row, not the text (bench/bench_files.py).
+    Read by genex_companion.files.reading.open_stream: a regular file of at most
+    MAX_TRUTH_CSV_BYTES. Raises FlightLogError naming the line of a row that is not finite
+    numbers."""
     source = str(path)
     numbers = array("d")
     armed = array("b")
