@@ -26,10 +26,10 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
 from genex_companion.files.errors import FileError
-from genex_companion.files.fields import show
+from genex_companion.files.fields import Fields, show
 from genex_companion.files.jsonfile import load_json
 from genex_companion.geodesy import GeodeticPoint
 
@@ -156,23 +156,22 @@ class QgcPlan:
         return self.cruise_speed_m_s or self.hover_speed_m_s
 
 
-class _Reader:
-    def __init__(self, source: str) -> None:
-        self.source = source
+class _Reader(Fields):
+    """The shared field checker, with JSON's words and JSON-looking values in errors."""
 
-    def fail(self, fld: str, expected: str, got: Any = ..., *, what: str = "expected") -> None:
+    def __init__(self, source: str) -> None:
+        super().__init__(source, PlanError)
+
+    def fail(self, fld: str, expected: str, got: Any = ...) -> NoReturn:
         tail = "" if got is ... else f", got {_show(got)}"
-        raise PlanError(f"{self.source}: {fld}: {what} {expected}{tail}")
+        raise PlanError(f"{self.source}: {fld}: expected {expected}{tail}", path=self.source,
+                        field=fld)  # fmt: skip
 
     def mapping(self, value: Any, fld: str) -> Mapping[str, Any]:
-        if not isinstance(value, Mapping):
-            self.fail(fld, "a JSON object", value)
-        return value
+        return super().mapping(value, fld, what="a JSON object")
 
     def array(self, value: Any, fld: str) -> list[Any]:
-        if not isinstance(value, list):
-            self.fail(fld, "a JSON array", value)
-        return value
+        return self.sequence(value, fld, "a JSON array")
 
     def number(self, value: Any, fld: str, *, positive: bool = False) -> float:
         if isinstance(value, bool) or not isinstance(value, int | float):
