@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import math
 import re
-from collections.abc import Mapping
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
@@ -338,79 +337,54 @@ def _check_signing_key(value: Any) -> bool:
     return value is None or (isinstance(value, str) and re.fullmatch(r"[0-9a-fA-F]{64}", value))
 
 
-def _expected_type(default: Any, name: str) -> type | tuple[type, ...]:
-    if name == "signing_key_hex":
-        return (str, type(None))
+def _value(F: Fields, fld: str, key: str, v: Any, default: Any) -> Any:
+    """`v` checked against the type of the field's default (through the shared checker)."""
+    if key == "signing_key_hex":
+        if not _check_signing_key(v):
+            F.fail(fld, "64 hex digits or null")  # never echo a key, even a malformed one
+        return v
+    if isinstance(v, bool) and not isinstance(default, bool):
+        F.fail(fld, "a string" if isinstance(default, str) else "a number", v)
     if isinstance(default, bool):
-        return bool
+        return F.boolean(v, fld)
+    if isinstance(default, str):
+        return F.string(v, fld)
     if isinstance(default, int):
-        return int
-    if isinstance(default, float):
-        return (int, float)
-    return type(default)
+        return F.integer(v, fld)
+    return F.number(v, fld)  # finite, as a float
 
 
 def parse_config(data: Any, source: str = "<config>") -> CompanionConfig:
     """Validate an already-parsed mapping (missing keys keep their documented defaults)."""
-
     F = Fields(source, ConfigError)
-
-    def fail(fld: str, expected: str, got: Any = None, show: bool = True) -> None:
-        if show:
-            F.fail(fld, expected, got)
-        F.fail(fld, expected)
-
     if data is None:
         data = {}
-    if not isinstance(data, Mapping):
-        fail("(top level)", "a mapping of sections", data)
+    F.mapping(data, "(top level)", what="a mapping of sections")
     sections: dict[str, Any] = {}
     for name, value in data.items():
         if name not in _SECTIONS:
-            fail(str(name), f"a known section (one of: {', '.join(_SECTIONS)})", show=False)
+            F.fail(str(name), f"a known section (one of: {', '.join(_SECTIONS)})")
         cls = _SECTIONS[name]
-        if value is None:
-            value = {}
-        if not isinstance(value, Mapping):
-            fail(name, "a mapping (key: value)", value)
         defaults = cls()
-        known = {f.name for f in fields(cls)}
+        value = F.mapping({} if value is None else value, name,
+                          sorted(f.name for f in fields(cls)))  # fmt: skip
         values: dict[str, Any] = {}
-        for key, v in value.items():
+        for key, raw in value.items():
             fld = f"{name}.{key}"
-            if key not in known:
-                fail(fld, f"a known key (one of: {', '.join(sorted(known))})", show=False)
-            default = getattr(defaults, key)
-            want = _expected_type(default, key)
-            if isinstance(v, bool) and want is not bool:
-                fail(fld, "a number" if want is not str else "a string", v)
-            if not isinstance(v, want):
-                kind = {int: "an integer", bool: "true or false", str: "a string"}.get(
-                    want if isinstance(want, type) else None, "a number"
-                )
-                if key == "signing_key_hex":
-                    kind = "64 hex digits or null"
-                fail(fld, kind, v)
-            if isinstance(v, float | int) and not isinstance(v, bool):
-                if not math.isfinite(v):
-                    fail(fld, "a finite number", v)
-                if isinstance(default, float):
-                    v = float(v)
+            v = _value(F, fld, key, raw, getattr(defaults, key))
             rule = _RULES.get(fld)
             if rule is not None:
                 if not rule[0](v):
-                    fail(fld, rule[1], v)
+                    F.fail(fld, rule[1], v)
             elif fld not in _SAFETY_BOUNDS and isinstance(v, float) and not v > 0.0:
-                fail(fld, _POSITIVE, v)
-            if key == "signing_key_hex" and not _check_signing_key(v):
-                fail(fld, "64 hex digits or null", "<hidden>", show=False)
+                F.fail(fld, _POSITIVE, v)
             _check_bounds(F, fld, v)
             values[key] = v
         sections[name] = cls(**values)
     altitude = sections.get("altitude", AltitudeConfig())
     if not altitude.floor_m < altitude.ceiling_m:
-        fail("altitude.ceiling_m", f"a ceiling above altitude.floor_m ({altitude.floor_m:g} m)",
-             altitude.ceiling_m)  # fmt: skip
+        F.fail("altitude.ceiling_m", f"a ceiling above altitude.floor_m "
+               f"({altitude.floor_m:g} m)", altitude.ceiling_m)  # fmt: skip
     return CompanionConfig(**sections, source=source)
 
 
