@@ -13,7 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from genex_companion.files.errors import FileError
-from genex_companion.files.fields import show
+from genex_companion.files.fields import Fields, show, where
 from genex_companion.files.jsonfile import load_json
 from genex_companion.files.yaml12 import load_yaml
 from genex_companion.mavlink.autopilot import Autopilot
@@ -91,208 +91,156 @@ class VehicleConfig:
         return self.px4 if autopilot is Autopilot.PX4 else self.ardupilot
 
 
-# A `where` is either a file's root, "FILE:", or a field in it, "FILE: a.b[2]".
-
-
-def _at(where: str, key: str) -> str:
-    """The field `key` inside `where`."""
-    if where.endswith(":"):
-        return f"{where} (top level){key}" if key.startswith("[") else f"{where} {key}"
-    return f"{where}{key}" if key.startswith("[") else f"{where}.{key}"
-
-
-def _label(where: str) -> str:
-    return f"{where} (top level)" if where.endswith(":") else where
-
-
-def _fail(where: str, message: str) -> VehicleConfigError:
-    return VehicleConfigError(f"{_label(where)}: {message}")
-
-
 def _num(where: str, value: Any, *, lo: float = -math.inf, hi: float = math.inf) -> float:
+    """A command-line flag's number (`where` names the flag)."""
     ok = not isinstance(value, bool) and isinstance(value, int | float)
     try:
         x = float(value) if ok else math.nan
     except OverflowError:  # an integer beyond a double
         x = math.nan
     if not math.isfinite(x):
-        raise _fail(where, f"expected a finite number, got {show(value)}")
+        raise VehicleConfigError(f"{where}: expected a finite number, got {show(value)}")
     if not lo <= x <= hi:
-        raise _fail(where, f"expected a number in [{lo:g}, {hi:g}], got {show(value)}")
+        raise VehicleConfigError(f"{where}: expected a number in [{lo:g}, {hi:g}], got "
+                                 f"{show(value)}")  # fmt: skip
     return x
 
 
-def _mapping(where: str, value: Any, allowed: set[str]) -> dict[str, Any]:
+def _number(F: Fields, fld: str, value: Any, lo: float, hi: float) -> float:
+    return F.number(value, fld, minimum=lo, maximum=hi)
+
+
+def _mapping(F: Fields, fld: str, value: Any, allowed: set[str]) -> dict[str, Any]:
+    """A mapping (None: empty) whose keys are all in `allowed`."""
     if value is None:
         return {}
-    if not isinstance(value, dict):
-        raise _fail(where, f"expected a mapping, got {type(value).__name__}")
-    unknown = set(value) - allowed
-    if unknown:
-        raise _fail(where, f"expected some of {sorted(allowed)}, got unknown field(s) "
-                    f"{show(sorted(map(str, unknown)))}")  # fmt: skip
-    return value
+    m = F.mapping(value, fld or "(top level)", what="a mapping (key: value)")
+    for key in m:
+        if key not in allowed:
+            F.fail(where(fld, key), f"a known field (one of: {', '.join(sorted(allowed))}), "
+                   "got an unknown field")  # fmt: skip
+    return dict(m)
 
 
-def _circle(where: str, item: Any) -> FenceCircle:
-    d = _mapping(where, item, {"lat_deg", "lon_deg", "radius_m", "inclusion"})
+def _circle(F: Fields, fld: str, item: Any) -> FenceCircle:
+    d = _mapping(F, fld, item, {"lat_deg", "lon_deg", "radius_m", "inclusion"})
     for key in ("lat_deg", "lon_deg", "radius_m"):
-        if key not in d:
-            raise _fail(where, f"expected the field {key!r}, it is missing")
-    inclusion = d.get("inclusion", False)
-    if not isinstance(inclusion, bool):
-        raise VehicleConfigError(f"{_at(where, 'inclusion')}: expected true or false")
+        F.required(d, key, where(fld, key))
     return FenceCircle(
-        _num(_at(where, "lat_deg"), d["lat_deg"], lo=-90, hi=90),
-        _num(_at(where, "lon_deg"), d["lon_deg"], lo=-180, hi=180),
-        _num(_at(where, "radius_m"), d["radius_m"], lo=0.1, hi=1e6),
-        inclusion,
+        _number(F, where(fld, "lat_deg"), d["lat_deg"], -90, 90),
+        _number(F, where(fld, "lon_deg"), d["lon_deg"], -180, 180),
+        _number(F, where(fld, "radius_m"), d["radius_m"], 0.1, 1e6),
+        F.boolean(d.get("inclusion", False), where(fld, "inclusion")),
     )
 
 
-def parse_fence(where: str, raw: Any) -> tuple[FenceCircle, ...]:
+def parse_fence(F: Fields, fld: str, raw: Any) -> tuple[FenceCircle, ...]:
     """A fence: a list of circles, {circles: [...]}, or a QGroundControl .plan's geoFence."""
-    if isinstance(raw, dict) and "geoFence" in raw:  # QGC .plan: its one reader
+    if isinstance(raw, dict) and "geoFence" in raw:  # a .plan: read by its one reader
         from genex_companion.qgc_plan import PlanError, parse_plan
 
         try:
-            plan = parse_plan({"fileType": "Plan", **raw}, _label(where))
+            plan = parse_plan({"fileType": "Plan", **raw}, F.source)
         except PlanError as exc:
             raise VehicleConfigError(str(exc)) from None
         if len(plan.circles) > MAX_FENCE_CIRCLES:
-            raise _fail(where, f"expected at most {MAX_FENCE_CIRCLES} fence circles, got "
-                        f"{len(plan.circles)}")  # fmt: skip
+            F.fail(where(fld, "geoFence.circles"), f"at most {MAX_FENCE_CIRCLES} circles, got "
+                   f"{len(plan.circles)}")  # fmt: skip
         return tuple(
             FenceCircle(c.center.lat_deg, c.center.lon_deg,
-                        _num(f"{_label(where)}: {c.field}.circle.radius", c.radius_m, lo=0.1,
-                             hi=1e6), c.inclusion)
+                        _number(F, f"{c.field}.circle.radius", c.radius_m, 0.1, 1e6), c.inclusion)
             for c in plan.circles
         )  # fmt: skip
     if isinstance(raw, dict):
-        raw = _mapping(where, raw, {"circles"}).get("circles", [])
+        raw = _mapping(F, fld, raw, {"circles"}).get("circles", [])
+        fld = where(fld, "circles")
     if raw is None:
         return ()
-    if not isinstance(raw, list):
-        raise _fail(where, "expected a list of circles")
-    if len(raw) > MAX_FENCE_CIRCLES:
-        raise _fail(where, f"expected at most {MAX_FENCE_CIRCLES} circles, got {len(raw)}")
-    return tuple(_circle(_at(where, f"[{i}]"), c) for i, c in enumerate(raw))
+    circles = F.sequence(raw, fld or "(top level)", "a list of circles",
+                         max_items=MAX_FENCE_CIRCLES)  # fmt: skip
+    return tuple(_circle(F, f"{fld or 'circles'}[{i}]", c) for i, c in enumerate(circles))
 
 
-def _flavor(where: str, raw: Any, default: FlavorConfig, autopilot: Autopilot) -> FlavorConfig:
-    d = _mapping(
-        where,
-        raw,
-        {
-            "ekf_ready_s",
-            "attitude_ready_s",
-            "takeoff_spool_s",
-            "rc_throttle",
-            "params",
-            "offboard_min_stream_s",
-        },
-    )
+_FLAVOR_KEYS = {"ekf_ready_s", "attitude_ready_s", "takeoff_spool_s", "rc_throttle", "params",
+                "offboard_min_stream_s"}  # fmt: skip
+
+
+def _flavor(F: Fields, fld: str, raw: Any, default: FlavorConfig,
+            autopilot: Autopilot) -> FlavorConfig:  # fmt: skip
+    d = _mapping(F, fld, raw, _FLAVOR_KEYS)
     out = default
     for key in ("ekf_ready_s", "attitude_ready_s", "takeoff_spool_s", "offboard_min_stream_s"):
         if key in d:
-            out = replace(out, **{key: _num(_at(where, key), d[key], lo=0, hi=600)})
+            out = replace(out, **{key: _number(F, where(fld, key), d[key], 0, 600)})
     if "rc_throttle" in d:
-        if d["rc_throttle"] not in ("center", "low"):
-            raise VehicleConfigError(f"{_at(where, 'rc_throttle')}: expected 'center' or 'low'")
-        out = replace(out, rc_throttle=d["rc_throttle"])
+        out = replace(out, rc_throttle=F.string(d["rc_throttle"], where(fld, "rc_throttle"),
+                                                ("center", "low")))  # fmt: skip
     specs = {p.name: p for p in (PX4_PARAMS if autopilot is Autopilot.PX4 else ARDUPILOT_PARAMS)}
-    params = _mapping(_at(where, "params"), d.get("params"), set(specs))
+    params = _mapping(F, where(fld, "params"), d.get("params"), set(specs))
     checked = {}
     for name, value in params.items():
         spec = specs[name]
-        checked[name] = _num(
-            _at(where, f"params.{name}"), value, lo=spec.min_value, hi=spec.max_value
-        )
+        checked[name] = _number(F, where(fld, f"params.{name}"), value, spec.min_value,
+                                spec.max_value)  # fmt: skip
     return replace(out, params=checked)
 
 
-def parse_config(raw: Any, where: str = "vehicle config") -> VehicleConfig:
-    """Validate parsed YAML; `where` names the file in errors."""
-    where = where if where.endswith(":") else f"{where}:"
-    top = _mapping(
-        where,
-        raw,
-        {
-            "model",
-            "constant_speed_m_s",
-            "home",
-            "heading_deg",
-            "multirotor",
-            "wind_ned_m_s",
-            "noise",
-            "physics_rate_hz",
-            "px4",
-            "ardupilot",
-            "fence",
-        },
-    )
+_TOP_KEYS = {"model", "constant_speed_m_s", "home", "heading_deg", "multirotor", "wind_ned_m_s",
+             "noise", "physics_rate_hz", "px4", "ardupilot", "fence"}  # fmt: skip
+
+
+def parse_config(raw: Any, source: str = "vehicle config") -> VehicleConfig:
+    """Validate parsed YAML; `source` names the file in errors (`FILE: FIELD: expected ...`)."""
+    F = Fields(source, VehicleConfigError)
+    top = _mapping(F, "", raw, _TOP_KEYS)
     cfg = VehicleConfig()
     if "model" in top:
-        if top["model"] not in MODELS:
-            raise VehicleConfigError(f"{_at(where, 'model')}: expected one of {MODELS}")
-        cfg = replace(cfg, model=top["model"])
+        cfg = replace(cfg, model=F.string(top["model"], "model", MODELS))
     if "constant_speed_m_s" in top:
-        v = _num(_at(where, "constant_speed_m_s"), top["constant_speed_m_s"], lo=0.5, hi=50)
+        v = _number(F, "constant_speed_m_s", top["constant_speed_m_s"], 0.5, 50)
         cfg = replace(cfg, constant_speed_m_s=v)
     if "home" in top:
-        h = _mapping(_at(where, "home"), top["home"], {"lat_deg", "lon_deg", "alt_m"})
+        h = _mapping(F, "home", top["home"], {"lat_deg", "lon_deg", "alt_m"})
         home = Home(
-            _num(_at(where, "home.lat_deg"), h.get("lat_deg", Home.lat_deg), lo=-90, hi=90),
-            _num(_at(where, "home.lon_deg"), h.get("lon_deg", Home.lon_deg), lo=-180, hi=180),
-            _num(_at(where, "home.alt_m"), h.get("alt_m", Home.alt_m), lo=-500, hi=9000),
+            _number(F, "home.lat_deg", h.get("lat_deg", Home.lat_deg), -90, 90),
+            _number(F, "home.lon_deg", h.get("lon_deg", Home.lon_deg), -180, 180),
+            _number(F, "home.alt_m", h.get("alt_m", Home.alt_m), -500, 9000),
         )
         cfg = replace(cfg, home=home)
     if "heading_deg" in top:
-        cfg = replace(cfg, heading_deg=_num(_at(where, "heading_deg"), top["heading_deg"]))
+        cfg = replace(cfg, heading_deg=_number(F, "heading_deg", top["heading_deg"], -1e6, 1e6))
     if "multirotor" in top:
         names = {f.name for f in fields(MultirotorParams)}
-        m = _mapping(_at(where, "multirotor"), top["multirotor"], names)
-        vals = {k: _num(_at(where, f"multirotor.{k}"), v, lo=0, hi=100) for k, v in m.items()}
+        m = _mapping(F, "multirotor", top["multirotor"], names)
+        vals = {k: _number(F, f"multirotor.{k}", v, 0, 100) for k, v in m.items()}
         cfg = replace(cfg, multirotor=replace(cfg.multirotor, **vals))
     if "wind_ned_m_s" in top:
         w = top["wind_ned_m_s"]
         if not isinstance(w, list | tuple) or len(w) != 3:
-            raise VehicleConfigError(
-                f"{_at(where, 'wind_ned_m_s')}: expected [north, east, down] in m/s"
-            )
-        wind = tuple(
-            _num(_at(where, f"wind_ned_m_s[{i}]"), x, lo=-30, hi=30) for i, x in enumerate(w)
-        )
+            F.fail("wind_ned_m_s", "[north, east, down] in m/s", w)
+        wind = tuple(_number(F, f"wind_ned_m_s[{i}]", x, -30, 30) for i, x in enumerate(w))
         cfg = replace(cfg, wind_ned_m_s=wind)
     if "noise" in top:
-        n = _mapping(
-            _at(where, "noise"),
-            top["noise"],
-            {"seed", "position_std_m", "velocity_std_m_s", "attitude_std_rad"},
-        )
+        noise_keys = {"seed", "position_std_m", "velocity_std_m_s", "attitude_std_rad"}
+        n = _mapping(F, "noise", top["noise"], noise_keys)
         seed = n.get("seed")
-        if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int)):
-            raise VehicleConfigError(f"{_at(where, 'noise.seed')}: expected an integer or null")
-        noise = Noise(
-            seed,
-            *(
-                _num(_at(where, f"noise.{k}"), n.get(k, 0.0), lo=0, hi=10)
-                for k in ("position_std_m", "velocity_std_m_s", "attitude_std_rad")
-            ),
-        )
+        if seed is not None:
+            F.integer(seed, "noise.seed", what="an integer or null")
+        noise = Noise(seed, *(_number(F, f"noise.{k}", n.get(k, 0.0), 0, 10)
+                              for k in ("position_std_m", "velocity_std_m_s",
+                                        "attitude_std_rad")))  # fmt: skip
         cfg = replace(cfg, noise=noise)
     if "physics_rate_hz" in top:
-        rate = _num(_at(where, "physics_rate_hz"), top["physics_rate_hz"], lo=50, hi=2000)
-        cfg = replace(cfg, physics_rate_hz=rate)
+        cfg = replace(cfg, physics_rate_hz=_number(F, "physics_rate_hz", top["physics_rate_hz"],
+                                                   50, 2000))  # fmt: skip
     cfg = replace(
         cfg,
-        px4=_flavor(_at(where, "px4"), top.get("px4"), cfg.px4, Autopilot.PX4),
-        ardupilot=_flavor(
-            _at(where, "ardupilot"), top.get("ardupilot"), cfg.ardupilot, Autopilot.ARDUPILOT
-        ),
-    )
+        px4=_flavor(F, "px4", top.get("px4"), cfg.px4, Autopilot.PX4),
+        ardupilot=_flavor(F, "ardupilot", top.get("ardupilot"), cfg.ardupilot,
+                          Autopilot.ARDUPILOT),
+    )  # fmt: skip
     if "fence" in top:
-        cfg = replace(cfg, fence=parse_fence(_at(where, "fence"), top["fence"]))
+        cfg = replace(cfg, fence=parse_fence(F, "fence", top["fence"]))
     return cfg
 
 
@@ -313,7 +261,7 @@ def load_config(path: str | Path | None) -> VehicleConfig:
 def load_fence(path: str | Path) -> tuple[FenceCircle, ...]:
     """A --fence file: YAML list/{circles}, or a QGroundControl .plan (JSON)."""
     p = Path(path)
-    return parse_fence(f"{p}:", _read(p))
+    return parse_fence(Fields(str(p), VehicleConfigError), "", _read(p))
 
 
 def parse_home(text: str) -> Home:
