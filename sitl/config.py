@@ -101,8 +101,7 @@ def _num(where: str, value: Any, *, lo: float = -math.inf, hi: float = math.inf)
     if not math.isfinite(x):
         raise VehicleConfigError(f"{where}: expected a finite number, got {show(value)}")
     if not lo <= x <= hi:
-        raise VehicleConfigError(f"{where}: expected a number in [{lo:g}, {hi:g}], got "
-                                 f"{show(value)}")  # fmt: skip
+        raise VehicleConfigError(f"{where}: expected a number in [{lo}, {hi}], got {show(value)}")
     return x
 
 
