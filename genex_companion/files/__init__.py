@@ -1,4 +1,4 @@
-"""Reading the project's input files, one behaviour for all of them (docs/missions.md#file-limits).
+"""Reading the project's input files, one behaviour for all of them (docs/missions.md#the-yaml-dialect-and-the-file-limits).
 
 - reading: regular files only, a size cap, UTF-8 (reading.read_text, reading.open_stream);
 - yaml12: YAML 1.2 with bounded nesting and alias expansion, duplicate keys refused;

@@ -5,14 +5,16 @@ with the file. Built by mission.loading; placed about another origin by mission.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from genex_companion import frames
 from genex_companion.core.gates import Gate
 from genex_companion.core.geometry import Obstacle, direction_from_angles
 from genex_companion.core.guidance import GuidanceParams
 from genex_companion.files.errors import FileError
-from genex_companion.geodesy import GeodeticPoint, LocalFrame
+
+if TYPE_CHECKING:  # geodesy pulls in pyproj: only geodetic missions need it
+    from genex_companion.geodesy import GeodeticPoint, LocalFrame
 
 DEFAULT_ALTITUDE_M = 10.0
 # Any number in a mission is at most this big: beyond it products in the law overflow (and no

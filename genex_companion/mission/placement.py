@@ -9,11 +9,14 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 from genex_companion.files.fields import Fields
-from genex_companion.geodesy import LocalFrame
 from genex_companion.mission.checks import check_coordinates, check_endpoints, route_gates
 from genex_companion.mission.model import Mission, MissionError
+
+if TYPE_CHECKING:  # geodesy pulls in pyproj: only geodetic missions need it
+    from genex_companion.geodesy import LocalFrame
 
 
 def lla_to_file_m(frame: LocalFrame, lla: Sequence[float], ned_file: bool) -> list[float]:
