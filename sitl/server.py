@@ -1,9 +1,13 @@
 """The thin asyncio runner of the built-in vehicle: wall clock, sockets, ground-truth file.
 
-It feeds received bytes to one codec per peer, hands the decoded messages to the pure
-`Vehicle`, ticks it every few milliseconds against the event loop's monotonic clock, and
-writes what comes out to the links (one encoding codec per link, so sequence numbers are
-per link as on a real autopilot).
+It feeds received bytes to one decoding codec per link (UDP: each datagram parsed on its own;
+TCP: one bounded partial frame per client, see `MavCodec`), hands the decoded messages to the
+pure `Vehicle`, ticks it every few milliseconds against the event loop's monotonic clock, and
+writes what comes out to the links (one encoding codec per link, so sequence numbers and
+signing link ids are per link as on a real autopilot). With signing on, every codec shares one
+`SigningState`: a signed frame replayed from a new port, or on another link, is refused.
+A udpin link answers the last source that sent a valid (with signing: verified) frame, never
+a source that only sent junk or refused frames.
 """
 
 from __future__ import annotations
@@ -18,7 +22,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TextIO
 
-from genex_companion.mavlink.codec import CodecCounters, MavCodec
+from genex_companion.mavlink.codec import CodecCounters, MavCodec, RejectReport, SigningState
 from genex_companion.mavlink.transport import Link, open_link
 
 from .vehicle import Out, Vehicle
@@ -88,19 +92,23 @@ class SitlServer:
         self.log = log
         self.links: list[Link] = []
         self.tx: list[MavCodec] = []
-        self.rx: dict[tuple[int, object], MavCodec] = {}
+        self.rx: list[MavCodec] = []
+        self.signing = SigningState(signing_key) if signing_key is not None else None
+        self._rejects: list[RejectReport] = []  # per link: one log line per 5 s at most
         self.vehicle: Vehicle | None = None
         self._stop = asyncio.Event()
         self.crashes = 0
 
-    def _codec(self) -> MavCodec:
-        return MavCodec(1, 1, signing_key=self.signing_key, unsigned_allowed_ids=UNSIGNED_ALLOWED)
+    def _codec(self, link_id: int, datagrams: bool) -> MavCodec:
+        return MavCodec(
+            1, 1, signing=self.signing, link_id=link_id, datagrams=datagrams,
+            unsigned_allowed_ids=UNSIGNED_ALLOWED,
+        )  # fmt: skip
 
     def counters(self) -> CodecCounters:
         total = CodecCounters()
-        for c in self.rx.values():
-            for k, v in c.counters.as_dict().items():
-                setattr(total, k, getattr(total, k) + v)
+        for c in self.rx:
+            total.add(c.counters)
         return total
 
     def stop(self) -> None:
@@ -122,7 +130,9 @@ class SitlServer:
                 local_port=spec.local_port,
             )
             self.links.append(link)
-            self.tx.append(self._codec())
+            self.tx.append(self._codec(i, link.datagrams))
+            self.rx.append(self._codec(i, link.datagrams))
+            self._rejects.append(RejectReport())
             self.vehicle.add_link(i)
             where = f" from local port {link.local_port}" if spec.url.startswith("udpout") else ""
             if spec.url.startswith(("udpin", "tcpin")):
@@ -130,14 +140,16 @@ class SitlServer:
             self._say(f"link {i}: {spec.url}{where}")
 
     def _receive(self, i: int, data: bytes, source: object) -> None:
-        codec = self.rx.get((i, source))
-        if codec is None:
-            codec = self.rx[(i, source)] = self._codec()
         vehicle = self.vehicle
-        if vehicle is None:
+        if vehicle is None or i >= len(self.rx):
             return
         now = asyncio.get_running_loop().time()
-        for msg in codec.decode(data):
+        msgs = self.rx[i].decode(data, source)
+        if (rejected := self._rejects[i].due(now, self.rx[i].counters)) is not None:
+            self._say(f"link {i} input rejected: {rejected}")
+        if msgs and (self.signing is None or any(m._signed for m in msgs)):
+            self.links[i].bind_peer(source)
+        for msg in msgs:
             try:
                 outs = vehicle.handle(msg, now, i)
             except Exception as exc:  # the vehicle must never die on input; count and go on
@@ -192,5 +204,7 @@ class SitlServer:
             self._say(
                 f"stopped: rx {c.rx_messages} msgs, {c.rx_bad_data} bad, "
                 f"{c.rx_unknown_id} unknown id, {c.rx_unsigned_refused} unsigned refused, "
+                f"{c.rx_bad_signature} bad signature, {c.rx_replayed} replayed, "
+                f"{c.rx_stale} stale, {sum(k.stats.rx_foreign for k in self.links)} foreign, "
                 f"{vehicle.input_errors} unusable, {self.crashes} internal errors"
             )

@@ -1,15 +1,26 @@
-"""MAVLink 2 codec shared by the companion daemon and the built-in vehicle (no I/O).
+"""MAVLink codec shared by the companion daemon and the built-in vehicle (no sockets).
 
-A thin wrapper around pymavlink's generated `common` dialect: bytes in, messages out;
-messages in, bytes out. Junk, bad CRCs, unknown message ids and (with signing on)
-unsigned frames are counted and dropped, never raised.
+Bytes in, messages out; messages in, bytes out. pymavlink's generated `common` dialect packs
+and unpacks the payloads; the framing and the signature check are ours:
+
+* Framing that cannot be desynchronised. A datagram codec (UDP) parses each datagram on its
+  own: a truncated or corrupt frame never reaches into the next datagram. A stream codec (TCP,
+  serial) keeps at most one partial frame (< 280 bytes) per source and, when a candidate frame
+  turns out bad, resumes at the next start byte *inside* it, so a bogus header cannot swallow
+  the valid frames that follow. Per-source stream state is bounded (`max_sources`, LRU).
+* MAVLink 2 signing per the spec, which pymavlink 2.4.50 gets wrong (see `SigningState`).
+
+Junk, bad CRCs, unknown message ids and refused signatures are counted and dropped, never raised.
 """
 
 from __future__ import annotations
 
+import hashlib
+import hmac
 import time
-from collections.abc import Callable
-from dataclasses import dataclass
+from collections import OrderedDict
+from collections.abc import Callable, Hashable
+from dataclasses import dataclass, field, fields
 
 from pymavlink.dialects.v20 import common as mavlink2
 
@@ -17,20 +28,45 @@ MAVLinkMessage = mavlink2.MAVLink_message
 
 # Seconds between the UNIX epoch and the MAVLink signing epoch (2015-01-01 00:00:00 UTC).
 _SIGNING_EPOCH_UNIX_S = 1420070400
+# Spec: a new signing stream is refused when its timestamp is more than 1 minute (10 us units)
+# behind ours.
+_STALE_NEW_STREAM = 60 * 100_000
+_V1, _V2 = 0xFE, 0xFD
+_IFLAG_SIGNED = 0x01
+_SIG_LEN = 13  # link id (1) + timestamp (6) + signature (6)
+MAX_FRAME_BYTES = 10 + 255 + 2 + _SIG_LEN  # 280
+# Defaults for the bounded state, documented in docs/safety.md.
+MAX_STREAM_SOURCES = 64  # stream codec: sources with a partial frame kept (LRU beyond)
+MAX_SIGNING_STREAMS = 1024  # (link id, system, component) timestamps kept (LRU beyond)
 
 
 @dataclass
 class CodecCounters:
-    """What the decoder saw; every rejected frame lands in exactly one counter."""
+    """What the decoder saw; every rejected frame or junk run lands in exactly one counter."""
 
     rx_messages: int = 0
-    rx_bad_data: int = 0  # junk bytes, bad CRC, malformed headers
-    rx_unknown_id: int = 0  # well-formed frames with a message id the dialect lacks
-    rx_unsigned_refused: int = 0  # signing on and the frame was unsigned or badly signed
+    rx_bad_data: int = 0  # runs of junk: bytes between frames, bad CRC, impossible headers
+    rx_bad_bytes: int = 0  # bytes in those runs
+    rx_unknown_id: int = 0  # well-framed frames with a message id the dialect lacks
+    rx_unsigned_refused: int = 0  # signing on and the frame was unsigned (id not allowed)
+    rx_bad_signature: int = 0  # signing on and the signature does not match the key
+    rx_replayed: int = 0  # good signature, timestamp not newer than the stream's last
+    rx_stale: int = 0  # good signature, new stream more than 1 min behind our clock
     tx_messages: int = 0
 
     def as_dict(self) -> dict[str, int]:
-        return dict(self.__dict__)
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+    def add(self, other: CodecCounters) -> None:
+        for f in fields(self):
+            setattr(self, f.name, getattr(self, f.name) + getattr(other, f.name))
+
+    def rejected(self) -> int:
+        """Everything that arrived and was not handed out as a message."""
+        return (
+            self.rx_bad_data + self.rx_unknown_id + self.rx_unsigned_refused
+            + self.rx_bad_signature + self.rx_replayed + self.rx_stale
+        )  # fmt: skip
 
 
 def signing_timestamp_now(unix_s: float | None = None) -> int:
@@ -39,16 +75,84 @@ def signing_timestamp_now(unix_s: float | None = None) -> int:
     return int((unix_s - _SIGNING_EPOCH_UNIX_S) * 100_000)
 
 
+class SigningState:
+    """Incoming signature check and per-stream timestamps, shareable by several codecs.
+
+    pymavlink's `MAVLink.check_signature` stores a frame's timestamp for its stream *before*
+    comparing the signature, so one forged frame with a far-future timestamp makes every later
+    genuine frame of that stream "old". Here the signature is compared first and only a
+    verified frame moves any timestamp. Streams are (link id, system, component) as the spec
+    says; the vehicle shares one state over all its links and sources, so a frame replayed
+    from a new port or on another link is still a replay.
+    """
+
+    def __init__(
+        self,
+        key: bytes,
+        *,
+        max_streams: int = MAX_SIGNING_STREAMS,
+        wall_clock: Callable[[], float] = time.time,
+    ) -> None:
+        if len(key) != 32:
+            raise ValueError("MAVLink signing key must be 32 bytes")
+        self.key = key
+        self.max_streams = max_streams
+        self._wall_clock = wall_clock
+        self._streams: OrderedDict[tuple[int, int, int], int] = OrderedDict()
+        self._highest_seen = 0  # highest verified timestamp (spec: our clock follows it)
+
+    def local_timestamp(self) -> int:
+        return max(signing_timestamp_now(self._wall_clock()), self._highest_seen)
+
+    def check(self, frame: bytes | bytearray) -> str | None:
+        """None when `frame` (a whole signed v2 frame) is authentic and new, else the counter
+        name that refuses it."""
+        expected = hashlib.sha256(self.key + bytes(frame[:-6])).digest()[:6]
+        if not hmac.compare_digest(expected, bytes(frame[-6:])):
+            return "rx_bad_signature"
+        link_id = frame[-13]
+        timestamp = int.from_bytes(frame[-12:-6], "little")
+        key = (link_id, frame[5], frame[6])
+        last = self._streams.get(key)
+        if last is not None:
+            # Strictly newer: senders add 1 per frame, so an equal timestamp is a replay.
+            if timestamp <= last:
+                return "rx_replayed"
+        elif timestamp + _STALE_NEW_STREAM < self.local_timestamp():
+            return "rx_stale"
+        self._streams[key] = timestamp
+        self._streams.move_to_end(key)
+        while len(self._streams) > self.max_streams:
+            self._streams.popitem(last=False)
+        self._highest_seen = max(self._highest_seen, timestamp)
+        return None
+
+
+@dataclass
+class _Stream:
+    pending: bytearray = field(default_factory=bytearray)
+    in_junk: bool = False  # the last byte seen was junk (one run, one count)
+
+
 class MavCodec:
-    """Encode and decode MAVLink 2 for one local system/component id.
+    """Encode and decode MAVLink for one local system/component id on one link.
 
     Parameters
     ----------
     system_id, component_id:
         Our own MAVLink identity, stamped on every frame we encode.
     signing_key:
-        32-byte secret. When set, outgoing frames are signed and incoming unsigned frames are
-        refused except for the message ids in `unsigned_allowed_ids`.
+        32-byte secret. When set, outgoing frames are signed and incoming frames must carry a
+        valid, new signature, except for the message ids in `unsigned_allowed_ids`.
+    signing:
+        A `SigningState` to share with other codecs (its key is then the signing key).
+    link_id:
+        Our signing link id (one per link of a system, so each is its own stream).
+    datagrams:
+        True for UDP: each `decode()` call is one datagram, parsed on its own. False (TCP,
+        serial): a byte stream per source, a partial frame carried over to the next call.
+    max_sources:
+        Stream mode: sources whose partial frame is kept; the least recently heard is dropped.
     """
 
     def __init__(
@@ -57,20 +161,28 @@ class MavCodec:
         component_id: int,
         *,
         signing_key: bytes | None = None,
+        signing: SigningState | None = None,
         link_id: int = 0,
         unsigned_allowed_ids: frozenset[int] = frozenset(),
+        datagrams: bool = False,
+        max_sources: int = MAX_STREAM_SOURCES,
+        wall_clock: Callable[[], float] = time.time,
     ) -> None:
         self.mav = mavlink2.MAVLink(None, system_id, component_id)
-        self.mav.robust_parsing = True
+        # Unpacks payloads only: signatures are checked by `self.signing` before it is called.
+        self._unpacker = mavlink2.MAVLink(None, system_id, component_id)
         self.counters = CodecCounters()
-        if signing_key is not None:
-            if len(signing_key) != 32:
-                raise ValueError("MAVLink signing key must be 32 bytes")
-            self.mav.signing.secret_key = signing_key
+        self.datagrams = datagrams
+        self.max_sources = max_sources
+        self._streams: OrderedDict[Hashable, _Stream] = OrderedDict()
+        if signing is None and signing_key is not None:
+            signing = SigningState(signing_key, wall_clock=wall_clock)
+        self.signing = signing
+        if signing is not None:
+            self.mav.signing.secret_key = signing.key
             self.mav.signing.link_id = link_id
-            self.mav.signing.timestamp = signing_timestamp_now()
+            self.mav.signing.timestamp = signing.local_timestamp()
             self.mav.signing.sign_outgoing = True
-            self.mav.signing.allow_unsigned_callback = self._allow_unsigned
         self._unsigned_allowed_ids = unsigned_allowed_ids
 
     @property
@@ -83,36 +195,130 @@ class MavCodec:
 
     @property
     def signing_enabled(self) -> bool:
-        return self.mav.signing.secret_key is not None
+        return self.signing is not None
 
-    def _allow_unsigned(self, _mav: object, msg_id: int) -> bool:
-        # A refusal comes back from parse_buffer as BAD_DATA "Invalid signature" (counted there).
-        return msg_id in self._unsigned_allowed_ids
+    @property
+    def sources(self) -> int:
+        """Stream mode: sources with parser state held now (at most `max_sources`)."""
+        return len(self._streams)
 
-    def decode(self, data: bytes) -> list[MAVLinkMessage]:
-        """Feed received bytes; return the complete, valid messages they finish."""
-        try:
-            msgs = self.mav.parse_buffer(data) or []
-        except Exception:  # pymavlink raises on a few malformed inputs even when robust
+    # ------------------------------------------------------------------ decode
+    def decode(self, data: bytes, source: Hashable = None) -> list[MAVLinkMessage]:
+        """Feed bytes received from `source`; return the valid messages they complete.
+
+        Datagram mode: `data` is one whole datagram. Stream mode: `data` continues `source`'s
+        byte stream. Rejections are added to `self.counters`.
+        """
+        if self.datagrams:
+            return self._parse(bytearray(data), _Stream(), final=True)
+        stream = self._streams.get(source)
+        if stream is None:
+            stream = self._streams[source] = _Stream()
+            while len(self._streams) > self.max_sources:
+                self._streams.popitem(last=False)
+        else:
+            self._streams.move_to_end(source)
+        buf = stream.pending + data if stream.pending else bytearray(data)
+        return self._parse(buf, stream, final=False)
+
+    def forget(self, source: Hashable) -> None:
+        """Drop a source's partial frame (a TCP client that went away)."""
+        self._streams.pop(source, None)
+
+    def _junk(self, stream: _Stream, n: int) -> None:
+        if n <= 0:
+            return
+        if not stream.in_junk:
             self.counters.rx_bad_data += 1
-            return []
-        good: list[MAVLinkMessage] = []
-        for msg in msgs:
-            kind = msg.get_type()
-            if kind == "BAD_DATA":
-                if getattr(msg, "reason", "") == "Invalid signature":
-                    self.counters.rx_unsigned_refused += 1
-                else:
-                    self.counters.rx_bad_data += 1
-            elif kind.startswith("UNKNOWN_"):
-                self.counters.rx_unknown_id += 1
-            else:
-                good.append(msg)
-        self.counters.rx_messages += len(good)
-        return good
+            stream.in_junk = True
+        self.counters.rx_bad_bytes += n
 
+    def _parse(self, buf: bytearray, stream: _Stream, *, final: bool) -> list[MAVLinkMessage]:
+        """Split `buf` into frames. `final`: nothing follows (a datagram's end)."""
+        out: list[MAVLinkMessage] = []
+        i, n = 0, len(buf)
+        stream.pending = bytearray()
+        while i < n:
+            j = _next_start(buf, i)
+            self._junk(stream, j - i)
+            if j >= n:
+                break
+            need = _frame_length(buf, j)
+            if need is None:  # header not complete yet
+                if final:
+                    self._junk(stream, n - j)
+                else:
+                    stream.pending = buf[j:]
+                break
+            if need == 0 or (final and j + need > n):
+                # Impossible header, or a datagram's frame cut short: resume at the next start
+                # byte inside it (a whole frame may sit there).
+                self._junk(stream, 1)
+                i = j + 1
+                continue
+            if j + need > n:
+                stream.pending = buf[j:]
+                break
+            frame = buf[j : j + need]
+            msgid = frame[7] | (frame[8] << 8) | (frame[9] << 16) if frame[0] == _V2 else frame[5]
+            if msgid not in mavlink2.mavlink_map:
+                # No CRC_EXTRA to check it against: trust the framing only when the next frame
+                # starts right after it (or the datagram ends there).
+                after = j + need
+                if after == n and not final:
+                    stream.pending = buf[j:]
+                    break
+                if after == n or buf[after] in (_V1, _V2):
+                    stream.in_junk = False
+                    self.counters.rx_unknown_id += 1
+                    i = after
+                    continue
+                self._junk(stream, 1)
+                i = j + 1
+                continue
+            try:
+                msg = self._unpacker.decode(frame)
+            except Exception:  # bad CRC or a payload pymavlink cannot unpack
+                self._junk(stream, 1)
+                i = j + 1
+                continue
+            stream.in_junk = False
+            i = j + need
+            refused, verified = self._judge(frame, msgid)
+            if refused is not None:
+                setattr(self.counters, refused, getattr(self.counters, refused) + 1)
+                continue
+            msg._signed = verified  # only a signature checked against our key counts
+            out.append(msg)
+        self.counters.rx_messages += len(out)
+        return out
+
+    def _judge(self, frame: bytearray, msgid: int) -> tuple[str | None, bool]:
+        """(the counter that refuses the frame or None, whether its signature was verified)."""
+        signing = self.signing
+        if signing is None:
+            return None, False
+        if frame[0] == _V2 and frame[2] & _IFLAG_SIGNED:
+            refused = signing.check(frame)
+            if refused is None:
+                return None, True
+            # A badly signed frame of an id we would take unsigned is still taken, as unsigned
+            # (as pymavlink does); replays and stale frames are not.
+            if refused == "rx_bad_signature" and msgid in self._unsigned_allowed_ids:
+                return None, False
+            return refused, False
+        if msgid in self._unsigned_allowed_ids:
+            return None, False
+        return "rx_unsigned_refused", False
+
+    # ------------------------------------------------------------------ encode
     def encode(self, msg: MAVLinkMessage) -> bytes:
-        """Pack a message with our ids and the next sequence number."""
+        """Pack a message with our ids, the next sequence number and (signing on) a timestamp
+        that follows the wall clock (pymavlink only adds 1 per frame)."""
+        if self.signing is not None:
+            self.mav.signing.timestamp = max(
+                self.mav.signing.timestamp, self.signing.local_timestamp()
+            )
         buf = msg.pack(self.mav)
         self.mav.seq = (self.mav.seq + 1) % 256
         self.counters.tx_messages += 1
@@ -123,3 +329,53 @@ class MavCodec:
         if name.endswith("_encode"):
             return getattr(self.mav, name)
         raise AttributeError(name)
+
+
+def _next_start(buf: bytearray, i: int) -> int:
+    """Index of the next 0xFD/0xFE at or after i (len(buf) when none)."""
+    a = buf.find(b"\xfd", i)
+    b = buf.find(b"\xfe", i)
+    if a < 0:
+        return len(buf) if b < 0 else b
+    return a if b < 0 else min(a, b)
+
+
+def _frame_length(buf: bytearray, j: int) -> int | None:
+    """Whole length of the frame starting at j; None when its header is not all here yet;
+    0 when the header is impossible (unknown incompatibility flags)."""
+    if buf[j] == _V1:
+        if len(buf) - j < 2:
+            return None
+        return 6 + buf[j + 1] + 2
+    if len(buf) - j < 3:
+        return None
+    flags = buf[j + 2]
+    if flags & ~_IFLAG_SIGNED:
+        return 0
+    return 10 + buf[j + 1] + 2 + (_SIG_LEN if flags & _IFLAG_SIGNED else 0)
+
+
+class RejectReport:
+    """Rate-limits the caller's log line about rejected input: `due(now_s, counters)` returns
+    what was rejected since the last report (counter name -> count), at most once per
+    `period_s`, and None when nothing new was rejected or it is too soon."""
+
+    def __init__(self, period_s: float = 5.0) -> None:
+        self.period_s = period_s
+        self._next_s = float("-inf")
+        self._last: dict[str, int] = {}
+
+    def due(self, now_s: float, counters: CodecCounters) -> dict[str, int] | None:
+        if now_s < self._next_s:
+            return None
+        now = counters.as_dict()
+        delta = {
+            k: v - self._last.get(k, 0)
+            for k, v in now.items()
+            if k not in ("rx_messages", "tx_messages") and v != self._last.get(k, 0)
+        }
+        if not delta:
+            return None
+        self._last = now
+        self._next_s = now_s + self.period_s
+        return delta

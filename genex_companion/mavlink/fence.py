@@ -316,16 +316,19 @@ async def fetch_fence(
     :func:`download_fence` on its own link. Raises FenceDownloadError (also for no heartbeat)
     and OSError / LinkUrlError when the link cannot be opened.
     """
-    from genex_companion.mavlink.transport import open_link
+    from genex_companion.mavlink.transport import Link, open_link, parse_url
 
-    codec = MavCodec(system_id, component_id)
+    codec = MavCodec(system_id, component_id, datagrams=parse_url(url).datagrams)
+    opened: list[Link] = []
     listeners: list[Callable[[MAVLinkMessage], None]] = []
     heard = asyncio.Event()
 
-    def on_data(data: bytes, _source: object) -> None:
-        for msg in codec.decode(data):
+    def on_data(data: bytes, source: object) -> None:
+        for msg in codec.decode(data, source):
             if msg.get_type() == "HEARTBEAT" and msg.get_srcSystem() == target_system:
                 heard.set()
+                if opened:
+                    opened[0].bind_peer(source)  # udpin: answer the autopilot only
             for listener in list(listeners):
                 listener(msg)
 
@@ -334,6 +337,7 @@ async def fetch_fence(
         return lambda: listeners.remove(callback)
 
     link = await open_link(url, on_data)
+    opened.append(link)
     try:
         # Our own 1 Hz HEARTBEAT (onboard controller) until the autopilot's arrives: a udpout or
         # mavlink-router endpoint learns where we are only once we have sent something.

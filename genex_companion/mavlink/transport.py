@@ -1,6 +1,6 @@
 """Asyncio byte links for pymavlink/MAVProxy-style connection URLs (no blocking I/O, no threads).
 
-    udpin:HOST:PORT      listen on UDP; reply to whoever sent last (PX4 SITL: udpin:0.0.0.0:14540)
+    udpin:HOST:PORT      listen on UDP, answer the bound peer only (PX4 SITL: udpin:127.0.0.1:14540)
     udp:HOST:PORT        alias of udpin
     udpout:HOST:PORT     send to HOST:PORT from an ephemeral (or given) local port
     tcp:HOST:PORT        connect to a TCP server (ArduPilot SITL: tcp:127.0.0.1:5760)
@@ -8,14 +8,25 @@
     serial:DEVICE:BAUD   a serial port in raw mode (serial:/dev/ttyACM0:921600); BAUD optional
 
 A link delivers received bytes to `on_data(data, source)` from the event loop (source names the
-peer, so a server can keep one parser per client) and reports loss through `on_lost(reason)`.
+peer, so a server can keep one parser per client; on UDP each call is one whole datagram) and
+reports loss through `on_lost(reason)`.
+
+Peer binding (udpin): nothing is sent until the owner calls `link.bind_peer(source)` with the
+source of a frame it trusts (the daemon: the autopilot's HEARTBEAT). From then on replies go to
+that address only, and datagrams from any other address are counted (`stats.rx_foreign`) and
+ignored, until the peer has been silent for `peer_timeout_s`; only then may another source be
+bound. An optional allow-list (addresses or networks) refuses other senders on udpin and tcpin
+before anything is parsed (`stats.rx_refused`). A udpout link hears only the address it sends
+to.
 """
 
 from __future__ import annotations
 
 import asyncio
 import contextlib
+import ipaddress
 import os
+import socket
 import termios
 import tty
 from collections.abc import Callable
@@ -26,6 +37,8 @@ OnLost = Callable[[str], None]
 
 _KINDS = ("udpin", "udpout", "tcp", "tcpin", "serial")
 _MAX_BUFFERED_BYTES = 1 << 20  # per socket link, beyond which send() drops (counted)
+# A bound udpin peer silent this long may be replaced (the daemon's default link timeout).
+PEER_TIMEOUT_S = 3.0
 
 
 class LinkUrlError(ValueError):
@@ -39,6 +52,11 @@ class Endpoint:
     port: int = 0
     device: str = ""
     baud: int = 57600
+
+    @property
+    def datagrams(self) -> bool:
+        """UDP: each receive is one whole datagram (parse it on its own)."""
+        return self.kind in ("udpin", "udpout")
 
     def __str__(self) -> str:
         if self.kind == "serial":
@@ -84,11 +102,39 @@ def parse_url(url: str) -> Endpoint:
     return Endpoint(kind, host=host, port=int(port))
 
 
+class AllowList:
+    """Addresses and networks (`127.0.0.1`, `10.0.0.0/24`, `::1`) a listening link accepts."""
+
+    def __init__(self, entries: object) -> None:
+        if isinstance(entries, str) or not hasattr(entries, "__iter__"):
+            raise LinkUrlError(f"allow-list: expected a list of addresses, got {entries!r}")
+        nets = []
+        for e in entries:  # type: ignore[attr-defined]
+            try:
+                nets.append(ipaddress.ip_network(str(e).strip(), strict=False))
+            except ValueError:
+                raise LinkUrlError(
+                    f"allow-list: {e!r} is not an IP address or network (e.g. 10.0.0.0/24)"
+                ) from None
+        self.networks = tuple(nets)
+
+    def __contains__(self, host: object) -> bool:
+        try:
+            addr = ipaddress.ip_address(str(host).split("%", 1)[0])
+        except ValueError:
+            return False
+        if isinstance(addr, ipaddress.IPv6Address) and addr.ipv4_mapped is not None:
+            addr = addr.ipv4_mapped
+        return any(addr in n for n in self.networks)
+
+
 @dataclass
 class LinkStats:
     rx_bytes: int = 0
     tx_bytes: int = 0
-    tx_dropped: int = 0  # nothing to send to yet (udpin before any peer), or write failed
+    tx_dropped: int = 0  # nothing to send to yet (udpin before a peer is bound), or write failed
+    rx_foreign: int = 0  # datagrams from an address other than the peer: ignored
+    rx_refused: int = 0  # datagrams or TCP clients from outside the allow-list: ignored
 
 
 @dataclass(eq=False)
@@ -101,6 +147,22 @@ class Link:
     _close: Callable[[], None] | None = None
     closed: bool = False
     local_port: int = 0
+    _bind: Callable[[object], bool] | None = None
+    _peer: Callable[[], object] | None = None
+
+    @property
+    def datagrams(self) -> bool:
+        return self.endpoint.datagrams
+
+    @property
+    def peer(self) -> object:
+        """Where replies go: the bound (udpin) or fixed (udpout) address; None otherwise."""
+        return self._peer() if self._peer is not None else None
+
+    def bind_peer(self, source: object) -> bool:
+        """udpin: answer `source` only (see the module docstring). True when `source` is the
+        peer now; False when another peer is bound and alive. Other kinds: always True."""
+        return self._bind(source) if self._bind is not None else True
 
     def send(self, data: bytes) -> None:
         if self.closed or self._send is None or not self._send(data):
@@ -116,20 +178,54 @@ class Link:
 
 
 class _Udp(asyncio.DatagramProtocol):
-    def __init__(self, link: Link, on_data: OnData, fixed_peer: tuple | None) -> None:
+    def __init__(
+        self,
+        link: Link,
+        on_data: OnData,
+        fixed_peer: tuple | None,
+        allow: AllowList | None,
+        peer_timeout_s: float,
+    ) -> None:
         self.link, self.on_data = link, on_data
         self.peer = fixed_peer
         self.fixed = fixed_peer is not None
+        self.allow = allow
+        self.peer_timeout_s = peer_timeout_s
+        self.peer_heard_s = float("-inf")
         self.transport: asyncio.DatagramTransport | None = None
+        self._clock = asyncio.get_running_loop().time
 
     def connection_made(self, transport: asyncio.BaseTransport) -> None:
         self.transport = transport  # type: ignore[assignment]
 
+    def _peer_alive(self) -> bool:
+        return self._clock() - self.peer_heard_s < self.peer_timeout_s
+
     def datagram_received(self, data: bytes, addr: tuple) -> None:
-        if not self.fixed:
-            self.peer = addr
-        self.link.stats.rx_bytes += len(data)
+        stats = self.link.stats
+        if self.allow is not None and addr[0] not in self.allow:
+            stats.rx_refused += 1
+            return
+        if self.fixed:
+            if addr[:2] != self.peer[:2]:  # type: ignore[index]
+                stats.rx_foreign += 1
+                return
+        elif addr == self.peer:
+            self.peer_heard_s = self._clock()
+        elif self.peer is not None and self._peer_alive():
+            stats.rx_foreign += 1
+            return
+        stats.rx_bytes += len(data)
         self.on_data(data, addr)
+
+    def bind(self, source: object) -> bool:
+        if self.fixed:
+            return True
+        if source != self.peer and self.peer is not None and self._peer_alive():
+            return False
+        self.peer = source  # type: ignore[assignment]
+        self.peer_heard_s = self._clock()
+        return True
 
     def error_received(self, exc: Exception) -> None:
         # ICMP port unreachable while the peer is not up yet: not a lost link for UDP.
@@ -146,16 +242,26 @@ class _Udp(asyncio.DatagramProtocol):
         return True
 
 
-async def _open_udp(ep: Endpoint, on_data: OnData, local_port: int | None) -> Link:
+async def _open_udp(
+    ep: Endpoint,
+    on_data: OnData,
+    local_port: int | None,
+    allow: AllowList | None,
+    peer_timeout_s: float,
+) -> Link:
     loop = asyncio.get_running_loop()
     link = Link(ep)
     if ep.kind == "udpin":
-        proto = _Udp(link, on_data, None)
+        proto = _Udp(link, on_data, None, allow, peer_timeout_s)
         transport, _ = await loop.create_datagram_endpoint(
             lambda: proto, local_addr=(ep.host, ep.port)
         )
     else:
-        proto = _Udp(link, on_data, (ep.host, ep.port))
+        # Resolved once, so replies can be matched against the address we send to.
+        infos = await loop.getaddrinfo(
+            ep.host, ep.port, family=socket.AF_INET, type=socket.SOCK_DGRAM
+        )
+        proto = _Udp(link, on_data, infos[0][4][:2], None, peer_timeout_s)
         local = (
             "0.0.0.0" if ep.host not in ("127.0.0.1", "localhost") else "127.0.0.1",
             local_port or 0,
@@ -163,6 +269,8 @@ async def _open_udp(ep: Endpoint, on_data: OnData, local_port: int | None) -> Li
         transport, _ = await loop.create_datagram_endpoint(lambda: proto, local_addr=local)
     link._send = proto.send
     link._close = transport.close
+    link._bind = proto.bind
+    link._peer = lambda: proto.peer
     link.local_port = transport.get_extra_info("sockname")[1]
     return link
 
@@ -222,13 +330,17 @@ async def _open_tcp(ep: Endpoint, on_data: OnData, on_lost: OnLost) -> Link:
     return link
 
 
-async def _open_tcp_server(ep: Endpoint, on_data: OnData) -> Link:
+async def _open_tcp_server(ep: Endpoint, on_data: OnData, allow: AllowList | None) -> Link:
     link = Link(ep)
     clients: dict[object, asyncio.StreamWriter] = {}
     tasks: set[asyncio.Task] = set()
 
     async def handle(reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
         peer = writer.get_extra_info("peername")
+        if allow is not None and (not peer or peer[0] not in allow):
+            link.stats.rx_refused += 1
+            writer.close()
+            return
         clients[peer] = writer
         try:
             await _pump(reader, link, on_data, peer, lambda _r: None)
@@ -350,17 +462,23 @@ async def open_link(
     on_lost: OnLost | None = None,
     *,
     local_port: int | None = None,
+    allow: object = None,
+    peer_timeout_s: float = PEER_TIMEOUT_S,
 ) -> Link:
-    """Open a link. Raises LinkUrlError for a bad URL and OSError when it cannot be opened.
+    """Open a link. Raises LinkUrlError for a bad URL or allow-list and OSError when it cannot
+    be opened.
 
     `local_port` fixes the source port of a `udpout` link (PX4 SITL sends from 14580).
+    `allow`: addresses/networks a udpin or tcpin link accepts (None or empty: any).
+    `peer_timeout_s`: silence after which a bound udpin peer may be replaced.
     """
     ep = parse_url(url_or_endpoint) if isinstance(url_or_endpoint, str) else url_or_endpoint
     lost = on_lost or (lambda _reason: None)
+    allowed = AllowList(allow) if allow else None
     if ep.kind in ("udpin", "udpout"):
-        return await _open_udp(ep, on_data, local_port)
+        return await _open_udp(ep, on_data, local_port, allowed, peer_timeout_s)
     if ep.kind == "tcp":
         return await _open_tcp(ep, on_data, lost)
     if ep.kind == "tcpin":
-        return await _open_tcp_server(ep, on_data)
+        return await _open_tcp_server(ep, on_data, allowed)
     return await _open_serial(ep, on_data, lost)

@@ -17,6 +17,8 @@ from typing import Any
 
 import yaml
 
+from genex_companion.mavlink.transport import AllowList, LinkUrlError
+
 DEFAULT_CONFIG_PATH = Path(__file__).resolve().parents[2] / "config" / "companion.yaml"
 ENGAGE_MODES = ("auto", "operator")
 SPEED_POLICIES = ("fit", "refuse")
@@ -38,9 +40,11 @@ class ConnectionConfig:
     heartbeat_period_s: our HEARTBEAT period. link_timeout_s: no autopilot HEARTBEAT for this
     long = link lost. reconnect_period_s: wait between reconnection attempts.
     signing_key_hex: 64 hex digits (32 bytes) to sign MAVLink 2 traffic, or null.
+    allow_from: addresses or networks (`127.0.0.1`, `10.0.0.0/24`) a listening URL accepts
+    datagrams from; empty: any (the autopilot is still told apart by its HEARTBEAT).
     """
 
-    url: str = "udpin:0.0.0.0:14540"
+    url: str = "udpin:127.0.0.1:14540"
     system_id: int = 1
     component_id: int = 191
     target_system_id: int = 1
@@ -49,6 +53,7 @@ class ConnectionConfig:
     link_timeout_s: float = 3.0
     reconnect_period_s: float = 1.0
     signing_key_hex: str | None = None
+    allow_from: tuple[str, ...] = ()
 
     @property
     def signing_key(self) -> bytes | None:
@@ -280,6 +285,8 @@ def _check_signing_key(value: Any) -> bool:
 def _expected_type(default: Any, name: str) -> type | tuple[type, ...]:
     if name == "signing_key_hex":
         return (str, type(None))
+    if name == "allow_from":
+        return (list, tuple)
     if isinstance(default, bool):
         return bool
     if isinstance(default, int):
@@ -326,6 +333,8 @@ def parse_config(data: Any, source: str = "<config>") -> CompanionConfig:
                 )
                 if key == "signing_key_hex":
                     kind = "64 hex digits or null"
+                if key == "allow_from":
+                    kind = "a list of IP addresses or networks"
                 fail(fld, kind, v)
             if isinstance(v, float | int) and not isinstance(v, bool):
                 if not math.isfinite(v):
@@ -340,6 +349,12 @@ def parse_config(data: Any, source: str = "<config>") -> CompanionConfig:
                 fail(fld, _POSITIVE, v)
             if key == "signing_key_hex" and not _check_signing_key(v):
                 fail(fld, "64 hex digits or null", "<hidden>", show=False)
+            if key == "allow_from":
+                try:
+                    AllowList(v)
+                except LinkUrlError:
+                    fail(fld, "a list of IP addresses or networks (e.g. 10.0.0.0/24)", v)
+                v = tuple(str(a) for a in v)
             values[key] = v
         sections[name] = cls(**values)
     return CompanionConfig(**sections, source=source)

@@ -32,7 +32,7 @@ from genex_companion.mavlink.autopilot import (
     Autopilot,
     set_mode_params,
 )
-from genex_companion.mavlink.codec import MavCodec
+from genex_companion.mavlink.codec import MavCodec, RejectReport
 from genex_companion.mavlink.transport import Link, open_link, parse_url
 from genex_companion.mission import Mission
 from genex_companion.runtime.clock import PhaseLock, Samples, TickSchedule
@@ -116,8 +116,12 @@ class Daemon:
         self.clock = clock
         self.log = log or structlog.get_logger("genex.daemon")
         c = cfg.connection
-        self.codec = MavCodec(c.system_id, c.component_id, signing_key=c.signing_key)
         self.endpoint = parse_url(c.url)
+        self.codec = MavCodec(
+            c.system_id, c.component_id, signing_key=c.signing_key,
+            datagrams=self.endpoint.datagrams,
+        )  # fmt: skip
+        self._rejects = RejectReport()  # junk and refused frames: one log line per 5 s at most
         self.sup = Supervisor(State.CONNECTING, clock())
         self.filter = TelemetryFilter(cfg.telemetry, c.target_system_id, c.target_component_id)
         self.tlog = TlogWriter(tlog_path) if tlog_path else None
@@ -335,7 +339,10 @@ class Daemon:
         while not self._done.is_set():
             self._link_closed.clear()
             try:
-                self.link = await open_link(self.endpoint, self._on_data, self._on_lost)
+                self.link = await open_link(
+                    self.endpoint, self._on_data, self._on_lost,
+                    allow=self.cfg.connection.allow_from,
+                )  # fmt: skip
             except OSError as exc:
                 if failures == 0:
                     self.log.warning(
@@ -395,19 +402,22 @@ class Daemon:
 
     # ===================================================================== receive
 
-    def _on_data(self, data: bytes, _source: object) -> None:
+    def _on_data(self, data: bytes, source: object) -> None:
         try:
-            self._receive(data)
+            self._receive(data, source)
         except Exception as exc:
             # The event loop would log and swallow it, and the daemon would go on without
             # seeing mode changes or disarms: a bug here ends the run like one in the tick.
             self._crash = self._crash or exc
             self._done.set()
 
-    def _receive(self, data: bytes) -> None:
+    def _receive(self, data: bytes, source: object = None) -> None:
         now = self.clock()
         self._rx_cpu0 = time.thread_time()
-        for msg in self.codec.decode(data):
+        msgs = self.codec.decode(data, source)
+        if (rejected := self._rejects.due(now, self.codec.counters)) is not None:
+            self.log.warning("link_input_rejected", **rejected)
+        for msg in msgs:
             if self.tlog is not None:
                 self.tlog.write(msg.get_msgbuf())
             for listener in tuple(self._listeners):
@@ -417,6 +427,8 @@ class Daemon:
                 self._on_position(msg, now)
             elif kind == "HEARTBEAT":
                 self._on_heartbeat(msg, now)
+                if self.link is not None and self._is_target(msg):
+                    self.link.bind_peer(source)  # udpin: answer the autopilot only
             elif kind == "COMMAND_ACK":
                 self._on_ack(msg)
             elif kind == "ATTITUDE":
@@ -1056,6 +1068,8 @@ class Daemon:
         out["telemetry_rejected"] = dict(self.filter.rejected)
         out["foreign_heartbeats"] = self.foreign_heartbeats
         out["codec"] = self.codec.counters.as_dict()
+        if self.link is not None:
+            out["link"] = dict(self.link.stats.__dict__)
         out["guidance_errors"] = self.guidance_errors
         if final is not None:
             out["final_event"] = final.event.value

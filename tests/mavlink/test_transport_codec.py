@@ -77,7 +77,8 @@ def test_codec_with_signing_refuses_unsigned_and_wrongly_signed_frames():
     assert len(vehicle.decode(signed.encode(signed.command_long_encode(*cmd)))) == 1
     assert vehicle.decode(unsigned.encode(unsigned.command_long_encode(*cmd))) == []
     assert vehicle.decode(wrong.encode(wrong.command_long_encode(*cmd))) == []
-    assert vehicle.counters.rx_unsigned_refused == 2
+    assert vehicle.counters.rx_unsigned_refused == 1
+    assert vehicle.counters.rx_bad_signature == 1
 
 
 def test_codec_survives_random_bytes():
@@ -95,7 +96,11 @@ def test_codec_survives_random_bytes():
 async def _roundtrip(server_url: str, client_url_fmt: str) -> tuple[list[str], list[str]]:
     got_server: list[bytes] = []
     got_client: list[bytes] = []
-    server = await open_link(server_url, lambda d, _s: got_server.append(d))
+    def at_server(data: bytes, source: object) -> None:
+        got_server.append(data)
+        server.bind_peer(source)  # udpin answers only a bound peer
+
+    server = await open_link(server_url, at_server)
     client = await open_link(
         client_url_fmt.format(port=server.local_port), lambda d, _s: got_client.append(d)
     )

@@ -54,7 +54,8 @@ class Pair:
         self.vehicle = Vehicle(autopilot, cfg or config(), now_s=0.0)
         # The same unsigned-allowed ids as the real runner (HEARTBEAT, RADIO_STATUS, ...).
         self.rx = [
-            MavCodec(1, 1, signing_key=signing_key, unsigned_allowed_ids=UNSIGNED_ALLOWED)
+            MavCodec(1, 1, signing_key=signing_key, unsigned_allowed_ids=UNSIGNED_ALLOWED,
+                     datagrams=True)  # each send is one datagram, as over UDP
             for _ in range(links)
         ]
         self.tx = [MavCodec(1, 1, signing_key=signing_key) for _ in range(links)]
