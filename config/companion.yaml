@@ -5,9 +5,12 @@
 # faults: docs/safety.md.
 
 connection:
-  # pymavlink/MAVProxy-style URL. PX4 SITL: udpin:0.0.0.0:14540; ArduPilot SITL:
-  # tcp:127.0.0.1:5760; a flight controller on USB: serial:/dev/ttyACM0:921600.
-  url: udpin:0.0.0.0:14540
+  # pymavlink/MAVProxy-style URL. PX4 SITL and mavlink-router send to 127.0.0.1:14540, so
+  # listen on loopback only; bind another address only if the autopilot's traffic really
+  # arrives there (docs/daemon.md). ArduPilot SITL: tcp:127.0.0.1:5760; a flight controller
+  # on USB: serial:/dev/ttyACM0:921600. udpin answers only the address the autopilot's
+  # HEARTBEAT comes from; other senders are counted and ignored.
+  url: udpin:127.0.0.1:14540
   system_id: 1               # our MAVLink system id (the autopilot's, as companions use)
   component_id: 191          # our component id (MAV_COMP_ID_ONBOARD_COMPUTER range)
   target_system_id: 1        # the autopilot we fly; telemetry from any other id is rejected
@@ -16,6 +19,7 @@ connection:
   link_timeout_s: 3.0        # no autopilot HEARTBEAT for this long = link lost
   reconnect_period_s: 1.0    # wait between reconnection attempts (tcp, serial)
   signing_key_hex: null      # 64 hex digits: sign MAVLink 2 traffic with this 32-byte key
+  allow_from: []             # udpin/tcpin: only these addresses/networks (e.g. [10.0.0.2]); []: any
 
 engage:
   # operator: wait until the pilot arms and switches to OFFBOARD (PX4) / GUIDED (ArduPilot),

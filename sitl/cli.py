@@ -1,7 +1,7 @@
 """genex-sitl: the built-in MAVLink vehicle, a PX4 or ArduPilot Copter stand-in.
 
 PX4 flavor: like PX4 SITL, sends to UDP 127.0.0.1:14540 from local port 14580 (a companion
-listens with udpin:0.0.0.0:14540). ArduPilot flavor: like ArduPilot SITL, serves TCP
+listens with udpin:127.0.0.1:14540). ArduPilot flavor: like ArduPilot SITL, serves TCP
 127.0.0.1:5760. Runs in real time until SIGINT/SIGTERM (or --duration). See docs/sitl.md.
 """
 

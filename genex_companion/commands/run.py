@@ -8,7 +8,7 @@ once when someone else changes the mode, on a disarm or a landing, holds on stal
 a guidance error, keeps reconnecting after a link loss (never resuming by itself), and on
 SIGTERM/SIGINT holds and exits 0. Logs are JSON lines unless stdout is a terminal.
 
-Connection URLs: udpin:0.0.0.0:14540 (PX4 SITL), tcp:127.0.0.1:5760 (ArduPilot SITL),
+Connection URLs: udpin:127.0.0.1:14540 (PX4 SITL), tcp:127.0.0.1:5760 (ArduPilot SITL),
 udpout:HOST:PORT, tcpin:HOST:PORT, serial:/dev/ttyACM0:921600. Defaults and every tunable:
 config/companion.yaml (docs/daemon.md, docs/safety.md).
 

@@ -132,6 +132,7 @@ class SigningState:
 class _Stream:
     pending: bytearray = field(default_factory=bytearray)
     in_junk: bool = False  # the last byte seen was junk (one run, one count)
+    quiet_end: int = 0  # bytes before this index lie inside an unknown-id frame, not junk
 
 
 class MavCodec:
@@ -225,61 +226,72 @@ class MavCodec:
         """Drop a source's partial frame (a TCP client that went away)."""
         self._streams.pop(source, None)
 
-    def _junk(self, stream: _Stream, n: int) -> None:
-        if n <= 0:
+    def _junk(self, stream: _Stream, a: int, b: int) -> None:
+        """Bytes a..b of the buffer are not part of any frame (those an unknown-id frame
+        covers are not junk)."""
+        a = max(a, stream.quiet_end)
+        if b <= a:
             return
         if not stream.in_junk:
             self.counters.rx_bad_data += 1
             stream.in_junk = True
-        self.counters.rx_bad_bytes += n
+        self.counters.rx_bad_bytes += b - a
 
     def _parse(self, buf: bytearray, stream: _Stream, *, final: bool) -> list[MAVLinkMessage]:
-        """Split `buf` into frames. `final`: nothing follows (a datagram's end)."""
+        """Split `buf` into frames. `final`: nothing follows (a datagram's end).
+
+        A candidate frame that fails (impossible header, cut short, bad CRC) costs only its
+        start byte: parsing resumes at the next start byte inside it, so junk can delay the
+        frames behind it (by at most MAX_FRAME_BYTES on a stream) but never swallow them.
+        """
         out: list[MAVLinkMessage] = []
         i, n = 0, len(buf)
         stream.pending = bytearray()
         while i < n:
             j = _next_start(buf, i)
-            self._junk(stream, j - i)
+            self._junk(stream, i, j)
             if j >= n:
                 break
             need = _frame_length(buf, j)
-            if need is None:  # header not complete yet
+            if need is not None and need and j + need <= n:
+                frame = buf[j : j + need]
+            elif need is None or (need and not final):
+                # Header or frame not complete yet: wait for more of the stream; a datagram
+                # ends here, the rest of it is junk.
                 if final:
-                    self._junk(stream, n - j)
+                    self._junk(stream, j, n)
                 else:
-                    stream.pending = buf[j:]
+                    self._keep(stream, buf, j)
                 break
-            if need == 0 or (final and j + need > n):
+            else:
                 # Impossible header, or a datagram's frame cut short: resume at the next start
                 # byte inside it (a whole frame may sit there).
-                self._junk(stream, 1)
+                self._junk(stream, j, j + 1)
                 i = j + 1
                 continue
-            if j + need > n:
-                stream.pending = buf[j:]
-                break
-            frame = buf[j : j + need]
             msgid = frame[7] | (frame[8] << 8) | (frame[9] << 16) if frame[0] == _V2 else frame[5]
             if msgid not in mavlink2.mavlink_map:
-                # No CRC_EXTRA to check it against: trust the framing only when the next frame
-                # starts right after it (or the datagram ends there).
+                # No CRC_EXTRA to check it against. Its bytes are scanned for frames like junk
+                # (a bogus header must not hide the frames behind it), but when the next frame
+                # starts right after it (or the datagram ends there) it is counted as a frame
+                # of another dialect, not as junk.
                 after = j + need
                 if after == n and not final:
-                    stream.pending = buf[j:]
+                    self._keep(stream, buf, j)
                     break
                 if after == n or buf[after] in (_V1, _V2):
+                    if stream.quiet_end <= j:
+                        self.counters.rx_unknown_id += 1
                     stream.in_junk = False
-                    self.counters.rx_unknown_id += 1
-                    i = after
-                    continue
-                self._junk(stream, 1)
+                    stream.quiet_end = max(stream.quiet_end, after)
+                else:
+                    self._junk(stream, j, j + 1)
                 i = j + 1
                 continue
             try:
                 msg = self._unpacker.decode(frame)
             except Exception:  # bad CRC or a payload pymavlink cannot unpack
-                self._junk(stream, 1)
+                self._junk(stream, j, j + 1)
                 i = j + 1
                 continue
             stream.in_junk = False
@@ -290,8 +302,16 @@ class MavCodec:
                 continue
             msg._signed = verified  # only a signature checked against our key counts
             out.append(msg)
+        if not stream.pending:
+            stream.quiet_end = 0
         self.counters.rx_messages += len(out)
         return out
+
+    @staticmethod
+    def _keep(stream: _Stream, buf: bytearray, j: int) -> None:
+        """Carry buf[j:] over to the next read (always < MAX_FRAME_BYTES)."""
+        stream.pending = buf[j:]
+        stream.quiet_end = max(0, stream.quiet_end - j)
 
     def _judge(self, frame: bytearray, msgid: int) -> tuple[str | None, bool]:
         """(the counter that refuses the frame or None, whether its signature was verified)."""

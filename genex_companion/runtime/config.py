@@ -33,7 +33,7 @@ class ConfigError(ValueError):
 class ConnectionConfig:
     """MAVLink link and identities.
 
-    url: pymavlink-style URL (udpin:0.0.0.0:14540, tcp:127.0.0.1:5760, serial:/dev/ttyACM0:921600).
+    url: pymavlink-style URL (udpin:127.0.0.1:14540, tcp:127.0.0.1:5760, serial:/dev/ttyACM0).
     system_id / component_id: our own ids (191 = MAV_COMP_ID_ONBOARD_COMPUTER... range).
     target_system_id / target_component_id: the autopilot we fly; telemetry from anyone else is
     rejected and counted.
