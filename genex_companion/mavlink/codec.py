@@ -295,6 +295,9 @@ class MavCodec:
                 i = j + 1
                 continue
             stream.in_junk = False
+            # A valid frame inside an "unknown-id frame" shows that one was a bogus header:
+            # what follows is judged as junk again.
+            stream.quiet_end = min(stream.quiet_end, j)
             i = j + need
             refused, verified = self._judge(frame, msgid)
             if refused is not None:
