@@ -356,6 +356,8 @@ class MavCodec:
 
 def _next_start(buf: bytearray, i: int) -> int:
     """Index of the next 0xFD/0xFE at or after i (len(buf) when none)."""
+    if buf[i] in (_V1, _V2):  # the usual case: frames back to back
+        return i
     a = buf.find(b"\xfd", i)
     b = buf.find(b"\xfe", i)
     if a < 0:

@@ -235,3 +235,36 @@ def test_tcp_receive_handler_failure_is_reported_as_a_lost_link():
     # THEN the link says it is lost (and why) instead of going silently deaf
     lost, closed = asyncio.run(scenario())
     assert lost and "handler bug" in lost[0] and closed
+
+
+def test_stream_state_is_bounded_per_source():
+    # GIVEN a stream codec holding half a frame for each of 1000 TCP clients
+    rx = MavCodec(1, 1, max_sources=16)
+    half = _heartbeat(MavCodec(2, 1))[:7]
+    for k in range(1000):
+        rx.decode(half, ("127.0.0.1", 20000 + k))
+    # THEN it keeps the 16 most recent; a client's frame split over two reads still decodes
+    assert rx.sources == 16
+    frame = _heartbeat(MavCodec(2, 1))
+    assert rx.decode(frame[:5], "late") == []
+    assert [m.get_type() for m in rx.decode(frame[5:], "late")] == ["HEARTBEAT"]
+
+
+def test_reject_report_is_rate_limited_and_says_what_was_rejected():
+    from genex_companion.mavlink.codec import RejectReport
+
+    rx, report = MavCodec(1, 1, datagrams=True), RejectReport(period_s=5.0)
+    # GIVEN junk arriving every 10 ms for 12 s
+    lines = []
+    for k in range(1200):
+        rx.decode(b"\xfe\x1c\x00\x01\x01\x20")
+        if (r := report.due(k * 0.01, rx.counters)) is not None:
+            lines.append(r)
+    # THEN at most one report per 5 s, each with the counts since the previous one
+    assert len(lines) == 3
+    assert lines[1] == {"rx_bad_data": 500, "rx_bad_bytes": 3000}
+    # AND nothing is lost between reports; no news, no line
+    rest = report.due(100.0, rx.counters)
+    assert rest is not None
+    assert sum(r["rx_bad_data"] for r in [*lines, rest]) == 1200
+    assert report.due(200.0, rx.counters) is None
