@@ -341,3 +341,26 @@ def test_a_signed_arm_replayed_from_a_new_port_is_refused_by_the_vehicle(tmp_pat
     assert got2 is None and got1 is None
     assert fresh == 0
     assert not armed_at_end
+
+
+def test_junk_from_a_port_does_not_swallow_that_ports_next_command_at_the_vehicle(tmp_path):
+    # GIVEN the PX4 vehicle with a udpin GCS port, and a GCS (unsigned) on one local port
+    port = free_port()
+    args = sitl_args("px4", free_port(), None, ["--listen", f"udpin:127.0.0.1:{port}"])
+    with Procs() as procs:
+        procs.start("sitl", args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        codec = MavCodec(255, 190)
+        gcs = SignedGcs(port, codec)
+        gcs.rx = MavCodec(255, 190, datagrams=True)
+        time.sleep(1.5)
+        answered = 0
+        for k in range(20):
+            # WHEN every command comes right after a datagram holding half a frame (the case
+            # that used to swallow the command)
+            frame = codec.encode(codec.command_long_encode(1, 1, 512, 0, 148, *(0,) * 6))
+            gcs.send_raw(frame[: 10 + k % 8])
+            gcs.send_raw(frame)
+            answered += gcs.ack(512, 1.0) == 0
+        gcs.close()
+    # THEN every command is answered
+    assert answered == 20
