@@ -129,10 +129,15 @@ def test_stream_mode_keeps_sources_apart(a, b, cut):
     _assert_in_order([x for kind, x in b if kind == "ok"], got_b)
 
 
+# One fixed wall clock for sender and receiver: frames signed at import are not "stale" when a
+# slow run reaches this test minutes later.
+NOW_S = 1_800_000_000.0
+
+
 def _signed_frames() -> tuple[list[bytes], list[bytes]]:
-    genuine = MavCodec(1, 1, signing_key=KEY)
+    genuine = MavCodec(1, 1, signing_key=KEY, wall_clock=lambda: NOW_S)
     forger = MavCodec(1, 1, signing_key=bytes(32))  # same ids, wrong key
-    far_future = signing_timestamp_now() + 10 * 365 * 86400 * 100_000
+    far_future = signing_timestamp_now(NOW_S) + 10 * 365 * 86400 * 100_000
     forger.mav.signing.timestamp = far_future
     forged = _frames(forger, 6)
     return _frames(genuine, 40), forged
@@ -150,7 +155,7 @@ def test_forged_far_future_frames_never_block_the_genuine_stream(order, datagram
     # GIVEN a signing receiver and the genuine sender's frames in order, with forged frames
     # (the same system/component and link id, a wrong key, timestamps ten years ahead) put
     # anywhere between them
-    rx = MavCodec(255, 190, signing_key=KEY, datagrams=datagrams)
+    rx = MavCodec(255, 190, signing_key=KEY, datagrams=datagrams, wall_clock=lambda: NOW_S)
     expected, got, g = [], [], 0
     for forged_first, f in order:
         if forged_first:
