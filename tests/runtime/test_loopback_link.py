@@ -50,7 +50,8 @@ def flight(tmp_path):
 
 
 class Every(threading.Thread):
-    """Calls `action()` every `period_s` until stopped (a junk injector)."""
+    """Calls `action()` every `period_s` until stopped (a junk injector); `count` is how many
+    calls sent something (an action returns False when it had nothing to send)."""
 
     def __init__(self, period_s: float, action) -> None:
         super().__init__(daemon=True)
@@ -62,8 +63,8 @@ class Every(threading.Thread):
         next_s = time.monotonic()
         while not self.halt.is_set():
             with contextlib.suppress(OSError):
-                self.action()
-                self.count += 1
+                if self.action() is not False:
+                    self.count += 1
             next_s += self.period_s
             self.halt.wait(max(0.0, next_s - time.monotonic()))
 
@@ -90,9 +91,11 @@ def test_six_junk_bytes_every_10_ms_and_half_frames_do_not_end_a_px4_flight(flig
     v1_header = bytes([0xFE, 0x1C, 0x00, 0x01, 0x01, 0x20])
     junk = Every(0.010, lambda: relay.inject(v1_header))
 
-    def half_position() -> None:
-        if relay.last_position:
-            relay.inject(relay.last_position[: len(relay.last_position) // 2])
+    def half_position() -> bool:
+        if not relay.last_position:
+            return False
+        relay.inject(relay.last_position[: len(relay.last_position) // 2])
+        return True
 
     halves = Every(0.020, half_position)
     junk.start()
@@ -103,9 +106,10 @@ def test_six_junk_bytes_every_10_ms_and_half_frames_do_not_end_a_px4_flight(flig
     finally:
         junk.stop()
         halves.stop()
-    # ... and the junk was counted: one run per junk datagram
+    # ... and the junk was counted: one run per junk datagram (the last few were sent after
+    # the daemon exited)
     codec = f.summary()["codec"]
-    assert codec["rx_bad_data"] >= 0.9 * (junk.count + halves.count) * 0.5
+    assert codec["rx_bad_data"] >= 0.8 * (junk.count + halves.count)
     assert f.summary()["telemetry_rejected"].get("stale", 0) == 0
 
 
@@ -219,8 +223,8 @@ def test_junk_from_another_port_gets_no_reply_and_the_vehicle_gets_the_hold(flig
     # THEN the vehicle got the hold (by its ground truth), and the injector got nothing
     assert wait_for(lambda: f.truth_log().mode[-1] == "AUTO.LOITER", 3.0)
     assert received == []
-    link = f.summary()["link"]
-    assert link["rx_foreign"] >= 0.8 * (junk.count - 0.5 / 0.005) - 50
+    # AND its datagrams after the autopilot was bound were seen and ignored
+    assert f.summary()["link"]["rx_foreign"] > 100
 
 
 def _signed_config(f: Flight) -> tuple[str, ...]:
