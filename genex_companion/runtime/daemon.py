@@ -342,6 +342,7 @@ class Daemon:
                 self.link = await open_link(
                     self.endpoint, self._on_data, self._on_lost,
                     allow=self.cfg.connection.allow_from,
+                    peer_timeout_s=self.cfg.connection.link_timeout_s,
                 )  # fmt: skip
             except OSError as exc:
                 if failures == 0:
