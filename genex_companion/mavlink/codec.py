@@ -154,6 +154,8 @@ class MavCodec:
         serial): a byte stream per source, a partial frame carried over to the next call.
     max_sources:
         Stream mode: sources whose partial frame is kept; the least recently heard is dropped.
+    wall_clock:
+        UNIX seconds, for signing timestamps (tests pass a fixed clock); unused with `signing`.
     """
 
     def __init__(
