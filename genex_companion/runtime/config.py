@@ -19,6 +19,7 @@ from typing import Any
 from genex_companion.files.errors import FileError
 from genex_companion.files.fields import Fields
 from genex_companion.files.yaml12 import load_yaml
+from genex_companion.mavlink.transport import AllowList, LinkUrlError
 
 DEFAULT_CONFIG_PATH = Path(__file__).resolve().parents[2] / "config" / "companion.yaml"
 ENGAGE_MODES = ("auto", "operator")
@@ -34,16 +35,18 @@ class ConfigError(FileError):
 class ConnectionConfig:
     """MAVLink link and identities.
 
-    url: pymavlink-style URL (udpin:0.0.0.0:14540, tcp:127.0.0.1:5760, serial:/dev/ttyACM0:921600).
+    url: pymavlink-style URL (udpin:127.0.0.1:14540, tcp:127.0.0.1:5760, serial:/dev/ttyACM0).
     system_id / component_id: our own ids (191 = MAV_COMP_ID_ONBOARD_COMPUTER... range).
     target_system_id / target_component_id: the autopilot we fly; telemetry from anyone else is
     rejected and counted.
     heartbeat_period_s: our HEARTBEAT period. link_timeout_s: no autopilot HEARTBEAT for this
     long = link lost. reconnect_period_s: wait between reconnection attempts.
     signing_key_hex: 64 hex digits (32 bytes) to sign MAVLink 2 traffic, or null.
+    allow_from: addresses or networks (`127.0.0.1`, `10.0.0.0/24`) a listening URL accepts
+    datagrams from; empty: any (the autopilot is still told apart by its HEARTBEAT).
     """
 
-    url: str = "udpin:0.0.0.0:14540"
+    url: str = "udpin:127.0.0.1:14540"
     system_id: int = 1
     component_id: int = 191
     target_system_id: int = 1
@@ -52,6 +55,7 @@ class ConnectionConfig:
     link_timeout_s: float = 3.0
     reconnect_period_s: float = 1.0
     signing_key_hex: str | None = None
+    allow_from: tuple[str, ...] = ()
 
     @property
     def signing_key(self) -> bytes | None:
@@ -343,6 +347,14 @@ def _value(F: Fields, fld: str, key: str, v: Any, default: Any) -> Any:
         if not _check_signing_key(v):
             F.fail(fld, "64 hex digits or null")  # never echo a key, even a malformed one
         return v
+    if key == "allow_from":
+        want = "a list of IP addresses or networks (e.g. 10.0.0.0/24)"
+        F.sequence(v, fld, want)
+        try:
+            AllowList(v)
+        except (LinkUrlError, TypeError, ValueError):
+            F.fail(fld, want, v)
+        return tuple(str(a) for a in v)
     if isinstance(v, bool) and not isinstance(default, bool):
         F.fail(fld, "a string" if isinstance(default, str) else "a number", v)
     if isinstance(default, bool):
