@@ -250,7 +250,11 @@ def test_a_forged_far_future_signed_frame_does_not_block_the_genuine_link(flight
     for c in (as_vehicle, as_daemon):
         c.mav.signing.timestamp = signing_timestamp_now() + FAR_FUTURE
 
-    def forge() -> None:
+    daemon = f.procs.procs["daemon"]
+
+    def forge() -> bool:
+        if daemon.poll() is not None:
+            return False  # the daemon has exited: nothing sent now can be counted by it
         relay.inject(as_vehicle.encode(as_vehicle.heartbeat_encode(2, 12, 0x81, 0, 4)))
         relay.inject(
             as_vehicle.encode(as_vehicle.local_position_ned_encode(0, 0, 0, -3, 0, 0, 0))
@@ -259,6 +263,7 @@ def test_a_forged_far_future_signed_frame_does_not_block_the_genuine_link(flight
             frame = as_daemon.encode(as_daemon.command_long_encode(1, 1, 400, 0, 0, 21196,
                                                                    0, 0, 0, 0, 0))  # fmt: skip
             relay.vehicle_side.sendto(frame, relay.vehicle_addr)
+        return True
 
     forge()
     forger = Every(0.5, forge)
@@ -269,7 +274,7 @@ def test_a_forged_far_future_signed_frame_does_not_block_the_genuine_link(flight
     finally:
         forger.stop()
     # (the forged force-disarm at the vehicle would have ended the flight had it been obeyed)
-    # (minus the rounds sent before the daemon's socket was open or after it exited)
+    # (minus the rounds sent before the daemon's socket was open, or while it was exiting)
     assert f.summary()["codec"]["rx_bad_signature"] >= 2 * (forger.count - 2)
     assert f.summary()["codec"]["rx_replayed"] == 0
 
