@@ -31,8 +31,8 @@ engage:
 
 tick:
   rate_hz: 50.0              # the guidance tick (sustainable at 200 Hz)
-  spin_s: 0.0012             # wake this early and spin to the deadline (asyncio timers are
-                             # 1 ms granular); 0 = no spin, ~0.5 ms more jitter, less CPU
+  precise_sleep_s: 0.0012    # asyncio timers are 1 ms granular: its sleep ends this early and
+                             # one high-resolution OS sleep covers the rest (never a spin)
   max_sleep_s: 0.004         # the wait between ticks is cut into sleeps of at most this: a
                              # CPU left idle longer is slow to wake on a virtual machine
   status_period_s: 1.0       # periodic status log line
@@ -42,7 +42,13 @@ telemetry:
   stale_s: 0.5               # a state older than this is absent: the vehicle is told to hold
   max_position_jump_m: 1.0   # a sample further than this from the previous one's prediction ...
   max_velocity_jump_m_s: 1.5 # ... or a velocity change this much beyond what ...
-  max_accel_m_s2: 12.0       # ... this acceleration explains is rejected (and counted)
+  max_accel_m_s2: 12.0       # ... this acceleration explains is rejected (and counted); the
+                             # interval is the arrival time (monotonic), not the sender's clock
+  trust_samples: 3           # after link-up this many consecutive samples must agree before
+                             # the state is trusted (1-50)
+  area_margin_m: 100.0       # samples further than this outside the mission's box (start,
+                             # destination, obstacles) are rejected (1-10000 m)
+  trust_timeout_s: 10.0      # samples arriving but none trusted this long: exit 1 (1-600 s)
 
 vehicle:
   # The real limits of the airframe (ArduCopter at ANGLE_MAX 30 deg saturates near 4 m/s^2).
@@ -98,3 +104,7 @@ keepout:
   origin_timeout_s: 15.0     # wait this long for GPS_GLOBAL_ORIGIN / HOME_POSITION
   fence_timeout_s: 1.5       # resend a fence request after this long without an answer ...
   fence_retries: 5           # ... at most this many times
+
+planning:
+  timeout_s: 30.0            # keep-out set-up plus route planning from the live state; past
+                             # this the planning is cancelled and the run exits 1 (1-600 s)

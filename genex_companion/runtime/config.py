@@ -3,7 +3,7 @@
 Every tunable of the runtime lives here with its unit in its name; the YAML file documents each
 one. A bad file gives one ConfigError naming the file, the field and what was expected.
 Sections: connection, engage, tick, telemetry, vehicle, speed, control, takeoff, brake, keepout,
-logging.
+planning.
 """
 
 from __future__ import annotations
@@ -74,13 +74,14 @@ class EngageConfig:
 
 @dataclass(frozen=True)
 class TickConfig:
-    """rate_hz: the fixed guidance tick (50 default, 200 sustainable). spin_s: the tick wakes this
-    much early and spins to its deadline (asyncio timers have 1 ms granularity); 0 disables.
+    """rate_hz: the fixed guidance tick (50 default, 200 sustainable). precise_sleep_s: asyncio
+    timers have 1 ms granularity, so the tick's asyncio sleep ends this much before the deadline
+    and one high-resolution OS sleep covers the rest (no busy-wait); 0 disables.
     max_sleep_s: the wait between ticks is cut into sleeps of at most this (a CPU left idle
     longer is slow to wake on a virtual machine). status_period_s: periodic status log."""
 
     rate_hz: float = 50.0
-    spin_s: float = 0.0012
+    precise_sleep_s: float = 0.0012
     max_sleep_s: float = 0.004
     status_period_s: float = 1.0
 
@@ -94,13 +95,20 @@ class TelemetryConfig:
     """rate_hz: LOCAL_POSITION_NED / ATTITUDE rate asked for with SET_MESSAGE_INTERVAL (0 = the
     tick rate). stale_s: a state older than this counts as absent. max_position_jump_m /
     max_velocity_jump_m_s: allowed deviation of a sample from the prediction of the previous one
-    (beyond what max_accel_m_s2 explains). max_accel_m_s2: bound on real acceleration."""
+    (beyond what max_accel_m_s2 explains), judged on the arrival time. max_accel_m_s2: bound on
+    real acceleration. trust_samples: after link-up, this many consecutive samples must agree
+    (within the jump bounds) before the first is trusted. area_margin_m: samples further than
+    this outside the mission's box (start, destination, obstacles) are rejected. trust_timeout_s:
+    samples arriving but none trusted for this long ends the run (exit 1)."""
 
     rate_hz: float = 0.0
     stale_s: float = 0.5
     max_position_jump_m: float = 1.0
     max_velocity_jump_m_s: float = 1.5
     max_accel_m_s2: float = 12.0
+    trust_samples: int = 3
+    area_margin_m: float = 100.0
+    trust_timeout_s: float = 10.0
 
 
 @dataclass(frozen=True)
@@ -197,6 +205,14 @@ class KeepoutConfig:
 
 
 @dataclass(frozen=True)
+class PlanningConfig:
+    """timeout_s: the keep-out set-up and the route planning from the live state together end
+    (cancelled, exit 1) when they take longer than this."""
+
+    timeout_s: float = 30.0
+
+
+@dataclass(frozen=True)
 class CompanionConfig:
     connection: ConnectionConfig = field(default_factory=ConnectionConfig)
     engage: EngageConfig = field(default_factory=EngageConfig)
@@ -208,6 +224,7 @@ class CompanionConfig:
     takeoff: TakeoffConfig = field(default_factory=TakeoffConfig)
     brake: BrakeConfig = field(default_factory=BrakeConfig)
     keepout: KeepoutConfig = field(default_factory=KeepoutConfig)
+    planning: PlanningConfig = field(default_factory=PlanningConfig)
     source: str = field(default="<defaults>", compare=False)
 
     def with_overrides(
@@ -239,6 +256,7 @@ _SECTIONS: dict[str, type] = {
     "takeoff": TakeoffConfig,
     "brake": BrakeConfig,
     "keepout": KeepoutConfig,
+    "planning": PlanningConfig,
 }
 
 # (section.field) -> (test, what was expected). Numbers are also checked finite.
@@ -252,7 +270,7 @@ _RULES: dict[str, tuple[Any, str]] = {
     "engage.mode": (lambda v: v in ENGAGE_MODES, f"one of {', '.join(ENGAGE_MODES)}"),
     "engage.command_retries": (lambda v: v >= 0, "an integer >= 0"),
     "tick.rate_hz": (lambda v: 1.0 <= v <= 1000.0, "a rate between 1 and 1000 Hz"),
-    "tick.spin_s": (lambda v: 0.0 <= v <= 0.005, "a number between 0 and 0.005"),
+    "tick.precise_sleep_s": (lambda v: 0.0 <= v <= 0.005, "a number between 0 and 0.005"),
     "tick.max_sleep_s": (lambda v: 0.001 <= v <= 1.0, "a number between 0.001 and 1"),
     "telemetry.rate_hz": (lambda v: 0.0 <= v <= 1000.0, "a rate between 0 and 1000 Hz"),
     "speed.policy": (lambda v: v in SPEED_POLICIES, f"one of {', '.join(SPEED_POLICIES)}"),
@@ -270,6 +288,10 @@ _RULES: dict[str, tuple[Any, str]] = {
         f"one of {', '.join(OBSTACLES_FROM)}",
     ),
     "keepout.fence_retries": (lambda v: v >= 0, "an integer >= 0"),
+    "telemetry.trust_samples": (lambda v: 1 <= v <= 50, "an integer 1-50"),
+    "telemetry.area_margin_m": (lambda v: 1.0 <= v <= 10_000.0, "a distance 1-10000 m"),
+    "telemetry.trust_timeout_s": (lambda v: 1.0 <= v <= 600.0, "a number between 1 and 600"),
+    "planning.timeout_s": (lambda v: 1.0 <= v <= 600.0, "a number between 1 and 600"),
 }
 
 

@@ -18,7 +18,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 from genex_companion.core.gates import gate_final_direction
-from genex_companion.core.geometry import clearance_m
+from genex_companion.core.geometry import Obstacle, clearance_m
 from genex_companion.core.guidance import GuidanceParams, Waypoint
 from genex_companion.core.planner import NoRouteError, plan_route
 from genex_companion.core.simulator import fly, speed_for_accel_limit
@@ -41,6 +41,8 @@ class FlightPlan:
     cruise_speed_m_s: flown speed; mission_speed_m_s: the file's; fitted_speed_m_s: where the
     fly-out peak equals the budget (inf: no limit binds). predicted_peak_accel_m_s2: fly-out
     peak of the GENEX+barrier command at the cruise speed. gates: obstacle pairs (1-based).
+    obstacles: the obstacles the route was planned against (after keep-out placement): the
+    flight's guidance and clearance use these, never a second copy.
     """
 
     dim: int
@@ -58,6 +60,7 @@ class FlightPlan:
     gates: tuple[tuple[int, int], ...]
     guidance: GuidanceParams
     speed_limited: bool
+    obstacles: tuple[Obstacle, ...] = ()  # what it was planned against (the flight's one set)
 
 
 def takeoff_altitude_m(mission: Mission, cfg: CompanionConfig) -> float:
@@ -202,6 +205,7 @@ def prepare_flight(
         gates=gates,
         guidance=params,
         speed_limited=speed < mission_speed,
+        obstacles=tuple(mission.obstacles),
     )
 
 

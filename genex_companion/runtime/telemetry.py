@@ -1,11 +1,14 @@
 """Telemetry validation: LOCAL_POSITION_NED and HEARTBEAT in, a trusted vehicle state out (pure).
 
 A sample is rejected, and counted by reason, when it comes from another system/component, holds
-a NaN or infinity, is older than the last one, or jumps: its position or velocity is further
-from what the previous sample predicts than the configured bounds (plus what the vehicle's
-largest real acceleration explains over the interval). A jump is never "learned": later samples
-are still compared with the last trusted one, so after an estimator reset the state goes stale
-and the daemon holds, instead of flying on a new origin. Time is passed in.
+a NaN or infinity, lies outside the mission's area (its box plus `area_margin_m`), is older than
+the last one (the autopilot's time_boot_ms), or jumps: its position or velocity is further from
+what the previous sample predicts than the configured bounds (plus what the vehicle's largest
+real acceleration explains over the interval). The interval is the *arrival* time (monotonic,
+ours): a sender's clock cannot stretch the bound. A jump is never "learned": later samples are
+still compared with the last trusted one, so after an estimator reset the state goes stale and
+the daemon holds, instead of flying on a new origin. After a reset (a new link) nothing is
+trusted until `trust_samples` consecutive samples agree with each other. Time is passed in.
 """
 
 from __future__ import annotations
@@ -21,7 +24,48 @@ from genex_companion.mavlink.autopilot import Autopilot, mode_name
 from genex_companion.runtime.config import TelemetryConfig
 
 MAV_MODE_FLAG_SAFETY_ARMED = 128
-REJECT_REASONS = ("foreign_source", "not_finite", "out_of_order", "position_jump", "velocity_jump")
+REJECT_REASONS = (
+    "foreign_source",
+    "not_finite",
+    "outside_area",
+    "out_of_order",
+    "position_jump",
+    "velocity_jump",
+    "inconsistent_start",
+)
+
+
+@dataclass(frozen=True, slots=True)
+class Area:
+    """An axis-aligned box in the math frame (x east, y north, z up) [m]."""
+
+    low_m: tuple[float, float, float]
+    high_m: tuple[float, float, float]
+
+    def contains(self, p: tuple[float, float, float]) -> bool:
+        return all(lo <= x <= hi for lo, x, hi in zip(self.low_m, p, self.high_m, strict=True))
+
+    def distance_m(self, p: tuple[float, float, float]) -> float:
+        """How far p is outside the box (0 inside) [m]."""
+        d2 = 0.0
+        for lo, x, hi in zip(self.low_m, p, self.high_m, strict=True):
+            e = lo - x if x < lo else (x - hi if x > hi else 0.0)
+            d2 += e * e
+        return math.sqrt(d2) if math.isfinite(d2) else math.inf
+
+    @classmethod
+    def around(cls, points, margin_m: float) -> Area:
+        """The box of `points` (2 or 3 components each; 2D ones span z from 0) grown by margin_m."""
+        lo = [math.inf] * 3
+        hi = [-math.inf] * 3
+        for p in points:
+            q = (p[0], p[1], p[2] if len(p) > 2 else 0.0)
+            for k in range(3):
+                lo[k], hi[k] = min(lo[k], q[k]), max(hi[k], q[k])
+        return cls(
+            (lo[0] - margin_m, lo[1] - margin_m, lo[2] - margin_m),
+            (hi[0] + margin_m, hi[1] + margin_m, hi[2] + margin_m),
+        )
 
 
 @dataclass(frozen=True, slots=True)
@@ -55,17 +99,28 @@ class VehicleState:
 class TelemetryFilter:
     """Accept or reject LOCAL_POSITION_NED samples of one autopilot; counts rejections."""
 
-    def __init__(self, cfg: TelemetryConfig, system_id: int, component_id: int) -> None:
+    def __init__(
+        self,
+        cfg: TelemetryConfig,
+        system_id: int,
+        component_id: int,
+        area: Area | None = None,
+    ) -> None:
         self.cfg = cfg
         self.system_id = system_id
         self.component_id = component_id
+        self.area = area  # None: no bound (a geodetic mission before it is placed)
         self.rejected: Counter[str] = Counter()
         self.accepted = 0
         self.last: VehicleState | None = None
+        self.last_rejected: VehicleState | None = None  # for the operator: what was refused
+        self._candidates: list[VehicleState] = []
 
     def reset(self) -> None:
-        """Forget the last trusted sample (a new link: the autopilot may have rebooted)."""
+        """Forget the trusted state (a new link: the autopilot may have rebooted); the next
+        `trust_samples` consistent samples are needed before one is trusted again."""
         self.last = None
+        self._candidates = []
 
     def offer(
         self,
@@ -90,23 +145,54 @@ class TelemetryFilter:
             now_s,
             int(time_boot_ms),
         )
+        if self.area is not None and not self.area.contains(state.position_m):
+            self.last_rejected = state
+            return self._reject("outside_area")
         last = self.last
-        if last is not None:
-            dt = (state.time_boot_ms - last.time_boot_ms) / 1000.0
-            if dt <= 0.0:
-                # An older or repeated sample (a reordered datagram): the newer one stays.
-                return self._reject("out_of_order")
-            a = self.cfg.max_accel_m_s2
-            pred = [p + v * dt for p, v in zip(last.position_m, last.velocity_m_s, strict=True)]
-            pos_err = math.dist(pred, state.position_m)
-            if pos_err > self.cfg.max_position_jump_m + 0.5 * a * dt * dt:
-                return self._reject("position_jump")
-            vel_err = math.dist(last.velocity_m_s, state.velocity_m_s)
-            if vel_err > self.cfg.max_velocity_jump_m_s + a * dt:
-                return self._reject("velocity_jump")
+        if last is None:
+            return self._confirm(state)
+        reason = self._inconsistent(last, state)
+        if reason is not None:
+            self.last_rejected = state
+            return self._reject(reason)
         self.last = state
         self.accepted += 1
         return state
+
+    def _inconsistent(self, last: VehicleState, state: VehicleState) -> str | None:
+        """Why `state` does not follow from `last` (None when it does)."""
+        if state.time_boot_ms <= last.time_boot_ms:
+            # An older or repeated sample (a reordered datagram): the newer one stays.
+            return "out_of_order"
+        dt = max(0.0, state.received_s - last.received_s)
+        a = self.cfg.max_accel_m_s2
+        pred = [p + v * dt for p, v in zip(last.position_m, last.velocity_m_s, strict=True)]
+        if math.dist(pred, state.position_m) > self.cfg.max_position_jump_m + 0.5 * a * dt * dt:
+            return "position_jump"
+        vel_err = math.dist(last.velocity_m_s, state.velocity_m_s)
+        if vel_err > self.cfg.max_velocity_jump_m_s + a * dt:
+            return "velocity_jump"
+        return None
+
+    def _confirm(self, state: VehicleState) -> VehicleState | None:
+        """Nothing trusted yet: trust once `trust_samples` consecutive samples agree."""
+        chain = self._candidates
+        if chain and self._inconsistent(chain[-1], state) is not None:
+            self.rejected["inconsistent_start"] += 1
+            self.last_rejected = chain[-1]
+            chain.clear()
+        chain.append(state)
+        if len(chain) < self.cfg.trust_samples:
+            return None
+        chain.clear()
+        self.last = state
+        self.accepted += 1
+        return state
+
+    @property
+    def confirming(self) -> int:
+        """Samples gathered towards the first trusted one (0 once trusted)."""
+        return len(self._candidates)
 
     def fresh(self, now_s: float) -> VehicleState | None:
         """The last trusted state if it is younger than stale_s, else None."""

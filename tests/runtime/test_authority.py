@@ -1,123 +1,119 @@
-"""Who commands the vehicle: the daemon's decisions on the autopilot's HEARTBEATs (in process).
+"""Who commands the vehicle: the companion core's decisions on the autopilot's HEARTBEATs.
 
-The daemon is built for real (codec, filter, state machine) and fed HEARTBEAT contents directly;
-nothing is sent over a link, so the checks are on what it decides to stream and to command.
+The core is driven in memory against the built-in vehicle (tests/companion/harness.py); a GCS
+on the vehicle's second link plays the pilot. The checks are on what the core streams and
+commands.
 """
 
 from __future__ import annotations
 
 import asyncio
 
+import pytest
+
+from genex_companion.companion import companion as core_module
 from genex_companion.mavlink.autopilot import Autopilot
 from genex_companion.mavlink.codec import MavCodec
 from genex_companion.mission import load_mission
 from genex_companion.runtime.config import CompanionConfig
 from genex_companion.runtime.daemon import Daemon
-from genex_companion.runtime.flightplan import prepare_flight
-from genex_companion.runtime.statemachine import Action, Event, State
-from genex_companion.runtime.telemetry import status_from_heartbeat
+from tests.companion.harness import CorePair, M, companion_config
 from tools.loopback import free_port
 
 PX4, ARMED = 12, 128 | 1  # MAV_AUTOPILOT_PX4; SAFETY_ARMED | CUSTOM_MODE_ENABLED
-OFFBOARD, POSCTL = 6 << 16, 3 << 16
-
-
-def _daemon(engage: str = "operator", url: str = "udpin:127.0.0.1:9") -> Daemon:
-    cfg = CompanionConfig().with_overrides(url=url, engage=engage)
-    mission = load_mission("config/missions/paper-2d-two.yaml")
-    d = Daemon(mission, cfg)
-    d.flavor = Autopilot.PX4
-    d.plan = prepare_flight(mission, (0.0, 0.0, 0.0), cfg)
-    return d
-
-
-def _heartbeat(d: Daemon, custom_mode: int, armed: bool, autopilot: int = PX4) -> None:
-    d.status = status_from_heartbeat(autopilot, ARMED if armed else 1, custom_mode, 4, d.clock())
-    d._check_authority(d.status)
+OFFBOARD = 6 << 16
 
 
 def test_a_vehicle_already_flown_in_offboard_gets_no_stream_and_is_not_taken():
-    async def scenario():
-        # GIVEN an operator-mode daemon ready on PX4, the vehicle armed in OFFBOARD by another
-        # program when the daemon starts
-        d = _daemon()
-        d.sup.handle(Event.READY, "test", d.clock())
-        _heartbeat(d, OFFBOARD, armed=True)
-        # THEN it neither streams its velocity-zero hold into it nor takes it
-        assert not d._streams(State.WAITING_ENGAGE)
-        assert d.sup.state is State.WAITING_ENGAGE
-        # WHEN the vehicle leaves OFFBOARD  THEN the hold is streamed (PX4 needs it before a
-        # pilot's switch)
-        _heartbeat(d, POSCTL, armed=True)
-        assert d._streams(State.WAITING_ENGAGE)
-        # WHEN the pilot switches to OFFBOARD  THEN that edge is the engagement
-        _heartbeat(d, OFFBOARD, armed=True)
-        assert d.sup.state is State.TAKING_OFF
-        d._engage_task.cancel()
-
-    asyncio.run(scenario())
+    # GIVEN an operator-mode core ready on PX4, the vehicle armed in OFFBOARD by another
+    # program (the GCS streams its setpoints) when the core starts
+    p = CorePair(Autopilot.PX4, cfg=companion_config("operator"))
+    p.link_up = False  # the core is not running yet
+    p.gcs_streams = True
+    p.run(2.5)
+    p.gcs_set_mode("OFFBOARD")
+    p.gcs_command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
+    assert p.vehicle.mode == "OFFBOARD" and p.vehicle.armed
+    p.link_up = True
+    assert p.run_until_state("waiting_engage", 10.0)
+    p.run(3.0)
+    # THEN the core neither streams its velocity-zero hold into it nor takes it
+    assert p.state == "waiting_engage" and p.setpoints_sent() == 0
+    # WHEN the vehicle leaves OFFBOARD  THEN the hold is streamed (PX4 needs it before a
+    # pilot's switch)
+    p.gcs_set_mode("POSCTL")
+    assert p.run_until_state("waiting_pilot", 2.0)
+    t = p.t
+    p.run(1.0)
+    assert p.setpoints_sent(since_s=t) >= 40
+    # WHEN the pilot switches to OFFBOARD  THEN that edge is the engagement
+    p.gcs_set_mode("OFFBOARD")
+    assert p.run_until_state("taking_off", 2.0)
 
 
 def test_no_hold_request_once_the_pilot_has_switched_mode():
-    async def scenario():
-        # GIVEN a daemon that aborted with HOLD (stale telemetry) while the pilot has
-        # meanwhile switched to POSCTL
-        d = _daemon()
-        d.link_up = True
-        sent: list[int] = []
-        d._send_command = lambda command, *p, confirmation=0: sent.append(command)
-        _heartbeat(d, POSCTL, armed=True)
-        d._final_action = Action.HOLD
-        # WHEN it carries out the final action
-        await asyncio.wait_for(d._finish(), 5)
-        # THEN no DO_SET_MODE is sent (it would take the vehicle back from the pilot)
-        assert sent == []
-        # AND while the vehicle is still in OFFBOARD the hold is asked for
-        _heartbeat(d, OFFBOARD, armed=True)
-        task = asyncio.create_task(d._finish())
-        await asyncio.sleep(0.05)
-        assert sent == [176]
-        task.cancel()
+    # GIVEN a PX4 flight in guidance
+    p = CorePair(Autopilot.PX4)
+    assert p.run_until_state("guiding", 60.0)
+    # WHEN the pilot switches to POSCTL and the telemetry then goes stale
+    p.gcs_set_mode("POSCTL")
+    t = p.t
+    p.drop_to_core.add("LOCAL_POSITION_NED")
+    p.run(3.0)
+    # THEN the core released the vehicle (mode taken) and sent no DO_SET_MODE: a hold request
+    # would take the vehicle back from the pilot
+    assert p.core.sup.final.event.value == "mode_taken"
+    assert 176 not in p.commands_sent(since_s=t)
+    assert p.vehicle.mode == "POSCTL" and p.finished.exit_code == 1
 
-    asyncio.run(scenario())
+
+def test_the_hold_is_asked_for_while_the_vehicle_is_still_in_our_mode():
+    # GIVEN a PX4 flight in guidance  WHEN the telemetry goes stale
+    p = CorePair(Autopilot.PX4)
+    assert p.run_until_state("guiding", 60.0)
+    t = p.t
+    p.drop_to_core.add("LOCAL_POSITION_NED")
+    p.run(3.0)
+    # THEN it holds: DO_SET_MODE AUTO.LOITER once, accepted, no setpoint after the abort
+    assert p.core.sup.final.event.value == "telemetry_stale"
+    assert p.commands_sent(since_s=t) == [176]
+    assert p.vehicle.mode == "AUTO.LOITER"
+    aborted = p.core.sup.final.at_s
+    assert p.setpoints_sent(since_s=aborted + 1e-9) == 0
 
 
 def test_no_command_is_resent_once_the_pilot_takes_the_vehicle_during_takeoff():
-    async def scenario():
-        # GIVEN an operator engagement of an ArduPilot vehicle on the ground: the daemon sends
-        # NAV_TAKEOFF and waits for its ACK (resending after command_timeout_s)
-        d = _daemon()
-        d.flavor = Autopilot.ARDUPILOT
-        d.link_up = True
-        sent: list[int] = []
-        d._send_command = lambda command, *p, confirmation=0: sent.append(command)
-        d.sup.handle(Event.READY, "test", d.clock())
-        _heartbeat(d, 0, armed=True, autopilot=3)  # STABILIZE
-        _heartbeat(d, 4, armed=True, autopilot=3)  # the pilot: GUIDED
-        assert d.sup.state is State.TAKING_OFF
-        await asyncio.sleep(0.05)
-        assert sent == [22]
-        # WHEN, before any ACK, the pilot switches to LOITER
-        _heartbeat(d, 5, armed=True, autopilot=3)
-        assert d.sup.state is State.ABORTED
-        # THEN the NAV_TAKEOFF is never resent (the command timeout passes)
-        await asyncio.sleep(d.cfg.engage.command_timeout_s * 1.5)
-        assert sent == [22]
-
-    asyncio.run(scenario())
+    # GIVEN an operator engagement of an ArduPilot vehicle on the ground: the core sends
+    # NAV_TAKEOFF and waits for its ACK, which never comes
+    p = CorePair(Autopilot.ARDUPILOT, cfg=companion_config("operator"))
+    assert p.run_until_state("waiting_pilot", 20.0)
+    p.drop_to_core.add("COMMAND_ACK")
+    p.gcs_set_mode("GUIDED")
+    p.gcs_command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
+    assert p.run_until_state("taking_off", 3.0)
+    t = p.t
+    p.run(0.1)
+    assert p.commands_sent(since_s=t - 1.0).count(22) == 1
+    # WHEN, before any ACK, the pilot switches to LOITER
+    p.gcs_set_mode("LOITER")
+    assert p.run_until_state("aborted", 2.0)
+    # THEN the NAV_TAKEOFF is never resent (the command timeout passes)
+    p.run(p.cfg.engage.command_timeout_s * 3)
+    assert p.commands_sent(since_s=t - 1.0).count(22) == 1
+    assert p.core.sup.final.event.value == "mode_taken"
 
 
-def test_an_exception_in_the_receive_callback_ends_the_run():
+def test_an_exception_in_the_receive_path_ends_the_run(monkeypatch):
     async def scenario():
         # GIVEN a running daemon whose HEARTBEAT handling has a bug
-        d = _daemon(url=f"udpin:127.0.0.1:{free_port()}")
-        run = asyncio.create_task(d.run())
-        await asyncio.sleep(0.2)
-
-        def broken(st):
+        def broken(*args, **kwargs):
             raise RuntimeError("injected receive fault")
 
-        d._check_authority = broken
+        monkeypatch.setattr(core_module, "authority_event", broken)
+        cfg = CompanionConfig().with_overrides(url=f"udpin:127.0.0.1:{free_port()}")
+        d = Daemon(load_mission("config/missions/paper-2d-two.yaml"), cfg)
+        run = asyncio.create_task(d.run())
+        await asyncio.sleep(0.2)
         codec = MavCodec(1, 1)
         hb = codec.encode(codec.heartbeat_encode(2, PX4, ARMED, OFFBOARD, 4))
         # WHEN a HEARTBEAT arrives through the event loop (as a transport delivers it)
@@ -127,3 +123,20 @@ def test_an_exception_in_the_receive_callback_ends_the_run():
         assert code == 1 and "injected receive fault" in d.internal_error
 
     asyncio.run(scenario())
+
+
+@pytest.mark.parametrize("autopilot", [Autopilot.PX4, Autopilot.ARDUPILOT])
+def test_a_pilot_switching_mode_mid_flight_is_never_fought(autopilot):
+    # GIVEN a flight in guidance
+    p = CorePair(autopilot)
+    assert p.run_until_state("guiding", 60.0)
+    t = p.t
+    # WHEN the pilot takes over in the flavor's position mode
+    takeover = "POSCTL" if autopilot is Autopilot.PX4 else "LOITER"
+    p.gcs_set_mode(takeover)
+    p.run(3.0)
+    # THEN the core stops at once (mode taken, exit 1), sends no mode command and no setpoint
+    assert p.core.sup.final.event.value == "mode_taken" and p.finished.exit_code == 1
+    assert p.commands_sent(since_s=t) == []
+    assert p.setpoints_sent(since_s=p.core.sup.final.at_s + 1e-9) == 0
+    assert p.vehicle.mode == takeover

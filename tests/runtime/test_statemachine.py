@@ -16,6 +16,7 @@ from genex_companion.runtime.statemachine import (
 )
 
 NORMAL_FLIGHT = [
+    (Event.PLAN_START, State.PLANNING),
     (Event.READY, State.WAITING_ENGAGE),
     (Event.START_AUTO, State.ENGAGING),
     (Event.ENGAGED, State.TAKING_OFF),
@@ -59,11 +60,15 @@ def test_every_fault_stops_commanding_from_every_engaged_state(state, event, tar
 
 
 def test_nothing_leads_back_into_commanding_except_a_new_engagement():
-    # GIVEN the whole table  THEN rows entering an engaged state start from WAITING_ENGAGE (a new
-    # engagement) or from another engaged state; a lost link only ever leads to CONNECTING
+    # GIVEN the whole table  THEN rows entering an engaged state start from WAITING_ENGAGE or
+    # WAITING_PILOT (a new engagement) or from another engaged state; a lost link only ever
+    # leads to CONNECTING
     for sources, event, target, _ in TRANSITIONS:
         if target in ENGAGED:
-            assert sources <= ENGAGED | {State.WAITING_ENGAGE}, (sources, event)
+            assert sources <= ENGAGED | {State.WAITING_ENGAGE, State.WAITING_PILOT}, (
+                sources,
+                event,
+            )
         if State.LINK_LOST in sources and event is not Event.SHUTDOWN:
             assert target is State.CONNECTING
 

@@ -12,7 +12,10 @@ from genex_companion.runtime.telemetry import TelemetryFilter, status_from_heart
 
 
 def _filter() -> TelemetryFilter:
-    return TelemetryFilter(TelemetryConfig(stale_s=0.5), system_id=1, component_id=1)
+    # one sample is trusted at once here; the start-up confirmation has its own tests
+    return TelemetryFilter(
+        TelemetryConfig(stale_s=0.5, trust_samples=1), system_id=1, component_id=1
+    )
 
 
 def test_ned_sample_becomes_math_frame_state():
