@@ -45,9 +45,9 @@ def low_mission() -> Mission:
     return replace(m, altitude_m=3.0)
 
 
-def companion_config(engage: str = "auto", **sections) -> CompanionConfig:
-    """Defaults with `engage` and any section replaced: section=dict(field=value)."""
-    cfg = CompanionConfig().with_overrides(engage=engage)
+def companion_config(mode: str = "auto", **sections) -> CompanionConfig:
+    """Defaults with engage.mode and any section replaced: section=dict(field=value)."""
+    cfg = CompanionConfig().with_overrides(engage=mode)
     for name, values in sections.items():
         cfg = replace(cfg, **{name: replace(getattr(cfg, name), **values)})
     return cfg
@@ -132,7 +132,7 @@ class CorePair:
                     self._vehicle_out(self.vehicle.handle(m, self.t, 0))
             else:
                 for m in self.codec.decode(data):
-                    if m.get_type() in self.drop_to_core:
+                    if where == "core" and m.get_type() in self.drop_to_core:
                         continue
                     self._apply(self.core.handle(m, self.t))
 
@@ -149,9 +149,14 @@ class CorePair:
                     self.gcs_inbox.extend(self.gcs.decode(data))
 
     def deliver(self, data: bytes) -> None:
-        """Bytes the core receives as if from the link (forged or junk)."""
-        self._queue.append(("core", data))
+        """Bytes the core receives as if from the link (forged or junk; never dropped)."""
+        self._queue.append(("forged", data))
         self._drain()
+
+    def close_link(self, reason: str = "connection reset by peer") -> None:
+        """The transport closes the link (a stream link's peer went away)."""
+        self.link_up = False
+        self._apply(self.core.link_closed(reason, self.t))
 
     def release_planning(self) -> None:
         """Answer the held planning jobs now."""

@@ -90,6 +90,7 @@ def test_daemon_flies_the_paper_mission_to_the_destination(flight_factory, autop
     # THEN it exits 0 through the whole sequence
     assert code == 0, states(f.log)
     assert states(f.log) == [
+        "planning",
         "waiting_engage",
         "engaging",
         "taking_off",
@@ -293,7 +294,8 @@ def test_link_loss_reconnects_but_never_resumes_by_itself(flight_factory):
     # ... without arming, taking off or switching the new vehicle
     log2 = flightlog.read_truth_csv(f.tmp / "truth2.csv")
     assert not log2.armed.any() and set(log2.mode) == {"STABILIZE"}
-    assert states(f.log)[-1] == "waiting_engage"
+    # (auto engages once per process: the new vehicle, disarmed, waits for its pilot)
+    assert states(f.log)[-1] == "waiting_pilot"
     # AND SIGTERM still ends it cleanly
     d.send_signal(signal.SIGTERM)
     assert f.wait_exit(10) == 0
