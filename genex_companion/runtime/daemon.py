@@ -1,4 +1,4 @@
-"""The companion daemon: the thin asyncio runner around the sans-I/O core (companion/).
+"""The companion daemon: the thin asyncio runner around the sans-I/O core (runtime/companion.py).
 
     link task    opens the URL, reopens it after a loss (stream links) every reconnect_period_s;
                  every decoded message goes to Companion.handle the moment it arrives
@@ -24,8 +24,13 @@ from typing import Any
 
 import structlog
 
-from genex_companion.companion.companion import Companion
-from genex_companion.companion.outputs import (
+from genex_companion.mavlink.codec import MavCodec
+from genex_companion.mavlink.transport import Link, open_link, parse_url
+from genex_companion.mission import Mission
+from genex_companion.runtime.clock import PhaseLock, Samples, TickSchedule
+from genex_companion.runtime.companion import Companion
+from genex_companion.runtime.config import CompanionConfig
+from genex_companion.runtime.outputs import (
     CancelPlanning,
     Entered,
     Finished,
@@ -34,11 +39,6 @@ from genex_companion.companion.outputs import (
     Send,
     StartPlanning,
 )
-from genex_companion.mavlink.codec import MavCodec
-from genex_companion.mavlink.transport import Link, open_link, parse_url
-from genex_companion.mission import Mission
-from genex_companion.runtime.clock import PhaseLock, Samples, TickSchedule
-from genex_companion.runtime.config import CompanionConfig
 from genex_companion.runtime.sdnotify import Notifier, status_field
 from genex_companion.runtime.statemachine import ENGAGED, State
 from genex_companion.runtime.tlog import TlogWriter

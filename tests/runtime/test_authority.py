@@ -1,6 +1,6 @@
 """Who commands the vehicle: the companion core's decisions on the autopilot's HEARTBEATs.
 
-The core is driven in memory against the built-in vehicle (tests/companion/harness.py); a GCS
+The core is driven in memory against the built-in vehicle (tests/runtime/pair.py); a GCS
 on the vehicle's second link plays the pilot. The checks are on what the core streams and
 commands.
 """
@@ -11,13 +11,13 @@ import asyncio
 
 import pytest
 
-from genex_companion.companion import companion as core_module
 from genex_companion.mavlink.autopilot import Autopilot
 from genex_companion.mavlink.codec import MavCodec
 from genex_companion.mission import load_mission
+from genex_companion.runtime import companion as core_module
 from genex_companion.runtime.config import CompanionConfig
 from genex_companion.runtime.daemon import Daemon
-from tests.companion.harness import CorePair, M, companion_config
+from tests.runtime.pair import CorePair, M, companion_config
 from tools.loopback import free_port
 
 PX4, ARMED = 12, 128 | 1  # MAV_AUTOPILOT_PX4; SAFETY_ARMED | CUSTOM_MODE_ENABLED

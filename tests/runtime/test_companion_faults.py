@@ -1,7 +1,7 @@
 """Fault scenarios of the companion core, in memory against the built-in vehicle (no real time).
 
 Each test pairs the sans-I/O core with genex_sitl's pure vehicle through the shared codec on an
-injected clock (tests/companion/harness.py): stale telemetry, a mode taken, a disarm, a landing,
+injected clock (tests/runtime/pair.py): stale telemetry, a mode taken, a disarm, a landing,
 a lost link, a refused command, an engagement timeout, a guidance exception, every signal in
 every phase, a planner that never returns, lying telemetry and a tracked obstacle. What they
 would wait for in real time (seconds of flight, timeouts) passes in simulated time.
@@ -18,7 +18,7 @@ from genex_companion.mavlink.autopilot import POLICIES, Autopilot
 from genex_companion.runtime.control import FlightController
 from genex_companion.runtime.obstacles import TrackedObstacle
 from genex_sitl.config import VehicleConfig
-from tests.companion.harness import CorePair, M, companion_config
+from tests.runtime.pair import CorePair, M, companion_config
 
 FLAVORS = [Autopilot.PX4, Autopilot.ARDUPILOT]
 ENGAGED = {"engaging", "taking_off", "accelerating", "guiding", "braking"}

@@ -16,8 +16,12 @@ from dataclasses import replace
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-from genex_companion.companion.companion import Companion
-from genex_companion.companion.outputs import (
+from genex_companion.mavlink.autopilot import Autopilot, set_mode_params
+from genex_companion.mavlink.codec import MavCodec
+from genex_companion.mission import Mission, load_mission
+from genex_companion.runtime.companion import Companion
+from genex_companion.runtime.config import CompanionConfig
+from genex_companion.runtime.outputs import (
     CancelPlanning,
     Entered,
     Finished,
@@ -26,10 +30,6 @@ from genex_companion.companion.outputs import (
     Send,
     StartPlanning,
 )
-from genex_companion.mavlink.autopilot import Autopilot, set_mode_params
-from genex_companion.mavlink.codec import MavCodec
-from genex_companion.mission import Mission, load_mission
-from genex_companion.runtime.config import CompanionConfig
 from genex_sitl.server import UNSIGNED_ALLOWED
 from genex_sitl.vehicle import Vehicle
 from tests.sitl.harness import config as vehicle_config

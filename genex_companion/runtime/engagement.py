@@ -19,9 +19,9 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from genex_companion.companion.outputs import Log
 from genex_companion.mavlink.autopilot import EngageStep, FlavorPolicy
 from genex_companion.runtime.config import EngageConfig
+from genex_companion.runtime.outputs import Log
 from genex_companion.runtime.statemachine import Event
 from genex_companion.runtime.telemetry import AutopilotStatus
 

@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import itertools
 
-from genex_companion.companion.outputs import CancelPlanning, Log, Send, StartPlanning
 from genex_companion.mavlink.fence import FenceDownload
 from genex_companion.mission import Mission
 from genex_companion.runtime.config import CompanionConfig
@@ -29,6 +28,7 @@ from genex_companion.runtime.keepout import (
     needs_vehicle,
 )
 from genex_companion.runtime.obstacles import mission_area
+from genex_companion.runtime.outputs import CancelPlanning, Log, Send, StartPlanning
 from genex_companion.runtime.statemachine import Event
 
 _job_ids = itertools.count(1)

@@ -6,7 +6,7 @@
     stop(signal, now)      a signal: the same hold + summary path in every phase
     planned(job, ...)      the worker's answer to a StartPlanning
 
-Each returns a list of outputs (companion/outputs.py) for the runner. The state machine is
+Each returns a list of outputs (runtime/outputs.py) for the runner. The state machine is
 runtime/statemachine.py's table; the per-tick flight logic is runtime/control.FlightController;
 authority, engagement and planning are the pure parts beside this module. Setpoints are computed
 the moment a trusted LOCAL_POSITION_NED is handled, and by the tick when none left since its
@@ -20,23 +20,6 @@ import traceback
 from collections import deque
 from typing import Any
 
-from genex_companion.companion.authority import authority_event
-from genex_companion.companion.engagement import (
-    MAV_CMD_DO_SET_MODE,
-    MAV_RESULT_ACCEPTED,
-    CommandOut,
-    Engagement,
-    PendingCommand,
-    result_text,
-)
-from genex_companion.companion.outputs import (
-    Entered,
-    Finished,
-    Log,
-    ReopenLink,
-    Send,
-)
-from genex_companion.companion.planning import Planning
 from genex_companion.mavlink.autopilot import (
     MAV_FRAME_LOCAL_NED,
     POLICIES,
@@ -45,10 +28,27 @@ from genex_companion.mavlink.autopilot import (
     FlavorPolicy,
 )
 from genex_companion.mission import Mission
+from genex_companion.runtime.authority import authority_event
 from genex_companion.runtime.config import CompanionConfig
 from genex_companion.runtime.control import HOLD_SETPOINT, FlightController, Setpoint
+from genex_companion.runtime.engagement import (
+    MAV_CMD_DO_SET_MODE,
+    MAV_RESULT_ACCEPTED,
+    CommandOut,
+    Engagement,
+    PendingCommand,
+    result_text,
+)
 from genex_companion.runtime.flightplan import FlightPlan
 from genex_companion.runtime.obstacles import ObstacleSource, mission_area
+from genex_companion.runtime.outputs import (
+    Entered,
+    Finished,
+    Log,
+    ReopenLink,
+    Send,
+)
+from genex_companion.runtime.planning import Planning
 from genex_companion.runtime.statemachine import (
     ENGAGED,
     FLYING,
