@@ -14,5 +14,6 @@ Pure (time passed in, no asyncio, sockets or logging):
     config.py, clock.py
 I/O (the runner and its helpers):
     daemon.py        TaskGroup, link, tick timing, signals, planning worker, logs
-    tlog.py, logs.py, sdnotify.py; keepout.py's resolve_keepout (check-time helper)
+    tlog.py, logs.py, sdnotify.py; keepout.resolve_keepout (an asyncio adapter of the same
+    pure pieces planning.py uses)
 """
