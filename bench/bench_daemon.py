@@ -10,8 +10,8 @@ the vehicle (arming to complete) and reports in its --summary:
 - latency: LOCAL_POSITION_NED datagram arrival -> SET_POSITION_TARGET_LOCAL_NED handed to the
   socket, p50/p99 (the setpoint is computed the moment fresh telemetry arrives);
 - CPU: thread CPU time of one tick's work, and the whole process's CPU time per tick while
-  commanding (receive, compute, send, heartbeat, logs, the pre-deadline spin).
-Targets (issue 4): p99 jitter < 1 ms and p99 latency < 2 ms at 50 Hz.
+  commanding (receive, compute, send, heartbeat, logs, the wait before each deadline).
+Targets: p99 jitter < 1 ms, p99 latency < 2 ms and < 2 % of a core at 50 Hz.
 """
 
 from __future__ import annotations
@@ -66,6 +66,7 @@ def run_once(
                     str(summary),
                     "--log-format",
                     "json",
+                    *(["--config", config] if config else []),
                 ],
             ),
             stdout=subprocess.DEVNULL,
