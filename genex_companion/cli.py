@@ -41,7 +41,7 @@ def build_parser() -> tuple[argparse.ArgumentParser, dict[str, object]]:
     for name, (module_name, help_text) in COMMANDS.items():
         try:
             module = importlib.import_module(module_name)
-        except ModuleNotFoundError as exc:  # a command not built yet must not break the others
+        except ModuleNotFoundError as exc:  # an absent command module must not break the others
             if exc.name != module_name:
                 raise
             continue

@@ -6,7 +6,8 @@ flies: engage `auto` arms, takes off and switches to OFFBOARD/GUIDED by itself (
 engage `operator` (the default) waits for the pilot to arm and switch. It stops commanding at
 once when someone else changes the mode, on a disarm or a landing, holds on stale telemetry or
 a guidance error, keeps reconnecting after a link loss (never resuming by itself), and on
-SIGTERM/SIGINT holds and exits 0. Logs are JSON lines unless stdout is a terminal.
+SIGTERM, SIGINT, SIGHUP or SIGQUIT holds (when commanding) and exits 0. Logs are JSON lines
+unless stdout is a terminal.
 
 Connection URLs: udpin:0.0.0.0:14540 (PX4 SITL), tcp:127.0.0.1:5760 (ArduPilot SITL),
 udpout:HOST:PORT, tcpin:HOST:PORT, serial:/dev/ttyACM0:921600. Defaults and every tunable:
@@ -14,8 +15,8 @@ config/companion.yaml (docs/daemon.md, docs/safety.md).
 
 Exit status: 0 mission complete (destination reached) or stopped by a signal; 1 aborted (the
 reason is logged: mode taken, disarmed, stale telemetry, rejected command, missed
-destination, ...); 2 bad input (mission, config, URL) or a mission that cannot be flown
-within the limits.
+destination, planning past its deadline, implausible telemetry, ...); 2 bad input (mission,
+config, URL) or a mission that cannot be flown within the limits.
 """
 
 from __future__ import annotations
