@@ -10,12 +10,15 @@ connection:
   url: udpin:0.0.0.0:14540
   system_id: 1               # our MAVLink system id (the autopilot's, as companions use)
   component_id: 191          # our component id (MAV_COMP_ID_ONBOARD_COMPUTER range)
-  target_system_id: 1        # the autopilot we fly; telemetry from any other id is rejected
+  target_system_id: 1        # the autopilot we fly; telemetry from any other id is rejected;
+                             # auto: the first PX4/ArduPilot autopilot heard
   target_component_id: 1
   heartbeat_period_s: 1.0    # our HEARTBEAT (MAV_TYPE_ONBOARD_CONTROLLER)
   link_timeout_s: 3.0        # no autopilot HEARTBEAT for this long = link lost
   reconnect_period_s: 1.0    # wait between reconnection attempts (tcp, serial)
   signing_key_hex: null      # 64 hex digits: sign MAVLink 2 traffic with this 32-byte key
+  setpoint_loss_timeout_s: null  # set GUID_TIMEOUT (ArduPilot) / COM_OF_LOSS_T (PX4) to this
+                             # at start-up (0.1-60 s); null: leave the autopilot's value
 
 engage:
   # operator: wait until the pilot arms and switches to OFFBOARD (PX4) / GUIDED (ArduPilot),

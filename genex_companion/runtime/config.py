@@ -34,21 +34,25 @@ class ConnectionConfig:
     url: pymavlink-style URL (udpin:0.0.0.0:14540, tcp:127.0.0.1:5760, serial:/dev/ttyACM0:921600).
     system_id / component_id: our own ids (191 = MAV_COMP_ID_ONBOARD_COMPUTER... range).
     target_system_id / target_component_id: the autopilot we fly; telemetry from anyone else is
-    rejected and counted.
+    rejected and counted. target_system_id: auto flies the first PX4/ArduPilot autopilot heard
+    (with target_component_id).
     heartbeat_period_s: our HEARTBEAT period. link_timeout_s: no autopilot HEARTBEAT for this
     long = link lost. reconnect_period_s: wait between reconnection attempts.
     signing_key_hex: 64 hex digits (32 bytes) to sign MAVLink 2 traffic, or null.
+    setpoint_loss_timeout_s: null (leave it) or a time to set the autopilot's setpoint-loss
+    timeout to at start-up (ArduPilot GUID_TIMEOUT, PX4 COM_OF_LOSS_T).
     """
 
     url: str = "udpin:0.0.0.0:14540"
     system_id: int = 1
     component_id: int = 191
-    target_system_id: int = 1
+    target_system_id: int | str = 1
     target_component_id: int = 1
     heartbeat_period_s: float = 1.0
     link_timeout_s: float = 3.0
     reconnect_period_s: float = 1.0
     signing_key_hex: str | None = None
+    setpoint_loss_timeout_s: float | None = None
 
     @property
     def signing_key(self) -> bytes | None:
@@ -265,7 +269,14 @@ _NONNEG = "a number >= 0"
 _RULES: dict[str, tuple[Any, str]] = {
     "connection.system_id": (lambda v: 1 <= v <= 255, "an integer 1-255"),
     "connection.component_id": (lambda v: 1 <= v <= 255, "an integer 1-255"),
-    "connection.target_system_id": (lambda v: 1 <= v <= 255, "an integer 1-255"),
+    "connection.target_system_id": (
+        lambda v: v == "auto" or (isinstance(v, int) and 1 <= v <= 255),
+        "an integer 1-255 or auto",
+    ),
+    "connection.setpoint_loss_timeout_s": (
+        lambda v: v is None or 0.1 <= v <= 60.0,
+        "null or a time between 0.1 and 60 s",
+    ),
     "connection.target_component_id": (lambda v: 1 <= v <= 255, "an integer 1-255"),
     "engage.mode": (lambda v: v in ENGAGE_MODES, f"one of {', '.join(ENGAGE_MODES)}"),
     "engage.command_retries": (lambda v: v >= 0, "an integer >= 0"),
@@ -302,6 +313,10 @@ def _check_signing_key(value: Any) -> bool:
 def _expected_type(default: Any, name: str) -> type | tuple[type, ...]:
     if name == "signing_key_hex":
         return (str, type(None))
+    if name == "target_system_id":
+        return (int, str)
+    if name == "setpoint_loss_timeout_s":
+        return (int, float, type(None))
     if isinstance(default, bool):
         return bool
     if isinstance(default, int):
@@ -352,7 +367,7 @@ def parse_config(data: Any, source: str = "<config>") -> CompanionConfig:
             if isinstance(v, float | int) and not isinstance(v, bool):
                 if not math.isfinite(v):
                     fail(fld, "a finite number", v)
-                if isinstance(default, float):
+                if isinstance(default, float) or key == "setpoint_loss_timeout_s":
                     v = float(v)
             rule = _RULES.get(fld)
             if rule is not None:
