@@ -23,6 +23,7 @@ PURE = {
     "genex_companion.runtime.flightplan",
     "genex_companion.runtime.obstacles",
     "genex_companion.runtime.clock",
+    "genex_companion.runtime.loss",
 }
 # Never imported by the core itself (the shared codec is passed in as an object).
 IO_MODULES = {

@@ -100,6 +100,7 @@ class FlavorPolicy:
     setpoint_loss_param: str  # how long setpoints may stop before the failsafe [s]
     setpoint_loss_default_s: float
     loss_action_param: str | None  # what the failsafe does, where a parameter says
+    params_bytewise: bool  # integer PARAM_VALUEs carry the int's bytes in the float (PX4)
     sitl_transport: str  # "udp" or "tcp"
     sitl_port: Callable[[int], int]  # instance -> the port a companion connects to
     sitl_source_port: Callable[[int], int | None]  # instance -> the vehicle's own UDP port
@@ -215,6 +216,7 @@ POLICIES: dict[Autopilot, FlavorPolicy] = {
         setpoint_loss_param="COM_OF_LOSS_T",
         setpoint_loss_default_s=1.0,
         loss_action_param="COM_OBL_RC_ACT",
+        params_bytewise=True,
         # instance N sends from 14580+N to 14540+N; the stock rcS sets MAV_SYS_ID = N+1
         sitl_transport="udp",
         sitl_port=lambda n: 14540 + n,
@@ -239,6 +241,7 @@ POLICIES: dict[Autopilot, FlavorPolicy] = {
         setpoint_loss_param="GUID_TIMEOUT",
         setpoint_loss_default_s=3.0,
         loss_action_param=None,  # GUIDED brakes to a stop after GUID_TIMEOUT
+        params_bytewise=False,
         # instance N serves SERIAL0 on TCP 5760+10N; SYSID_THISMAV stays 1
         sitl_transport="tcp",
         sitl_port=lambda n: 5760 + 10 * n,

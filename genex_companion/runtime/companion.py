@@ -40,6 +40,7 @@ from genex_companion.runtime.engagement import (
     result_text,
 )
 from genex_companion.runtime.flightplan import FlightPlan
+from genex_companion.runtime.loss import MAV_PARAM_TYPE_REAL32, LossBehaviour, ParamRead, ParamWrite
 from genex_companion.runtime.obstacles import ObstacleSource, mission_area
 from genex_companion.runtime.outputs import (
     Entered,
@@ -87,7 +88,9 @@ class Companion:
         self.cfg = cfg
         self.codec = codec
         c = cfg.connection
-        self.target = (c.target_system_id, c.target_component_id)
+        # target_system_id: auto -> None until the first autopilot HEARTBEAT names it
+        sysid = None if c.target_system_id == "auto" else c.target_system_id
+        self.target: tuple[int | None, int] = (sysid, c.target_component_id)
         self.t_boot = now_s
         self.sup = Supervisor(State.CONNECTING, now_s)
         # A geodetic mission has no local positions before it is placed about the origin.
@@ -103,6 +106,8 @@ class Companion:
         self.yaw_deg: float | None = None
         self.statustexts: deque[str] = deque(maxlen=5)
         self.foreign_heartbeats = 0
+        self.foreign_autopilots: set[tuple[int, int]] = set()  # heard, not the target
+        self.loss: LossBehaviour | None = None
 
         self.plan: FlightPlan | None = None
         self.controller: FlightController | None = None
@@ -147,6 +152,10 @@ class Companion:
                 self.landed_state = int(msg.landed_state)
                 if self.sup.state in FLYING and self.landed_state == MAV_LANDED_STATE_ON_GROUND:
                     self._event(Event.LANDED, "the vehicle reports it is on the ground", now_s)
+        elif kind == "PARAM_VALUE":
+            if self.loss is not None and self._is_target(msg):
+                out += self.loss.handle(msg.param_id, msg.param_value, msg.param_type)
+                self._loss_report()
         elif kind == "STATUSTEXT":
             text = msg.text.rstrip("\x00") if isinstance(msg.text, str) else str(msg.text)
             self.statustexts.append(text)
@@ -165,6 +174,8 @@ class Companion:
             out.append(ReopenLink(reason))
         if self._hold is not None:
             self._hold_poll(now_s)
+        if self.loss is not None and not self.loss.known:
+            self._loss_out(self.loss.poll(now_s))
         state = self.sup.state
         fresh = self.filter.fresh(now_s)
         if state is State.CONNECTING:
@@ -324,7 +335,12 @@ class Companion:
             return
         self._event(Event.PLAN_START, f"telemetry trusted at {_fmt(fresh.position_m)} m", now_s)
         self.planning = Planning(
-            self.mission_file, self.cfg, self.codec, self.flavor.value, fresh.position_m
+            self.mission_file,
+            self.cfg,
+            self.codec,
+            self.flavor.value,
+            fresh.position_m,
+            target=self.target,
         )
         self._out += self.planning.start(now_s)
         self._planning_outcome(now_s)
@@ -343,6 +359,7 @@ class Companion:
                 if self.filter.area is None:
                     self.filter.area = mission_area(p.mission, self.cfg.telemetry.area_margin_m)
                 self._out.append(self._plan_log(p.plan))
+                self._loss_report()
             if self.filter.fresh(now_s) is None:
                 return  # ready once the telemetry is fresh again
         self._event(event, reason, now_s)
@@ -410,8 +427,11 @@ class Companion:
         self._control(now_s, st)
 
     def _on_heartbeat(self, msg, now_s: float) -> None:
+        if self.target[0] is None:
+            self._auto_target(msg)
         if not self._is_target(msg):
             self.foreign_heartbeats += 1
+            self._foreign_autopilot(msg)
             return
         st = status_from_heartbeat(
             msg.autopilot, msg.base_mode, msg.custom_mode, msg.system_status, now_s
@@ -440,6 +460,11 @@ class Companion:
             self.filter.reset()
             self._untrusted_since_s = None
             self._request_streams()
+            if self.loss is None:
+                self.loss = LossBehaviour(
+                    POLICIES[st.autopilot], self.cfg.connection.setpoint_loss_timeout_s
+                )
+                self._loss_out(self.loss.start(now_s))
             self._event(
                 Event.LINK_UP,
                 f"HEARTBEAT from {msg.get_srcSystem()}/"
@@ -471,6 +496,74 @@ class Companion:
             self._event(*found, now_s)
         if self.engagement is not None:
             self._engagement_out(self.engagement.on_status(st, now_s), now_s)
+
+    def _auto_target(self, msg) -> None:
+        """target_system_id: auto: the first PX4/ArduPilot HEARTBEAT from the target component."""
+        st = status_from_heartbeat(msg.autopilot, msg.base_mode, msg.custom_mode, 0, 0.0)
+        if st is None or msg.get_srcComponent() != self.target[1]:
+            return
+        sysid = msg.get_srcSystem()
+        self.target = (sysid, self.target[1])
+        self.filter.system_id = sysid
+        self._out.append(
+            Log(
+                "autopilot_selected",
+                {
+                    "system_id": sysid,
+                    "component_id": self.target[1],
+                    "autopilot": st.autopilot.value,
+                    "reason": "connection.target_system_id: auto (the first autopilot heard)",
+                },
+            )
+        )
+
+    def _foreign_autopilot(self, msg) -> None:
+        """An autopilot that is not the target: say so at once while ours is not heard."""
+        st = status_from_heartbeat(msg.autopilot, msg.base_mode, msg.custom_mode, 0, 0.0)
+        src = (msg.get_srcSystem(), msg.get_srcComponent())
+        if st is None or src in self.foreign_autopilots:
+            return
+        self.foreign_autopilots.add(src)
+        if self.status is not None:
+            return  # ours is heard: another vehicle on the link is none of our business
+        fields = {
+            "heard_system_id": src[0],
+            "heard_component_id": src[1],
+            "autopilot": st.autopilot.value,
+            "configured_system_id": self.target[0],
+            "configured_component_id": self.target[1],
+        }
+        if len(self.foreign_autopilots) == 1:
+            fields["hint"] = (
+                f"the only autopilot on the link is {src[0]}/{src[1]}: set "
+                f"connection.target_system_id: {src[0]} (or auto)"
+            )
+        else:
+            fields["hint"] = f"{len(self.foreign_autopilots)} autopilots heard, none the target"
+        self._out.append(Log("autopilot_id_mismatch", fields, "warning"))
+
+    def _loss_out(self, outs: list) -> None:
+        sysid, compid = self.target
+        for o in outs:
+            if isinstance(o, ParamRead):
+                msg = self.codec.param_request_read_encode(sysid, compid, o.name.encode(), -1)
+            elif isinstance(o, ParamWrite):
+                msg = self.codec.param_set_encode(
+                    sysid, compid, o.name.encode(), o.value, MAV_PARAM_TYPE_REAL32
+                )
+            else:
+                self._out.append(o)
+                continue
+            self._out.append(Send(self.codec.encode(msg)))
+
+    def _loss_report(self) -> None:
+        if self.loss is None or self.plan is None:
+            return
+        rec = self.loss.report(
+            self.plan.cruise_speed_m_s, self.cfg.vehicle.max_accel_horizontal_m_s2
+        )
+        if rec is not None:
+            self._out.append(rec)
 
     def _on_ack(self, msg, now_s: float) -> None:
         if msg.target_system not in (0, self.codec.system_id) or not self._is_target(msg):

@@ -49,12 +49,15 @@ class Planning:
         codec,
         autopilot: str,
         position_m: tuple[float, float, float],
+        *,
+        target: tuple[int, int],
     ) -> None:
         self.mission_file = mission_file
         self.cfg = cfg
         self.codec = codec
         self.autopilot = autopilot
         self.position_m = position_m
+        self.target = target  # the autopilot's (system, component)
         self.mission: Mission | None = None  # the mission flown (keep-out result)
         self.plan: FlightPlan | None = None
         self.outcome: tuple[Event, str] | None = None
@@ -73,14 +76,12 @@ class Planning:
     def start(self, now_s: float) -> list:
         self._start_s = now_s
         self._deadline_s = now_s + self.cfg.planning.timeout_s
-        k, c = self.cfg.keepout, self.cfg.connection
+        k = self.cfg.keepout
         if not needs_vehicle(self.mission_file, k.obstacles_from):
             self.stage = "route"
             return self._route(self.mission_file, [], now_s)
         self.stage = "origin"
-        self._origin = OriginRequest(
-            self.codec, c.target_system_id, c.target_component_id, timeout_s=k.origin_timeout_s
-        )
+        self._origin = OriginRequest(self.codec, *self.target, timeout_s=k.origin_timeout_s)
         return [Send(b) for b in self._origin.start(now_s)]
 
     def handle(self, msg, now_s: float) -> list:
@@ -146,7 +147,7 @@ class Planning:
             return []
         if req.origin is None:
             return self._fail(req.error or "no vehicle origin")
-        k, c = self.cfg.keepout, self.cfg.connection
+        k = self.cfg.keepout
         self._frame = req.origin.frame(self.autopilot)
         o = req.origin
         line = (
@@ -157,8 +158,7 @@ class Planning:
             self.stage = "fence"
             self._fence = FenceDownload(
                 self.codec,
-                c.target_system_id,
-                c.target_component_id,
+                *self.target,
                 timeout_s=k.fence_timeout_s,
                 max_retries=k.fence_retries,
             )

@@ -64,6 +64,7 @@ class CorePair:
         *,
         vehicle_cfg=None,
         hold_planning: bool = False,
+        vehicle_system_id: int = 1,
     ) -> None:
         self.autopilot = autopilot
         self.t = 0.0
@@ -72,7 +73,8 @@ class CorePair:
         self.vehicle.add_link(0)
         self.vehicle.add_link(1)
         self.v_rx = MavCodec(1, 1, unsigned_allowed_ids=UNSIGNED_ALLOWED)
-        self.v_tx = MavCodec(1, 1)
+        # the vehicle's frames carry this system id (a stock PX4 instance 2 says 3)
+        self.v_tx = MavCodec(vehicle_system_id, 1)
         c = self.cfg.connection
         self.codec = MavCodec(c.system_id, c.component_id)
         self.gcs = MavCodec(255, 190)
