@@ -34,10 +34,10 @@ engage:
 
 tick:
   rate_hz: 50.0              # the guidance tick (sustainable at 200 Hz)
-  precise_sleep_s: 0.0012    # asyncio timers are 1 ms granular: its sleep ends this early and
+  precise_sleep_s: 0.002     # asyncio timers are 1 ms granular: its sleep ends this early and
                              # one high-resolution OS sleep covers the rest (never a spin)
-  max_sleep_s: 0.004         # the wait between ticks is cut into sleeps of at most this: a
-                             # CPU left idle longer is slow to wake on a virtual machine
+  max_sleep_s: 1.0           # the asyncio part of the wait in pieces of at most this (each
+                             # piece is a wake-up, i.e. CPU; 1.0 = one per tick)
   status_period_s: 1.0       # periodic status log line
 
 telemetry:

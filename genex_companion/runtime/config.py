@@ -81,12 +81,12 @@ class TickConfig:
     """rate_hz: the fixed guidance tick (50 default, 200 sustainable). precise_sleep_s: asyncio
     timers have 1 ms granularity, so the tick's asyncio sleep ends this much before the deadline
     and one high-resolution OS sleep covers the rest (no busy-wait); 0 disables.
-    max_sleep_s: the wait between ticks is cut into sleeps of at most this (a CPU left idle
-    longer is slow to wake on a virtual machine). status_period_s: periodic status log."""
+    max_sleep_s: the asyncio part of the wait is cut into sleeps of at most this (each piece is
+    a wake-up: CPU; 1.0 = one per tick). status_period_s: periodic status log."""
 
     rate_hz: float = 50.0
-    precise_sleep_s: float = 0.0012
-    max_sleep_s: float = 0.004
+    precise_sleep_s: float = 0.002
+    max_sleep_s: float = 1.0
     status_period_s: float = 1.0
 
     @property
