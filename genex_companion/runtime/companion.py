@@ -120,6 +120,7 @@ class Companion:
         self.ticks = 0
         self.guidance_errors = 0
         self._untrusted_since_s: float | None = None
+        self._untrusted_said_s: float | None = None
         self._next_heartbeat_s = -math.inf
         self._next_status_s = 0.0
         self._status_ticks = 0
@@ -330,8 +331,17 @@ class Companion:
         if fresh is None:
             since = self._untrusted_since_s
             limit = self.cfg.telemetry.trust_timeout_s
-            if since is not None and now_s - since > limit:
+            if since is None:
+                return
+            if now_s - since > limit:
                 self._event(Event.TELEMETRY_IMPLAUSIBLE, self._untrusted_reason(limit), now_s)
+            elif now_s - since > 1.0 and self._untrusted_said_s != since:
+                # said once per episode, long before the deadline: the operator sees why
+                self._untrusted_said_s = since
+                text = self._untrusted_reason(now_s - since).replace("; not planning", "")
+                self._out.append(
+                    Log("telemetry_untrusted", {"reason": text, "deadline_s": limit}, "warning")
+                )
             return
         self._event(Event.PLAN_START, f"telemetry trusted at {_fmt(fresh.position_m)} m", now_s)
         self.planning = Planning(
@@ -393,7 +403,7 @@ class Companion:
     def _untrusted_reason(self, limit_s: float) -> str:
         f = self.filter
         text = (
-            f"no trusted LOCAL_POSITION_NED for {limit_s:g} s while samples arrive "
+            f"no trusted LOCAL_POSITION_NED for {limit_s:.3g} s while samples arrive "
             f"(rejected {dict(f.rejected)})"
         )
         bad = f.last_rejected

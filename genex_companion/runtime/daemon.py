@@ -141,7 +141,7 @@ class Daemon:
         return self.summary["exit_code"]
 
     def _on_signal(self, sig: int) -> None:
-        self._apply(self.core.stop(signal.Signals(sig).name, self.clock()))
+        self._guarded(lambda: self.core.stop(signal.Signals(sig).name, self.clock()))
 
     # ===================================================================== outputs
 

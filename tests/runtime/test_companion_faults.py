@@ -272,8 +272,11 @@ def test_implausible_first_samples_never_start_a_plan(north_m, why):
         p.deliver(_position_msg(p, north_m + 0.01 * k, 0.0, -1.0, 1000 + 20 * k))
         if p.run(0.02):
             break
-    # THEN no plan is ever started; after trust_timeout_s the run ends with exit 1 and why
+    # THEN no plan is ever started; the operator is told why at once, and after
+    # trust_timeout_s the run ends with exit 1
     assert "planning" not in p.states()
+    (said,) = p.events("telemetry_untrusted")
+    assert why in said.fields["reason"] and said.level == "warning"
     final = p.core.sup.final
     assert final.event.value == "telemetry_implausible" and p.finished.exit_code == 1
     assert why in final.reason
