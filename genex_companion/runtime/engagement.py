@@ -40,6 +40,9 @@ MAV_RESULT_NAMES = {
     6: "CANCELLED",
 }
 STATUS_WAIT_S = 5.0  # a command's effect must show in the HEARTBEAT within this
+# Autopilots send the STATUSTEXT that explains a refusal just after its COMMAND_ACK: a refusal
+# is judged this long after its ACK, so that its reason names the autopilot's text.
+REASON_GRACE_S = 0.1
 
 
 @dataclass(frozen=True, slots=True)
@@ -124,6 +127,7 @@ class Engagement:
         self._await_what = ""
         self._await_deadline_s = 0.0
         self._retry_at_s: float | None = None
+        self._refused: tuple[PendingCommand, float] | None = None  # (command, ACK time)
 
     # ------------------------------------------------------------------ progress
     @property
@@ -156,6 +160,12 @@ class Engagement:
         if self.finished:
             return []
         out: list = []
+        if self._refused is not None:
+            cmd, at_s = self._refused
+            if now_s - at_s < REASON_GRACE_S:
+                return out
+            self._refused = None
+            return self._refusal(cmd, now_s)
         if self._retry_at_s is not None:
             if now_s >= self._retry_at_s:
                 self._retry_at_s = None
@@ -232,7 +242,12 @@ class Engagement:
             if step is EngageStep.ARM:
                 return self._wait_for(lambda s: s.armed, "armed", now_s)
             return self._complete(now_s)
-        reason = self.result_text(result)
+        self._refused = (cmd, now_s)
+        return []
+
+    def _refusal(self, cmd: PendingCommand, now_s: float) -> list:
+        step = self.steps[self._k]
+        reason = self.result_text(cmd.result)
         if step is EngageStep.ARM:
             deadline = self._start_s + self.cfg.timeout_s
             period = self.cfg.arm_retry_period_s

@@ -135,7 +135,7 @@ def test_refused_arming_ends_with_the_autopilot_reason():
     # GIVEN a PX4 vehicle whose position estimate never becomes ready
     vcfg = VehicleConfig()
     vcfg = replace(vcfg, px4=replace(vcfg.px4, ekf_ready_s=600.0, attitude_ready_s=0.5))
-    cfg = companion_config(engage={"timeout_s": 3.0, "arm_retry_period_s": 1.0})
+    cfg = companion_config(engage={"timeout_s": 5.0, "arm_retry_period_s": 1.0})
     p = CorePair(Autopilot.PX4, cfg=cfg, vehicle_cfg=vcfg)
     # WHEN the core tries to arm
     p.run(30.0)
@@ -144,7 +144,9 @@ def test_refused_arming_ends_with_the_autopilot_reason():
     assert final.event.value == "command_rejected" and p.finished.exit_code == 1
     assert "arming refused" in final.reason and "position" in final.reason.lower()
     assert not p.vehicle.armed
-    assert len(p.events("arm_refused")) >= 1
+    # AND each refusal already names the text the autopilot sent just after its ACK
+    refusals = p.events("arm_refused")
+    assert refusals and all("position" in r.fields["reason"].lower() for r in refusals)
 
 
 def test_a_command_never_acknowledged_is_rejected_after_its_retries():

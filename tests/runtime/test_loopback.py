@@ -287,14 +287,17 @@ def test_link_loss_reconnects_but_never_resumes_by_itself(flight_factory):
     assert f.wait_state("link_lost", 10)
     time.sleep(1.5)
     f.start_vehicle(truth_name="truth2.csv")
-    # THEN the daemon reconnects and waits for a new engagement ...
-    assert f.wait_state("connecting", 15)
-    assert f.wait_state("waiting_engage", 15)
+    # THEN the daemon reconnects and waits for a new engagement (auto engages once per
+    # process: the new vehicle, disarmed, waits for its pilot) ...
+    lost = states(f.log).index("link_lost")
+    assert wait_for(lambda: states(f.log)[lost:][-1:] == ["waiting_pilot"], 30), states(f.log)
+    assert states(f.log)[lost:] == [
+        "link_lost", "connecting", "planning", "waiting_engage", "waiting_pilot"
+    ]  # fmt: skip
     time.sleep(4.0)
     # ... without arming, taking off or switching the new vehicle
     log2 = flightlog.read_truth_csv(f.tmp / "truth2.csv")
     assert not log2.armed.any() and set(log2.mode) == {"STABILIZE"}
-    # (auto engages once per process: the new vehicle, disarmed, waits for its pilot)
     assert states(f.log)[-1] == "waiting_pilot"
     # AND SIGTERM still ends it cleanly
     d.send_signal(signal.SIGTERM)
