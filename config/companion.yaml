@@ -5,9 +5,12 @@
 # faults: docs/safety.md.
 
 connection:
-  # pymavlink/MAVProxy-style URL. PX4 SITL: udpin:0.0.0.0:14540; ArduPilot SITL:
-  # tcp:127.0.0.1:5760; a flight controller on USB: serial:/dev/ttyACM0:921600.
-  url: udpin:0.0.0.0:14540
+  # pymavlink/MAVProxy-style URL. PX4 SITL and mavlink-router send to 127.0.0.1:14540, so
+  # listen on loopback only; bind another address only if the autopilot's traffic really
+  # arrives there (docs/daemon.md). ArduPilot SITL: tcp:127.0.0.1:5760; a flight controller
+  # on USB: serial:/dev/ttyACM0:921600. udpin answers only the address the autopilot's
+  # HEARTBEAT comes from; other senders are counted and ignored.
+  url: udpin:127.0.0.1:14540
   system_id: 1               # our MAVLink system id (the autopilot's, as companions use)
   component_id: 191          # our component id (MAV_COMP_ID_ONBOARD_COMPUTER range)
   target_system_id: 1        # the autopilot we fly; telemetry from any other id is rejected;
@@ -19,6 +22,7 @@ connection:
   signing_key_hex: null      # 64 hex digits: sign MAVLink 2 traffic with this 32-byte key
   setpoint_loss_timeout_s: null  # set GUID_TIMEOUT (ArduPilot) / COM_OF_LOSS_T (PX4) to this
                              # at start-up (0.1-60 s); null: leave the autopilot's value
+  allow_from: []             # udpin/tcpin: only these addresses/networks (e.g. [10.0.0.2]); []: any
 
 engage:
   # operator: wait until the pilot arms and switches to OFFBOARD (PX4) / GUIDED (ArduPilot),
@@ -111,3 +115,10 @@ keepout:
 planning:
   timeout_s: 30.0            # keep-out set-up plus route planning from the live state; past
                              # this the planning is cancelled and the run exits 1 (1-600 s)
+
+altitude:
+  # Heights the vehicle may be sent to, metres up from the local (EKF) origin: a mission's z,
+  # a 2D mission's altitude_m, the takeoff height and the pre-flight fly-out must stay within.
+  # `check` and `run` refuse a mission outside them (exit 2) before anything flies.
+  floor_m: 0.0               # nothing planned below the origin's height (no underground points)
+  ceiling_m: 120.0           # the usual limit for small drones; raise it only where allowed

@@ -416,8 +416,11 @@ class Companion:
 
     # ================================================================== receive
 
-    def _is_target(self, msg) -> bool:
+    def is_target(self, msg) -> bool:
+        """The message comes from the autopilot we fly (its system and component id)."""
         return (msg.get_srcSystem(), msg.get_srcComponent()) == self.target
+
+    _is_target = is_target
 
     def _on_position(self, msg, now_s: float) -> None:
         st = self.filter.offer(

@@ -3,19 +3,23 @@
 Every tunable of the runtime lives here with its unit in its name; the YAML file documents each
 one. A bad file gives one ConfigError naming the file, the field and what was expected.
 Sections: connection, engage, tick, telemetry, vehicle, speed, control, takeoff, brake, keepout,
-planning.
+altitude, planning. Values that would switch a safety check off (a telemetry staleness of hours,
+jump limits of kilometres, ...) are bounded (_SAFETY_BOUNDS; the table is in docs/daemon.md).
+The file is read by genex_companion.files (YAML 1.2, size and nesting bounded).
 """
 
 from __future__ import annotations
 
 import math
 import re
-from collections.abc import Mapping
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
-import yaml
+from genex_companion.files.errors import FileError
+from genex_companion.files.fields import Fields
+from genex_companion.files.yaml12 import load_yaml
+from genex_companion.mavlink.transport import AllowList, LinkUrlError
 
 DEFAULT_CONFIG_PATH = Path(__file__).resolve().parents[2] / "config" / "companion.yaml"
 ENGAGE_MODES = ("auto", "operator")
@@ -23,7 +27,7 @@ SPEED_POLICIES = ("fit", "refuse")
 OBSTACLES_FROM = ("mission", "fence", "both")
 
 
-class ConfigError(ValueError):
+class ConfigError(FileError):
     """A configuration that cannot be used; str() names the file, the field and the expectation."""
 
 
@@ -31,7 +35,7 @@ class ConfigError(ValueError):
 class ConnectionConfig:
     """MAVLink link and identities.
 
-    url: pymavlink-style URL (udpin:0.0.0.0:14540, tcp:127.0.0.1:5760, serial:/dev/ttyACM0:921600).
+    url: pymavlink-style URL (udpin:127.0.0.1:14540, tcp:127.0.0.1:5760, serial:/dev/ttyACM0).
     system_id / component_id: our own ids (191 = MAV_COMP_ID_ONBOARD_COMPUTER... range).
     target_system_id / target_component_id: the autopilot we fly; telemetry from anyone else is
     rejected and counted. target_system_id: auto flies the first PX4/ArduPilot autopilot heard
@@ -39,11 +43,13 @@ class ConnectionConfig:
     heartbeat_period_s: our HEARTBEAT period. link_timeout_s: no autopilot HEARTBEAT for this
     long = link lost. reconnect_period_s: wait between reconnection attempts.
     signing_key_hex: 64 hex digits (32 bytes) to sign MAVLink 2 traffic, or null.
+    allow_from: addresses or networks (`127.0.0.1`, `10.0.0.0/24`) a listening URL accepts
+    datagrams from; empty: any (the autopilot is still told apart by its HEARTBEAT).
     setpoint_loss_timeout_s: null (leave it) or a time to set the autopilot's setpoint-loss
     timeout to at start-up (ArduPilot GUID_TIMEOUT, PX4 COM_OF_LOSS_T).
     """
 
-    url: str = "udpin:0.0.0.0:14540"
+    url: str = "udpin:127.0.0.1:14540"
     system_id: int = 1
     component_id: int = 191
     target_system_id: int | str = 1
@@ -52,6 +58,7 @@ class ConnectionConfig:
     link_timeout_s: float = 3.0
     reconnect_period_s: float = 1.0
     signing_key_hex: str | None = None
+    allow_from: tuple[str, ...] = ()
     setpoint_loss_timeout_s: float | None = None
 
     @property
@@ -217,6 +224,17 @@ class PlanningConfig:
 
 
 @dataclass(frozen=True)
+class AltitudeConfig:
+    """The heights the vehicle may be sent to, metres up from the local origin (the EKF origin;
+    the mission's z and a 2D mission's altitude_m are measured from it). floor_m: nothing is
+    planned below it (a destination underground is refused); ceiling_m: nor above it (120 m is
+    the usual limit for small drones). Checked by `check` and `run` before anything flies."""
+
+    floor_m: float = 0.0
+    ceiling_m: float = 120.0
+
+
+@dataclass(frozen=True)
 class CompanionConfig:
     connection: ConnectionConfig = field(default_factory=ConnectionConfig)
     engage: EngageConfig = field(default_factory=EngageConfig)
@@ -228,6 +246,7 @@ class CompanionConfig:
     takeoff: TakeoffConfig = field(default_factory=TakeoffConfig)
     brake: BrakeConfig = field(default_factory=BrakeConfig)
     keepout: KeepoutConfig = field(default_factory=KeepoutConfig)
+    altitude: AltitudeConfig = field(default_factory=AltitudeConfig)
     planning: PlanningConfig = field(default_factory=PlanningConfig)
     source: str = field(default="<defaults>", compare=False)
 
@@ -260,6 +279,7 @@ _SECTIONS: dict[str, type] = {
     "takeoff": TakeoffConfig,
     "brake": BrakeConfig,
     "keepout": KeepoutConfig,
+    "altitude": AltitudeConfig,
     "planning": PlanningConfig,
 }
 
@@ -306,100 +326,123 @@ _RULES: dict[str, tuple[Any, str]] = {
 }
 
 
+# (section.field) -> (lowest, highest, lowest allowed): values beyond these would switch a safety
+# check off (a stale_s of 1e9 never calls telemetry stale, jump limits of 1e9 accept any
+# sample). docs/daemon.md lists them with the reasons.
+_SAFETY_BOUNDS: dict[str, tuple[float, float, bool]] = {
+    "connection.heartbeat_period_s": (0.0, 5.0, False),
+    "connection.link_timeout_s": (0.0, 30.0, False),
+    "engage.timeout_s": (0.0, 600.0, False),
+    "engage.command_timeout_s": (0.0, 10.0, False),
+    "engage.command_retries": (0, 20, True),
+    "tick.status_period_s": (0.0, 60.0, False),
+    "telemetry.stale_s": (0.0, 2.0, False),
+    "telemetry.max_position_jump_m": (0.0, 20.0, False),
+    "telemetry.max_velocity_jump_m_s": (0.0, 20.0, False),
+    "telemetry.max_accel_m_s2": (0.0, 50.0, False),
+    "vehicle.max_accel_horizontal_m_s2": (0.0, 30.0, False),
+    "vehicle.max_accel_vertical_m_s2": (0.0, 30.0, False),
+    "vehicle.max_speed_m_s": (0.0, 50.0, False),
+    "speed.guidance_accel_budget_m_s2": (0.0, 30.0, False),
+    "control.clearance_margin_m": (0.0, 50.0, True),
+    "control.reach_tolerance_m": (0.0, 10.0, False),
+    "takeoff.min_altitude_m": (1.0, 500.0, True),
+    "takeoff.timeout_s": (0.0, 600.0, False),
+    "brake.stop_speed_m_s": (0.0, 2.0, False),
+    "brake.settle_s": (0.0, 10.0, False),
+    "brake.timeout_s": (0.0, 60.0, False),
+    "keepout.origin_timeout_s": (0.0, 120.0, False),
+    "keepout.fence_timeout_s": (0.0, 10.0, False),
+    "keepout.fence_retries": (0, 20, True),
+    "altitude.floor_m": (-1000.0, 10000.0, True),
+    "altitude.ceiling_m": (0.0, 10000.0, False),
+}
+
+
+def _check_bounds(F: Fields, fld: str, v: Any) -> None:
+    bounds = _SAFETY_BOUNDS.get(fld)
+    if bounds is None:
+        return
+    lo, hi, lo_allowed = bounds
+    if not ((v >= lo if lo_allowed else v > lo) and v <= hi):
+        kind = "an integer" if isinstance(v, int) else "a number"
+        F.fail(fld, f"{kind} {'>=' if lo_allowed else '>'} {lo:g} and <= {hi:g} (beyond, a "
+               "safety check would be disabled: docs/daemon.md)", v)  # fmt: skip
+
+
 def _check_signing_key(value: Any) -> bool:
     return value is None or (isinstance(value, str) and re.fullmatch(r"[0-9a-fA-F]{64}", value))
 
 
-def _expected_type(default: Any, name: str) -> type | tuple[type, ...]:
-    if name == "signing_key_hex":
-        return (str, type(None))
-    if name == "target_system_id":
-        return (int, str)
-    if name == "setpoint_loss_timeout_s":
-        return (int, float, type(None))
+def _value(F: Fields, fld: str, key: str, v: Any, default: Any) -> Any:
+    """`v` checked against the type of the field's default (through the shared checker)."""
+    if key == "signing_key_hex":
+        if not _check_signing_key(v):
+            F.fail(fld, "64 hex digits or null")  # never echo a key, even a malformed one
+        return v
+    if key == "allow_from":
+        want = "a list of IP addresses or networks (e.g. 10.0.0.0/24)"
+        F.sequence(v, fld, want)
+        try:
+            AllowList(v)
+        except (LinkUrlError, TypeError, ValueError):
+            F.fail(fld, want, v)
+        return tuple(str(a) for a in v)
+    if key == "target_system_id":
+        return v if v == "auto" else F.integer(v, fld, what="an integer 1-255 or auto")
+    if key == "setpoint_loss_timeout_s":
+        return None if v is None else F.number(v, fld)
+    if isinstance(v, bool) and not isinstance(default, bool):
+        F.fail(fld, "a string" if isinstance(default, str) else "a number", v)
     if isinstance(default, bool):
-        return bool
+        return F.boolean(v, fld)
+    if isinstance(default, str):
+        return F.string(v, fld)
     if isinstance(default, int):
-        return int
-    if isinstance(default, float):
-        return (int, float)
-    return type(default)
+        return F.integer(v, fld)
+    return F.number(v, fld)  # finite, as a float
 
 
 def parse_config(data: Any, source: str = "<config>") -> CompanionConfig:
     """Validate an already-parsed mapping (missing keys keep their documented defaults)."""
-
-    def fail(fld: str, expected: str, got: Any = None, show: bool = True) -> None:
-        tail = f", got {got!r}" if show else ""
-        raise ConfigError(f"{source}: {fld}: expected {expected}{tail}")
-
+    F = Fields(source, ConfigError)
     if data is None:
         data = {}
-    if not isinstance(data, Mapping):
-        fail("(top level)", "a mapping of sections", data)
+    F.mapping(data, "(top level)", what="a mapping of sections")
     sections: dict[str, Any] = {}
     for name, value in data.items():
         if name not in _SECTIONS:
-            fail(str(name), f"a known section (one of: {', '.join(_SECTIONS)})", show=False)
+            F.fail(str(name), f"a known section (one of: {', '.join(_SECTIONS)})")
         cls = _SECTIONS[name]
-        if value is None:
-            value = {}
-        if not isinstance(value, Mapping):
-            fail(name, "a mapping (key: value)", value)
         defaults = cls()
-        known = {f.name for f in fields(cls)}
+        value = F.mapping({} if value is None else value, name,
+                          sorted(f.name for f in fields(cls)))  # fmt: skip
         values: dict[str, Any] = {}
-        for key, v in value.items():
+        for key, raw in value.items():
             fld = f"{name}.{key}"
-            if key not in known:
-                fail(fld, f"a known key (one of: {', '.join(sorted(known))})", show=False)
-            default = getattr(defaults, key)
-            want = _expected_type(default, key)
-            if isinstance(v, bool) and want is not bool:
-                fail(fld, "a number" if want is not str else "a string", v)
-            if not isinstance(v, want):
-                kind = {int: "an integer", bool: "true or false", str: "a string"}.get(
-                    want if isinstance(want, type) else None, "a number"
-                )
-                if key == "signing_key_hex":
-                    kind = "64 hex digits or null"
-                fail(fld, kind, v)
-            if isinstance(v, float | int) and not isinstance(v, bool):
-                if not math.isfinite(v):
-                    fail(fld, "a finite number", v)
-                if isinstance(default, float) or key == "setpoint_loss_timeout_s":
-                    v = float(v)
+            v = _value(F, fld, key, raw, getattr(defaults, key))
             rule = _RULES.get(fld)
             if rule is not None:
                 if not rule[0](v):
-                    fail(fld, rule[1], v)
-            elif isinstance(v, float) and not v > 0.0:
-                fail(fld, _POSITIVE, v)
-            if key == "signing_key_hex" and not _check_signing_key(v):
-                fail(fld, "64 hex digits or null", "<hidden>", show=False)
+                    F.fail(fld, rule[1], v)
+            elif fld not in _SAFETY_BOUNDS and isinstance(v, float) and not v > 0.0:
+                F.fail(fld, _POSITIVE, v)
+            _check_bounds(F, fld, v)
             values[key] = v
         sections[name] = cls(**values)
+    altitude = sections.get("altitude", AltitudeConfig())
+    if not altitude.floor_m < altitude.ceiling_m:
+        F.fail("altitude.ceiling_m", f"a ceiling above altitude.floor_m "
+               f"({altitude.floor_m:g} m)", altitude.ceiling_m)  # fmt: skip
     return CompanionConfig(**sections, source=source)
 
 
 def load_config(path: str | Path | None = None) -> CompanionConfig:
     """Read and validate a config file (default: config/companion.yaml; built-in defaults when
-    that file is absent). Raises ConfigError."""
+    that file is absent). Raises ConfigError (also for a missing, unreadable, oversized or
+    non-regular file, or YAML beyond genex_companion.files' bounds)."""
     if path is None:
         if not DEFAULT_CONFIG_PATH.exists():
             return CompanionConfig()
         path = DEFAULT_CONFIG_PATH
-    source = str(path)
-    try:
-        text = Path(path).read_text(encoding="utf-8")
-    except OSError as exc:
-        raise ConfigError(f"{source}: cannot read the file ({exc.strerror or exc})") from None
-    except UnicodeDecodeError:
-        raise ConfigError(f"{source}: (file): expected UTF-8 text (a YAML file)") from None
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f" at line {mark.line + 1}" if mark else ""
-        raise ConfigError(f"{source}: (file): expected valid YAML{where}") from None
-    return parse_config(data, source)
+    return parse_config(load_yaml(path, ConfigError), str(path))

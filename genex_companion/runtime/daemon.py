@@ -24,7 +24,7 @@ from typing import Any
 
 import structlog
 
-from genex_companion.mavlink.codec import MavCodec
+from genex_companion.mavlink.codec import MavCodec, RejectReport
 from genex_companion.mavlink.transport import Link, open_link, parse_url
 from genex_companion.mission import Mission
 from genex_companion.runtime.clock import PhaseLock, Samples, TickSchedule
@@ -63,8 +63,12 @@ class Daemon:
         self.clock = clock
         self.log = log or structlog.get_logger("genex.daemon")
         c = cfg.connection
-        self.codec = MavCodec(c.system_id, c.component_id, signing_key=c.signing_key)
         self.endpoint = parse_url(c.url)
+        self.codec = MavCodec(
+            c.system_id, c.component_id, signing_key=c.signing_key,
+            datagrams=self.endpoint.datagrams,
+        )  # fmt: skip
+        self._rejects = RejectReport()  # junk and refused frames: one log line per 5 s at most
         self.core = Companion(mission, cfg, self.codec, clock())
         self.tlog = TlogWriter(tlog_path) if tlog_path else None
         self.notifier = Notifier.from_env()
@@ -211,7 +215,11 @@ class Daemon:
         while not self._done.is_set():
             self._link_closed.clear()
             try:
-                self.link = await open_link(self.endpoint, self._on_data, self._on_lost)
+                self.link = await open_link(
+                    self.endpoint, self._on_data, self._on_lost,
+                    allow=self.cfg.connection.allow_from,
+                    peer_timeout_s=self.cfg.connection.link_timeout_s,
+                )  # fmt: skip
             except OSError as exc:
                 if failures == 0:
                     self.log.warning(
@@ -236,21 +244,26 @@ class Daemon:
         self._guarded(lambda: self.core.link_closed(reason, self.clock()))
         self._link_closed.set()
 
-    def _on_data(self, data: bytes, _source: object) -> None:
+    def _on_data(self, data: bytes, source: object) -> None:
         try:
-            self._receive(data)
+            self._receive(data, source)
         except Exception as exc:
             self._crash = self._crash or exc
             self._done.set()
 
-    def _receive(self, data: bytes) -> None:
+    def _receive(self, data: bytes, source: object = None) -> None:
         now = self.clock()
         cpu0 = time.thread_time()
         core = self.core
-        for msg in self.codec.decode(data):
+        msgs = self.codec.decode(data, source)
+        if (rejected := self._rejects.due(now, self.codec.counters)) is not None:
+            self.log.warning("link_input_rejected", **rejected)
+        for msg in msgs:
             if self.tlog is not None:
                 self.tlog.write(msg.get_msgbuf())
             outputs = core.handle(msg, now)
+            if self.link is not None and msg.get_type() == "HEARTBEAT" and core.is_target(msg):
+                self.link.bind_peer(source)  # udpin: answer the autopilot only
             if msg.get_type() == "LOCAL_POSITION_NED" and self._sched is not None:
                 self._phase.arrival(now, self._sched)
             self._apply(outputs)
@@ -314,6 +327,8 @@ class Daemon:
         out["latency_ms"] = self.latency_s.summary(1e3)
         out["latency_cpu_ms"] = self.latency_cpu_s.summary(1e3)
         out["tick_cpu_us"] = self.tick_cpu_s.summary(1e6, 1)
+        if self.link is not None:
+            out["link"] = dict(self.link.stats.__dict__)
         out["process_cpu_s"] = round(time.process_time() - self._cpu0, 3)
         # CPU of the whole process (receive, tick, heartbeat, logging) while commanding
         n = self.tick_cpu_s.count
