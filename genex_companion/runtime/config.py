@@ -3,8 +3,8 @@
 Every tunable of the runtime lives here with its unit in its name; the YAML file documents each
 one. A bad file gives one ConfigError naming the file, the field and what was expected.
 Sections: connection, engage, tick, telemetry, vehicle, speed, control, takeoff, brake, keepout,
-altitude. Values that would switch a safety check off (a telemetry staleness of hours, jump
-limits of kilometres, ...) are bounded (_SAFETY_BOUNDS; the table is in docs/daemon.md).
+altitude, planning. Values that would switch a safety check off (a telemetry staleness of hours,
+jump limits of kilometres, ...) are bounded (_SAFETY_BOUNDS; the table is in docs/daemon.md).
 The file is read by genex_companion.files (YAML 1.2, size and nesting bounded).
 """
 
@@ -38,24 +38,28 @@ class ConnectionConfig:
     url: pymavlink-style URL (udpin:127.0.0.1:14540, tcp:127.0.0.1:5760, serial:/dev/ttyACM0).
     system_id / component_id: our own ids (191 = MAV_COMP_ID_ONBOARD_COMPUTER... range).
     target_system_id / target_component_id: the autopilot we fly; telemetry from anyone else is
-    rejected and counted.
+    rejected and counted. target_system_id: auto flies the first PX4/ArduPilot autopilot heard
+    (with target_component_id).
     heartbeat_period_s: our HEARTBEAT period. link_timeout_s: no autopilot HEARTBEAT for this
     long = link lost. reconnect_period_s: wait between reconnection attempts.
     signing_key_hex: 64 hex digits (32 bytes) to sign MAVLink 2 traffic, or null.
     allow_from: addresses or networks (`127.0.0.1`, `10.0.0.0/24`) a listening URL accepts
     datagrams from; empty: any (the autopilot is still told apart by its HEARTBEAT).
+    setpoint_loss_timeout_s: null (leave it) or a time to set the autopilot's setpoint-loss
+    timeout to at start-up (ArduPilot GUID_TIMEOUT, PX4 COM_OF_LOSS_T).
     """
 
     url: str = "udpin:127.0.0.1:14540"
     system_id: int = 1
     component_id: int = 191
-    target_system_id: int = 1
+    target_system_id: int | str = 1
     target_component_id: int = 1
     heartbeat_period_s: float = 1.0
     link_timeout_s: float = 3.0
     reconnect_period_s: float = 1.0
     signing_key_hex: str | None = None
     allow_from: tuple[str, ...] = ()
+    setpoint_loss_timeout_s: float | None = None
 
     @property
     def signing_key(self) -> bytes | None:
@@ -81,14 +85,15 @@ class EngageConfig:
 
 @dataclass(frozen=True)
 class TickConfig:
-    """rate_hz: the fixed guidance tick (50 default, 200 sustainable). spin_s: the tick wakes this
-    much early and spins to its deadline (asyncio timers have 1 ms granularity); 0 disables.
-    max_sleep_s: the wait between ticks is cut into sleeps of at most this (a CPU left idle
-    longer is slow to wake on a virtual machine). status_period_s: periodic status log."""
+    """rate_hz: the fixed guidance tick (50 default, 200 sustainable). precise_sleep_s: asyncio
+    timers have 1 ms granularity, so the tick's asyncio sleep ends this much before the deadline
+    and one high-resolution OS sleep covers the rest (no busy-wait); 0 disables.
+    max_sleep_s: the asyncio part of the wait is cut into sleeps of at most this (each piece is
+    a wake-up: CPU; 1.0 = one per tick). status_period_s: periodic status log."""
 
     rate_hz: float = 50.0
-    spin_s: float = 0.0012
-    max_sleep_s: float = 0.004
+    precise_sleep_s: float = 0.002
+    max_sleep_s: float = 1.0
     status_period_s: float = 1.0
 
     @property
@@ -101,13 +106,20 @@ class TelemetryConfig:
     """rate_hz: LOCAL_POSITION_NED / ATTITUDE rate asked for with SET_MESSAGE_INTERVAL (0 = the
     tick rate). stale_s: a state older than this counts as absent. max_position_jump_m /
     max_velocity_jump_m_s: allowed deviation of a sample from the prediction of the previous one
-    (beyond what max_accel_m_s2 explains). max_accel_m_s2: bound on real acceleration."""
+    (beyond what max_accel_m_s2 explains), judged on the arrival time. max_accel_m_s2: bound on
+    real acceleration. trust_samples: after link-up, this many consecutive samples must agree
+    (within the jump bounds) before the first is trusted. area_margin_m: samples further than
+    this outside the mission's box (start, destination, obstacles) are rejected. trust_timeout_s:
+    samples arriving but none trusted for this long ends the run (exit 1)."""
 
     rate_hz: float = 0.0
     stale_s: float = 0.5
     max_position_jump_m: float = 1.0
     max_velocity_jump_m_s: float = 1.5
     max_accel_m_s2: float = 12.0
+    trust_samples: int = 3
+    area_margin_m: float = 100.0
+    trust_timeout_s: float = 10.0
 
 
 @dataclass(frozen=True)
@@ -204,6 +216,14 @@ class KeepoutConfig:
 
 
 @dataclass(frozen=True)
+class PlanningConfig:
+    """timeout_s: the keep-out set-up and the route planning from the live state together end
+    (cancelled, exit 1) when they take longer than this."""
+
+    timeout_s: float = 30.0
+
+
+@dataclass(frozen=True)
 class AltitudeConfig:
     """The heights the vehicle may be sent to, metres up from the local origin (the EKF origin;
     the mission's z and a 2D mission's altitude_m are measured from it). floor_m: nothing is
@@ -227,6 +247,7 @@ class CompanionConfig:
     brake: BrakeConfig = field(default_factory=BrakeConfig)
     keepout: KeepoutConfig = field(default_factory=KeepoutConfig)
     altitude: AltitudeConfig = field(default_factory=AltitudeConfig)
+    planning: PlanningConfig = field(default_factory=PlanningConfig)
     source: str = field(default="<defaults>", compare=False)
 
     def with_overrides(
@@ -259,6 +280,7 @@ _SECTIONS: dict[str, type] = {
     "brake": BrakeConfig,
     "keepout": KeepoutConfig,
     "altitude": AltitudeConfig,
+    "planning": PlanningConfig,
 }
 
 # (section.field) -> (test, what was expected). Numbers are also checked finite.
@@ -267,12 +289,19 @@ _NONNEG = "a number >= 0"
 _RULES: dict[str, tuple[Any, str]] = {
     "connection.system_id": (lambda v: 1 <= v <= 255, "an integer 1-255"),
     "connection.component_id": (lambda v: 1 <= v <= 255, "an integer 1-255"),
-    "connection.target_system_id": (lambda v: 1 <= v <= 255, "an integer 1-255"),
+    "connection.target_system_id": (
+        lambda v: v == "auto" or (isinstance(v, int) and 1 <= v <= 255),
+        "an integer 1-255 or auto",
+    ),
+    "connection.setpoint_loss_timeout_s": (
+        lambda v: v is None or 0.1 <= v <= 60.0,
+        "null or a time between 0.1 and 60 s",
+    ),
     "connection.target_component_id": (lambda v: 1 <= v <= 255, "an integer 1-255"),
     "engage.mode": (lambda v: v in ENGAGE_MODES, f"one of {', '.join(ENGAGE_MODES)}"),
     "engage.command_retries": (lambda v: v >= 0, "an integer >= 0"),
     "tick.rate_hz": (lambda v: 1.0 <= v <= 1000.0, "a rate between 1 and 1000 Hz"),
-    "tick.spin_s": (lambda v: 0.0 <= v <= 0.005, "a number between 0 and 0.005"),
+    "tick.precise_sleep_s": (lambda v: 0.0 <= v <= 0.005, "a number between 0 and 0.005"),
     "tick.max_sleep_s": (lambda v: 0.001 <= v <= 1.0, "a number between 0.001 and 1"),
     "telemetry.rate_hz": (lambda v: 0.0 <= v <= 1000.0, "a rate between 0 and 1000 Hz"),
     "speed.policy": (lambda v: v in SPEED_POLICIES, f"one of {', '.join(SPEED_POLICIES)}"),
@@ -290,6 +319,10 @@ _RULES: dict[str, tuple[Any, str]] = {
         f"one of {', '.join(OBSTACLES_FROM)}",
     ),
     "keepout.fence_retries": (lambda v: v >= 0, "an integer >= 0"),
+    "telemetry.trust_samples": (lambda v: 1 <= v <= 50, "an integer 1-50"),
+    "telemetry.area_margin_m": (lambda v: 1.0 <= v <= 10_000.0, "a distance 1-10000 m"),
+    "telemetry.trust_timeout_s": (lambda v: 1.0 <= v <= 600.0, "a number between 1 and 600"),
+    "planning.timeout_s": (lambda v: 1.0 <= v <= 600.0, "a number between 1 and 600"),
 }
 
 
@@ -355,6 +388,10 @@ def _value(F: Fields, fld: str, key: str, v: Any, default: Any) -> Any:
         except (LinkUrlError, TypeError, ValueError):
             F.fail(fld, want, v)
         return tuple(str(a) for a in v)
+    if key == "target_system_id":
+        return v if v == "auto" else F.integer(v, fld, what="an integer 1-255 or auto")
+    if key == "setpoint_loss_timeout_s":
+        return None if v is None else F.number(v, fld)
     if isinstance(v, bool) and not isinstance(default, bool):
         F.fail(fld, "a string" if isinstance(default, str) else "a number", v)
     if isinstance(default, bool):
