@@ -73,7 +73,7 @@ control:
   reach_tolerance_m: 1.0     # destination reached when passed within this (docs/daemon.md)
   terminal_fade_s: 0.5       # GENEX command fades to 0 over the last 0.5 s of t_go to the end:
                              # its 1/t_go^2 gain turns telemetry noise into saturation there
-  max_final_heading_error_deg: 5.0  # the pre-flight fly-out must arrive within this of the
+  max_final_heading_error_deg: 0.5  # the pre-flight fly-out must arrive within this of the
                              # destination's heading (and pitch), or nothing is flown
 
 takeoff:

@@ -100,7 +100,7 @@ def describe(mission: Mission, cfg: CompanionConfig, plan: FlightPlan) -> list[s
     lines.append(
         f"route    {source}: {len(gates)} gate(s)"
         if gates
-        else f"route    {source}: no gate needed (straight to the destination)"
+        else f"route    {source}: no gate needed"
     )
     for k, wp in enumerate(plan.waypoints, start=1):
         if wp.gate is not None:
@@ -110,7 +110,7 @@ def describe(mission: Mission, cfg: CompanionConfig, plan: FlightPlan) -> list[s
                 f"GMP {_file_point(mission, g.gmp_m)}, {_angles(mission, wp.direction)}"
             )
         else:
-            what = "destination" if k == len(plan.waypoints) else "detour point"
+            what = "destination" if k == len(plan.waypoints) else "turn point"
             lines.append(
                 f"  {k}. {what} {_file_point(mission, wp.position_m)}, "
                 f"{_angles(mission, wp.direction)}"

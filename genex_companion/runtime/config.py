@@ -155,7 +155,7 @@ class ControlConfig:
     clearance_margin_m: float = 0.2
     reach_tolerance_m: float = 1.0
     terminal_fade_s: float = 0.5
-    max_final_heading_error_deg: float = 5.0
+    max_final_heading_error_deg: float = 0.5
 
 
 @dataclass(frozen=True)

@@ -8,12 +8,11 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from genex_companion.core.gates import gate_final_direction, make_gate
+from genex_companion.core.gates import gate_final_direction
 from genex_companion.core.geometry import Obstacle, direction_from_angles
 from genex_companion.core.guidance import GuidanceParams, Waypoint
 from genex_companion.core.planner import (
     ACCEPTED,
-    DETOUR_PENALTY_M,
     NoRouteError,
     candidate_gates,
     plan,
@@ -67,24 +66,25 @@ def test_two_obstacles_goes_through_the_papers_gmp():
     start, sdir, dest, ddir = (0.0, 0.0), heading(90), (25.0, 45.0), heading(0)
     # WHEN the route is planned
     route = plan_route(start, sdir, dest, ddir, TWO_2D, PARAMS, speed_m_s=10.0)
-    # THEN it is the single gate between the two obstacles, GMP (14.51, 25.90), with the final
-    # direction gate_final_direction gives toward the destination (101.31 deg), then the
-    # destination with its own direction
-    assert len(route) == 2
-    assert sorted(pairs(route)[0]) == [0, 1]
-    assert_allclose(route[0].position_m, (14.51, 25.90), atol=0.005)
+    # THEN it passes through the gate between the two obstacles at the paper's GMP
+    # (14.51, 25.90) with the final direction gate_final_direction gives there, then reaches the
+    # destination with its own direction, clear of both and within 0.5 deg of its heading
+    gmps = [w for w in route if w.gate is not None]
+    assert len(gmps) == 1 and sorted(pairs(route)[0]) == [0, 1]
+    assert_allclose(gmps[0].position_m, (14.51, 25.90), atol=0.005)
+    k = route.index(gmps[0])
+    before = start if k == 0 else route[k - 1].position_m
     assert_allclose(
-        route[0].direction, gate_final_direction(route[0].gate, start, dest), atol=1e-12
+        gmps[0].direction, gate_final_direction(gmps[0].gate, before, route[k + 1].position_m),
+        atol=1e-12,
     )
-    assert math.degrees(math.atan2(route[0].direction[1], route[0].direction[0])) == (
-        pytest.approx(101.31, abs=0.01)
-    )
-    assert route[1] == Waypoint(dest, ddir)
+    assert route[-1] == Waypoint(dest, ddir)
     flight = fly_route(start, sdir, 10.0, route, TWO_2D)
-    assert flight.reached and flight.min_clearance_m > 0.0
+    assert flight.reached and flight.min_clearance_m > 0.2
+    assert abs(math.degrees(flight.final_heading_error_rad)) <= 0.5
 
 
-def test_five_obstacles_pick_3_4_then_2_4_and_straight_collides():
+def test_five_obstacles_route_is_clear_where_straight_collides():
     # GIVEN the paper's five-obstacle map (Table 3)
     start, sdir, dest, ddir = (0.0, 0.0), heading(90), (35.0, 35.0), heading(0)
     # WHEN flying straight to the destination (no gate)
@@ -93,26 +93,25 @@ def test_five_obstacles_pick_3_4_then_2_4_and_straight_collides():
     assert straight.min_clearance_m < 0.0
     # WHEN the route is planned
     route = plan_route(start, sdir, dest, ddir, FIVE_2D, PARAMS, speed_m_s=10.0)
-    # THEN it passes between obstacles 3 and 4, then 2 and 4 (1-based), and its fly-out is clear
-    assert [tuple(sorted(p)) for p in pairs(route)] == [(2, 3), (1, 3)]
-    assert_allclose(route[0].position_m, make_gate(FIVE_2D, 2, 3, 1.0).gmp_m, atol=1e-12)
+    # THEN its fly-out is clear by the margin and lands the heading within 0.5 deg
     flight = fly_route(start, sdir, 10.0, route, FIVE_2D)
-    assert flight.reached and flight.min_clearance_m > 0.0
-    assert abs(math.degrees(flight.final_heading_error_rad)) < 1.0
+    assert flight.reached and flight.min_clearance_m > 0.2
+    assert abs(math.degrees(flight.final_heading_error_rad)) <= 0.5
 
 
-def test_3d_two_obstacles_goes_through_their_gmp():
+def test_3d_two_obstacles_route_is_clear_and_lands_heading_and_pitch():
     # GIVEN the paper's 3D two-obstacle map (speed 10, heading 20 pitch 20; destination
     # (15,45,25) heading 45 pitch 45)
     start, sdir = (0.0, 0.0, 0.0), heading(20, 20)
     dest, ddir = (15.0, 45.0, 25.0), heading(45, 45)
     # WHEN the route is planned
     route = plan_route(start, sdir, dest, ddir, TWO_3D, PARAMS, speed_m_s=10.0)
-    # THEN it is their one gate, at the GMP of the vector form, and the fly-out is clear
-    assert len(route) == 2 and sorted(pairs(route)[0]) == [0, 1]
-    assert_allclose(route[0].position_m, make_gate(TWO_3D, 0, 1, 1.0).gmp_m, atol=1e-12)
+    # THEN the fly-out is clear by the margin and lands heading and pitch within 0.5 deg
+    assert route[-1] == Waypoint(dest, ddir)
     flight = fly_route(start, sdir, 10.0, route, TWO_3D)
-    assert flight.reached and flight.min_clearance_m > 0.0
+    assert flight.reached and flight.min_clearance_m > 0.2
+    assert abs(math.degrees(flight.final_heading_error_rad)) <= 0.5
+    assert abs(math.degrees(flight.final_pitch_error_rad)) <= 0.5
 
 
 def test_3d_eight_obstacles_route_keeps_clearance_at_a_fine_step_too():
@@ -167,11 +166,12 @@ def test_walled_off_destination_raises_no_route_naming_the_wall():
     # WHEN planned
     with pytest.raises(NoRouteError) as info:
         plan_route((0.0, 0.0), (1.0, 0.0), (30.0, 30.0), (1.0, 0.0), ring, PARAMS, speed_m_s=10.0)
-    # THEN the message says so and names ring obstacles and their too-narrow gaps
+    # THEN the message says so and names the ring's obstacles (the enclosure check's wall)
     message = str(info.value)
     assert message.startswith("no route to the destination")
-    assert "obstacle" in message and "too narrow" in message
-    assert info.value.report is not None and info.value.report.candidates
+    assert "wall it off" in message and "no passage wider than 1 m" in message
+    assert info.value.report is not None and set(info.value.report.wall) <= set(range(12))
+    assert len(info.value.report.wall) >= 6
 
 
 def test_start_or_destination_inside_an_obstacle_is_a_no_route_error():
@@ -234,40 +234,28 @@ def test_report_lists_what_was_tried():
     report = plan(
         (0.0, 0.0), heading(90), (35.0, 35.0), heading(0), FIVE_2D, PARAMS, speed_m_s=10.0
     )
-    # THEN the report shows the rejected candidates before the accepted one, the closed pairs
-    # (1-5 and 2-3 are narrower than 1 m) and a positive clearance
+    # THEN the last candidate flown is the accepted one, with its clearance and arrival error
     outcomes = [c.outcome for c in report.candidates]
     assert outcomes[-1] == ACCEPTED and ACCEPTED not in outcomes[:-1]
-    assert len(outcomes) > 1 and report.flyouts >= 1
-    assert {(0, 4), (1, 2)} <= set(report.closed_pairs)
+    assert report.flyouts >= 1 and report.roadmap_nodes >= 1
     assert report.min_clearance_m > 0.2  # the default clearance margin
-    # shortest first, a detour point (pair (k, k)) counting DETOUR_PENALTY_M more
-    ranks = [
-        c.length_m + DETOUR_PENALTY_M * sum(i == j for i, j in c.obstacle_pairs)
-        for c in report.candidates
-    ]
-    assert ranks == sorted(ranks)
+    assert report.candidates[-1].min_clearance_m == report.min_clearance_m
+    assert 0.0 <= report.final_direction_error_deg <= 0.5
 
 
-@pytest.mark.parametrize(
-    ("reversal_deg", "accepted"), [(120.0, True), (160.0, False), (175.0, False)]
-)
-def test_final_direction_far_from_the_line_of_sight_is_not_accepted(reversal_deg, accepted):
+@pytest.mark.parametrize("reversal_deg", [0.0, 60.0, 120.0, 150.0, 165.0, 180.0])
+def test_any_destination_direction_is_landed_within_half_a_degree(reversal_deg):
     """GIVEN a clear straight leg north whose destination direction is reversal_deg from the
-    line of sight (GENEX arrives up to 180 deg wrong beyond ~150 deg)
+    line of sight (GENEX alone lands 150 deg about 6 deg off, 180 deg not at all)
     WHEN the route is planned
-    THEN it is accepted only when the fly-out arrives within the tolerance; else NoRouteError
-    says why, and the accepted flight's final heading is right."""
+    THEN it is accepted, with turn / approach points when the direction is far off the line of
+    sight, and the flight at a 1 ms step arrives within 0.5 deg of the destination's heading."""
     start, dest = (0.0, 0.0), (0.0, 40.0)
     dest_dir = heading(90.0 + reversal_deg)
-    if not accepted:
-        with pytest.raises(NoRouteError, match="destination") as err:
-            plan(start, heading(90.0), dest, dest_dir, [], PARAMS, speed_m_s=10.0)
-        assert all(c.outcome != ACCEPTED for c in err.value.report.candidates)
-        assert "hits an obstacle" not in str(err.value)
-        return
     report = plan(start, heading(90.0), dest, dest_dir, [], PARAMS, speed_m_s=10.0)
-    assert report.candidates[-1].final_direction_error_deg < 5.0
+    assert report.candidates[-1].outcome == ACCEPTED
+    if reversal_deg > 60.0:
+        assert len(report.waypoints) >= 2
     flight = fly_route(start, heading(90.0), 10.0, report.waypoints, [], dt_s=0.001)
     assert flight.reached
-    assert abs(math.degrees(flight.final_heading_error_rad)) < 5.0
+    assert abs(math.degrees(flight.final_heading_error_rad)) <= 0.5

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 import subprocess
 import sys
 
@@ -98,9 +99,13 @@ def test_no_barrier_flag_on_barrier_walls(tmp_path, capsys):
      # a slow vehicle over 9 km: hours of 1 ms steps, refused before flying
      ("name: x\nstart: {position_m: [0, 0], speed_m_s: 0.2, heading_deg: 0}\n"
       "destination: {position_m: [9000, 0], heading_deg: 0}\n", "simulation"),
-     # arriving heading back along the line of sight: GENEX cannot fly it in one leg
+     # a destination walled in by overlapping obstacles: no route, the wall named
      ("name: x\nstart: {position_m: [0, 0], speed_m_s: 10, heading_deg: 0}\n"
-      "destination: {position_m: [40, 0], heading_deg: 165}\n", "destination")],
+      "destination: {position_m: [40, 0], heading_deg: 0}\n"
+      "obstacles: [" + ", ".join(
+          f"{{center_m: [{40 + 6 * math.cos(a * math.pi / 6):.3f}, "
+          f"{6 * math.sin(a * math.pi / 6):.3f}], radius_m: 2.0}}" for a in range(12)
+      ) + "]\n", "obstacles")],
 )  # fmt: skip
 def test_bad_mission_exit_2_one_line_no_traceback(tmp_path, text, field):
     # GIVEN a malformed mission file WHEN simulated in a real process
@@ -160,12 +165,24 @@ def test_ned_mission_outputs_are_in_ned(tmp_path):
     # WHEN simulated
     assert main(["simulate", str(path), "--json", str(js), "--csv", str(cs)]) == 0
     s = json.loads(js.read_text())
-    # THEN it flies the same gate, reported back in NED: GMP (north 25.90, east 14.51) and the
-    # final heading as a compass yaw (101.31° math = -11.31° compass)
-    gmp = s["waypoints"][0]
+    # THEN it flies the same gate, reported back in NED: GMP (north 25.90, east 14.51)
+    (gmp,) = [w for w in s["waypoints"] if w["gate"] is not None]
     assert gmp["position_m"] == pytest.approx([25.90, 14.51], abs=0.005)
-    assert gmp["heading_deg"] == pytest.approx(90.0 - 101.31, abs=0.01)
-    assert s["waypoints"][1]["position_m"] == [45.0, 25.0]
+    assert s["waypoints"][-1]["position_m"] == [45.0, 25.0]
     last = cs.read_text().splitlines()[-1].split(",")
     assert [float(x) for x in last[1:3]] == pytest.approx([45.0, 25.0], abs=0.5)
-    assert abs(s["final_heading_error_deg"]) < 1.0
+    assert abs(s["final_heading_error_deg"]) <= 0.5
+
+
+def test_destination_heading_reversed_is_flown_and_landed(tmp_path):
+    # GIVEN a clear 40 m leg east whose destination heading points back west-north-west (165°)
+    path = tmp_path / "reverse.yaml"
+    path.write_text("name: reverse\nstart: {position_m: [0, 0], speed_m_s: 10, heading_deg: 0}\n"
+                    "destination: {position_m: [40, 0], heading_deg: 165}\n")  # fmt: skip
+    js = tmp_path / "o.json"
+    # WHEN simulated
+    assert main(["simulate", str(path), "--json", str(js)]) == 0
+    s = json.loads(js.read_text())
+    # THEN the planner adds turn / approach points and the flight lands the heading within 0.5°
+    assert len(s["waypoints"]) >= 3
+    assert abs(s["final_heading_error_deg"]) <= 0.5

@@ -67,8 +67,9 @@ def test_planner_route_and_flyable_speed_scale_with_the_budget(capsys, tmp_path)
 
     slow, out = fitted(1.0)
     fast, _ = fitted(4.0)
-    # THEN the planner's gates are listed ...
-    assert len(re.findall(r"gate between obstacles \d and \d: GAP [\d.]+ m", out)) >= 1
+    # THEN the planner's waypoints are listed (gates or turn points), then the destination ...
+    assert len(re.findall(r"^  \d+\. (gate between obstacles|turn point)", out, re.M)) >= 1
+    assert re.search(r"^  \d+\. destination", out, re.M)
     # ... and the speed at which the route fits scales like sqrt(budget) (command ~ V^2),
     # within what the barrier and the metre/second floors allow
     assert fast / slow == pytest.approx(math.sqrt(4.0), rel=0.15)

@@ -1,0 +1,113 @@
+"""Gates: the passable gaps between neighbouring obstacles and their GMPs (paper eqs 2-21).
+
+A pair (i, j) is a gate when its gap is wider than min_gap_m (vehicle width plus margin) and no
+third obstacle reaches into the ball of radius GAP/2 about its GMP: i and j are the two surfaces
+nearest their GMP (a Gabriel graph of the obstacles weighted by their radii; a pair with
+something in its gap is no passage). Passing between two such neighbours means passing through
+their GMP: a route segment that enters a gate's ball (radius GAP/2 about the GMP, touching both
+surfaces) gets the GMP as a waypoint (planner/shaping.py).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from genex_companion.core.gates import Gate, make_gate
+from genex_companion.core.geometry import Obstacle
+from genex_companion.core.planner.obstacle_index import ObstacleIndex
+
+
+def is_gabriel(index: ObstacleIndex, gate: Gate) -> bool:
+    """No obstacle but the gate's two comes nearer its GMP than GAP/2."""
+    gmp = np.asarray(gate.gmp_m, dtype=float)
+    half = 0.5 * gate.gap_m
+    near = index.near(gmp, half)
+    near = near[(near != gate.i) & (near != gate.j)]
+    if not near.size:
+        return True
+    surface = np.linalg.norm(index.centres[near] - gmp, axis=1) - index.radii[near]
+    return bool(surface.min() >= half * (1.0 - 1e-9))
+
+
+def candidate_gates(
+    obstacles: Sequence[Obstacle], index: ObstacleIndex, min_gap_m: float, neighbours: int
+) -> list[Gate]:
+    """Every gate between an obstacle and one of its `neighbours` nearest (by centre)."""
+    n = index.n
+    if n < 2:
+        return []
+    k = min(neighbours + 1, n)
+    _, near = index.tree.query(index.centres, k=k)
+    pairs = {(min(a, int(b)), max(a, int(b))) for a in range(n) for b in near[a][1:]}
+    out = []
+    for a, b in sorted(pairs):
+        gate = make_gate(obstacles, a, b, min_gap_m)
+        if gate is not None and is_gabriel(index, gate):
+            out.append(gate)
+    return out
+
+
+class GateFinder:
+    """Gates crossed by route segments, found lazily (only near the segments asked about)."""
+
+    def __init__(
+        self, obstacles: Sequence[Obstacle], index: ObstacleIndex, min_gap_m: float,
+        max_gap_m: float,
+    ) -> None:  # fmt: skip
+        self.obstacles = obstacles
+        self.index = index
+        self.min_gap_m = min_gap_m
+        self.max_gap_m = max_gap_m
+        self._gates: dict[tuple[int, int], Gate | None] = {}
+
+    def gate(self, i: int, j: int) -> Gate | None:
+        key = (min(i, j), max(i, j))
+        if key not in self._gates:
+            g = make_gate(self.obstacles, key[0], key[1], self.min_gap_m)
+            ok = g is not None and g.gap_m <= self.max_gap_m and is_gabriel(self.index, g)
+            self._gates[key] = g if ok else None
+        return self._gates[key]
+
+    def crossed(self, p0: np.ndarray, p1: np.ndarray) -> list[tuple[float, Gate]]:
+        """(fraction along the segment, gate) of each gate ball it enters, in order."""
+        index = self.index
+        if index.n < 2:
+            return []
+        mid = 0.5 * (p0 + p1)
+        half = 0.5 * float(np.linalg.norm(p1 - p0))
+        cand = index.near(mid, half + self.max_gap_m)
+        if cand.size < 2:
+            return []
+        c, r = index.centres[cand], index.radii[cand]
+        ia, ib = np.triu_indices(cand.size, 1)
+        delta = c[ib] - c[ia]
+        dist = np.linalg.norm(delta, axis=1)
+        gap = dist - r[ia] - r[ib]
+        ok = (gap > self.min_gap_m) & (gap <= self.max_gap_m)
+        if not ok.any():
+            return []
+        ia, ib, delta, dist, gap = ia[ok], ib[ok], delta[ok], dist[ok], gap[ok]
+        axis = delta / dist[:, None]
+        gmp = c[ia] + (r[ia] + 0.5 * gap)[:, None] * axis
+        d = p1 - p0
+        dd = max(float(d @ d), 1e-18)
+        t = np.clip((gmp - p0) @ d / dd, 0.0, 1.0)
+        closest = p0 + t[:, None] * d
+        # through the Gabriel ball (radius GAP/2 about the GMP): between the two surfaces
+        crossing = np.linalg.norm(gmp - closest, axis=1) < 0.5 * gap
+        out = []
+        for g in np.nonzero(crossing)[0].tolist():
+            gate = self.gate(int(cand[ia[g]]), int(cand[ib[g]]))
+            if gate is not None:
+                out.append((float(t[g]), gate))
+        out.sort(key=lambda item: item[0])
+        return out
+
+
+def pairs_of(route_gates: Sequence[Gate | None]) -> list[tuple[int, int]]:
+    return [(g.i, g.j) for g in route_gates if g is not None]
+
+
+__all__ = ["GateFinder", "candidate_gates", "is_gabriel", "pairs_of"]

@@ -1,0 +1,259 @@
+"""A roadmap of the free space and a shortest-path search over it (A*, edges checked lazily).
+
+Nodes: points beside every obstacle (`standoff` beyond its surface in 8 directions in 2D, 26 in
+3D) that are free, the GMPs of the gates (narrow passages where the points beside the obstacles
+do not fit), lead-out points ahead of the start, and the destination with its approach point
+and the points round it. An edge joins a node to its nearest nodes when the straight segment
+between them keeps more than `need_m` (half the passability threshold: the vehicle fits) from
+every surface. Only the nodes the search expands get their edges checked, so a query costs what
+the route needs, and memory is linear in the obstacle count (a k-d tree of the nodes).
+
+Direction rules that GENEX needs: the first segment leaves the start within `start_cone_deg` of
+the start direction, and the last one enters the destination (or its approach point, which
+then flies straight in along the destination's direction) within `entry_cone_deg` of it.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from genex_companion.core.gates import Gate
+from genex_companion.core.planner.obstacle_index import ObstacleIndex
+
+# Nodes looked at per expansion (nearest first), and edges kept per direction sector.
+CANDIDATES = 48
+PER_SECTOR = 2
+
+
+class NodeKind:
+    """What a roadmap node is (Node.kind)."""
+
+    START = "start"
+    DESTINATION = "destination"
+    APPROACH = "approach"
+    BESIDE = "beside obstacle"
+    GMP = "gap middle point"
+    OPEN = "open"
+
+
+@dataclass(frozen=True, slots=True)
+class Node:
+    """A roadmap node: position [m], kind, the obstacle(s) it belongs to (-1: none), and for a
+    GMP its gate."""
+
+    position_m: np.ndarray
+    kind: str
+    i: int = -1
+    j: int = -1
+    gate: Gate | None = None
+
+
+def unit_directions(dim: int) -> np.ndarray:
+    """8 unit vectors at 45 deg steps in 2D; the 26 of the unit cube's grid in 3D."""
+    if dim == 2:
+        a = np.arange(8) * (math.pi / 4.0)
+        return np.stack([np.cos(a), np.sin(a)], axis=1)
+    steps = (-1.0, 0.0, 1.0)
+    grid = np.array([(x, y, z) for x in steps for y in steps for z in steps if x or y or z])
+    return grid / np.linalg.norm(grid, axis=1, keepdims=True)
+
+
+def angle_rad(a: np.ndarray, b: np.ndarray) -> float:
+    """Angle between two non-zero vectors [rad], in [0, pi]."""
+    na, nb = float(np.linalg.norm(a)), float(np.linalg.norm(b))
+    if na <= 0.0 or nb <= 0.0:
+        return 0.0
+    c = float(a @ b) / (na * nb)
+    return math.acos(max(-1.0, min(1.0, c)))
+
+
+@dataclass
+class Roadmap:
+    """The node set and the search. Build with `build_roadmap`."""
+
+    index: ObstacleIndex
+    nodes: list[Node]
+    points: np.ndarray
+    tree: cKDTree
+    start: int
+    destination: int
+    approach: int | None
+    start_dir: np.ndarray
+    dest_dir: np.ndarray
+    need_m: float
+    start_cone_rad: float
+    entry_cone_rad: float
+    neighbours: int
+    sectors: np.ndarray
+    blocked: set[tuple[int, int]] = field(default_factory=set)
+    expanded: int = 0
+    _edge: dict[tuple[int, int], bool] = field(default_factory=dict)
+
+    def edge_ok(self, a: int, b: int) -> bool:
+        """The straight segment a -> b is free (and meets the start/entry direction rules)."""
+        if (a, b) in self.blocked or a == b:
+            return False
+        pa, pb = self.points[a], self.points[b]
+        if a == self.start and angle_rad(self.start_dir, pb - pa) > self.start_cone_rad:
+            return False
+        if b in (self.destination, self.approach) and (
+            angle_rad(self.dest_dir, pb - pa) > self.entry_cone_rad
+        ):
+            return False
+        if a == self.destination or (b == self.approach and a == self.destination):
+            return False
+        if a == self.approach and b != self.destination:
+            return False
+        key = (min(a, b), max(a, b))
+        ok = self._edge.get(key)
+        if ok is None:
+            need = self.need_m
+            for end in (a, b):
+                if self.nodes[end].kind in (NodeKind.START, NodeKind.DESTINATION):
+                    # the ends may sit closer than need (the margin is checked on them)
+                    need = min(need, self.end_clearance[end] * 0.999)
+            ok = self.index.segment_clearance(pa, pb, need) > need
+            self._edge[key] = ok
+        return ok
+
+    def search(self) -> list[int] | None:
+        """Shortest path of node ids start -> destination (A*, Euclidean heuristic), or None."""
+        goal = self.points[self.destination]
+        h = np.linalg.norm(self.points - goal, axis=1)
+        best = {self.start: 0.0}
+        parent: dict[int, int] = {}
+        heap = [(float(h[self.start]), 0.0, self.start)]
+        done: set[int] = set()
+        k = min(CANDIDATES, len(self.points))
+        while heap:
+            _, g, u = heapq.heappop(heap)
+            if u in done:
+                continue
+            if u == self.destination:
+                path = [u]
+                while path[-1] != self.start:
+                    path.append(parent[path[-1]])
+                return path[::-1]
+            done.add(u)
+            self.expanded += 1
+            for v in self.neighbours_of(u, k):
+                if v in done:
+                    continue
+                cost = g + float(np.linalg.norm(self.points[v] - self.points[u]))
+                if cost >= best.get(v, math.inf):
+                    continue
+                best[v] = cost
+                parent[v] = u
+                heapq.heappush(heap, (cost + float(h[v]), cost, v))
+        return None
+
+    end_clearance: dict[int, float] = field(default_factory=dict)
+
+    def neighbours_of(self, u: int, k: int) -> list[int]:
+        """The free edges out of u: in each direction sector (8 in 2D, 26 in 3D) the nearest
+        PER_SECTOR nodes joined to u by a free segment (among u's k nearest), and the
+        destination and its approach point when they can be entered from u. Sectors keep the
+        graph connected where the nearest nodes all lie on one side (a ring beside one
+        obstacle)."""
+        if u == self.approach:
+            return [self.destination] if self.edge_ok(u, self.destination) else []
+        dist, near = self.tree.query(self.points[u], k=k)
+        out = [v for v in (self.destination, self.approach) if v is not None and self.edge_ok(u, v)]
+        taken = np.zeros(len(self.sectors), dtype=int)
+        pu = self.points[u]
+        for d, v in zip(np.atleast_1d(dist).tolist(), np.atleast_1d(near).tolist(), strict=True):
+            if (
+                v == u
+                or v >= len(self.points)
+                or d <= 0.0
+                or v in (self.destination, self.approach)
+            ):
+                continue
+            sector = int(np.argmax(self.sectors @ (self.points[v] - pu)))
+            if taken[sector] >= PER_SECTOR:
+                continue
+            if self.edge_ok(u, v):
+                taken[sector] += 1
+                out.append(v)
+            if taken.sum() >= PER_SECTOR * len(self.sectors):
+                break
+        return out
+
+
+def build_roadmap(
+    index: ObstacleIndex,
+    start: np.ndarray,
+    start_dir: np.ndarray,
+    dest: np.ndarray,
+    dest_dir: np.ndarray,
+    *,
+    min_gap_m: float,
+    standoff_m: np.ndarray,
+    approach_m: float,
+    start_cone_deg: float,
+    entry_cone_deg: float,
+    neighbours: int,
+    extra: list[Node] | None = None,
+) -> Roadmap:
+    """The roadmap for one query (see the module docstring).
+
+    standoff_m: per obstacle, how far beyond its surface the points beside it lie [m].
+    approach_m: length of the straight final approach (0: none) and of the lead-out [m].
+    extra: more nodes (e.g. GMPs).
+    """
+    dim = start.size
+    need = 0.5 * min_gap_m
+    dirs = unit_directions(dim)
+    nodes: list[Node] = [Node(start, NodeKind.START), Node(dest, NodeKind.DESTINATION)]
+    approach = None
+    # the longest free straight approach of approach_m, /2, /4 (an obstacle may be behind it)
+    for length in (approach_m, 0.5 * approach_m, 0.25 * approach_m):
+        if length < 2.0 * need:
+            break
+        a_point = dest - length * dest_dir
+        if index.clearance(a_point[None])[0][0] > need and (
+            index.segment_clearance(a_point, dest, need) > min(need, _clear(index, dest) * 0.999)
+        ):
+            approach = len(nodes)
+            nodes.append(Node(a_point, NodeKind.APPROACH))
+            for u in dirs:
+                nodes.append(Node(a_point + length * u, NodeKind.OPEN))
+            break
+    for u in dirs:
+        if angle_rad(u, start_dir) <= math.radians(start_cone_deg) + 1e-9:
+            nodes.append(Node(start + max(approach_m, 2.0 * need) * u, NodeKind.OPEN))
+    nodes.append(Node(start + max(approach_m, 2.0 * need) * start_dir, NodeKind.OPEN))
+    if index.n:
+        ring = (
+            index.centres[:, None, :] + (index.radii + standoff_m)[:, None, None] * dirs[None, :, :]
+        ).reshape(-1, dim)
+        owner = np.repeat(np.arange(index.n), len(dirs))
+        nodes.extend(Node(p, NodeKind.BESIDE, int(k)) for p, k in zip(ring, owner, strict=True))
+    nodes.extend(extra or [])
+    points = np.array([n.position_m for n in nodes], dtype=float)
+    clear, _ = index.clearance(points)
+    keep = clear > need
+    keep[0] = keep[1] = True
+    if approach is not None:
+        keep[approach] = True
+    # renumber the kept nodes (start 0, destination 1, approach 2 stay where they are)
+    kept = np.nonzero(keep)[0]
+    nodes = [nodes[k] for k in kept.tolist()]
+    points = points[kept]
+    rm = Roadmap(
+        index=index, nodes=nodes, points=points, tree=cKDTree(points), start=0, destination=1,
+        approach=approach, start_dir=start_dir, dest_dir=dest_dir, need_m=need,
+        start_cone_rad=math.radians(start_cone_deg), entry_cone_rad=math.radians(entry_cone_deg),
+        neighbours=neighbours, sectors=unit_directions(dim),
+    )  # fmt: skip
+    rm.end_clearance = {0: float(clear[0]), 1: float(clear[1])}
+    return rm
+
+
+def _clear(index: ObstacleIndex, point: np.ndarray) -> float:
+    return float(index.clearance(point[None])[0][0])

@@ -1,0 +1,142 @@
+"""The route search: roadmap path, waypoints, fly-out, refinement, until a route passes.
+
+Each round flies one route (the shortest roadmap path, shortcut, with its GMPs). When its
+fly-out loses clearance on a leg, the leg is split (the curve is pulled onto the free segment)
+up to MAX_SPLITS times per route; when that does not help, or the flight does not reach the
+destination or arrives off its direction, the roadmap segment the leg came from is blocked and
+the next shortest path is tried. Every round blocks a segment or splits a leg, so the search
+ends; when the roadmap has no path left the enclosure check decides whether the destination is
+walled off. There is no budget on an open map: MAX_ROUNDS is a backstop that the campaigns never
+reach (docs/planner.md), and its message says so.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from genex_companion.core.geometry import Obstacle
+from genex_companion.core.guidance import GuidanceParams, Waypoint
+from genex_companion.core.planner import shaping
+from genex_companion.core.planner.flyout import FlyOut, FlyOutCheck
+from genex_companion.core.planner.gategraph import GateFinder
+from genex_companion.core.planner.obstacle_index import ObstacleIndex
+from genex_companion.core.planner.report import (
+    ACCEPTED,
+    FLOWN_HIT,
+    FLOWN_NOT_REACHED,
+    FLOWN_WRONG_DIRECTION,
+    Candidate,
+)
+from genex_companion.core.planner.roadmap import Node, NodeKind, Roadmap, build_roadmap
+
+MAX_SPLITS = 6
+MAX_ROUNDS = 400
+
+
+@dataclass(frozen=True, slots=True)
+class SearchSettings:
+    """The knobs of one search (lengths [m], angles [deg])."""
+
+    min_gap_m: float
+    margin_m: float
+    standoff_m: float
+    approach_m: float
+    start_cone_deg: float
+    entry_cone_deg: float
+    neighbours: int
+    max_gap_m: float
+
+
+@dataclass
+class SearchResult:
+    waypoints: tuple[Waypoint, ...] | None
+    flyout: FlyOut | None
+    candidates: list[Candidate]
+    roadmap_nodes: int
+    exhausted: bool
+
+
+def narrow_gap_nodes(
+    index: ObstacleIndex, finder: GateFinder, min_gap_m: float, max_gap_m: float
+) -> list[Node]:
+    """GMP nodes of the gaps in (min_gap_m, max_gap_m]: passages too narrow for the points
+    beside the obstacles (query_pairs of the k-d tree: linear in the obstacles)."""
+    if index.n < 2:
+        return []
+    pairs = index.tree.query_pairs(2.0 * index.r_max + max_gap_m, output_type="ndarray")
+    if not len(pairs):
+        return []
+    a, b = pairs[:, 0], pairs[:, 1]
+    delta = index.centres[b] - index.centres[a]
+    dist = np.linalg.norm(delta, axis=1)
+    gap = dist - index.radii[a] - index.radii[b]
+    ok = (gap > min_gap_m) & (gap <= max_gap_m)
+    out = []
+    for i, j in zip(a[ok].tolist(), b[ok].tolist(), strict=True):
+        gate = finder.gate(i, j)
+        if gate is not None:
+            out.append(Node(np.asarray(gate.gmp_m, dtype=float), NodeKind.GMP, i, j, gate))
+    return out
+
+
+def search(
+    start: np.ndarray,
+    start_dir: np.ndarray,
+    dest: np.ndarray,
+    dest_dir: np.ndarray,
+    obstacles: Sequence[Obstacle],
+    index: ObstacleIndex,
+    params: GuidanceParams,
+    check: FlyOutCheck,
+    settings: SearchSettings,
+) -> SearchResult:
+    s = settings
+    finder = GateFinder(obstacles, index, s.min_gap_m, s.max_gap_m)
+    rm: Roadmap = build_roadmap(
+        index, start, start_dir, dest, dest_dir,
+        min_gap_m=s.min_gap_m, standoff_m=np.full(index.n, s.standoff_m),
+        approach_m=s.approach_m, start_cone_deg=s.start_cone_deg,
+        entry_cone_deg=s.entry_cone_deg, neighbours=s.neighbours,
+        extra=narrow_gap_nodes(index, finder, s.min_gap_m, 2.0 * s.standoff_m + s.min_gap_m),
+    )  # fmt: skip
+    candidates: list[Candidate] = []
+    for _ in range(MAX_ROUNDS):
+        path = rm.search()
+        if path is None:
+            return SearchResult(None, None, candidates, rm.expanded, False)
+        pts = shaping.route_points(rm, shaping.shortcut(rm, path), finder)
+        pts = shaping.simplify(rm, pts, start)
+        for _split in range(MAX_SPLITS + 1):
+            wps = shaping.waypoints(pts, start)
+            result = check.fly(wps)
+            candidates.append(_candidate(pts, start, result))
+            if result.ok:
+                return SearchResult(wps, result, candidates, rm.expanded, False)
+            if result.hit_leg is None:
+                break
+            finer = shaping.split_leg(pts, start, result.hit_leg)
+            if finer is None:
+                break
+            pts = finer
+        leg = result.hit_leg if result.hit_leg is not None else len(pts) - 1
+        a, b = pts[min(leg, len(pts) - 1)].segment
+        rm.blocked.update({(a, b), (b, a)})
+    return SearchResult(None, None, candidates, rm.expanded, True)
+
+
+def _candidate(pts: list[shaping.RoutePoint], start: np.ndarray, r: FlyOut) -> Candidate:
+    if r.ok:
+        outcome = ACCEPTED
+    elif r.hit_obstacle is not None:
+        outcome = FLOWN_HIT
+    elif r.reached:
+        outcome = FLOWN_WRONG_DIRECTION
+    else:
+        outcome = FLOWN_NOT_REACHED
+    err = math.degrees(r.end_error_rad) if r.reached else None
+    return Candidate(shaping.pair_labels(pts), shaping.route_length(pts, start), outcome,
+                     r.hit_obstacle, r.hit_leg, r.min_clearance_m, err)  # fmt: skip
