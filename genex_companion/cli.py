@@ -17,6 +17,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "run": ("genex_companion.commands.run", "fly a mission over MAVLink (the daemon)"),
     "check": ("genex_companion.commands.check", "validate and plan a mission, report flyability"),
     "plot": ("genex_companion.commands.plot", "picture of a flight from a truth CSV or a .tlog"),
+    "campaign": (
+        "genex_companion.commands.campaign",
+        "fly many seeded random maps through the daemon's path and report",
+    ),
     "import-plan": (
         "genex_companion.commands.import_plan",
         "turn a QGroundControl .plan geofence into a mission file",

@@ -1,0 +1,525 @@
+"""Fly many seeded random maps through the daemon's planning and control path, and report.
+
+Each map (genex_companion.core.scenarios, defaults like the held-out maps of docs/planner.md) is
+written as a mission, planned with the daemon's `prepare_flight` (route, speed fit, pre-flight
+fly-out check) and flown tick by tick by the daemon's `FlightController` against a vehicle
+response model (core/response.py): the paper's kinematic model (from the handover point at the
+cruise speed), or a PX4-like / ArduPilot-like point mass from hover (the speed-up phase too),
+with optional wind and position/velocity noise on the state the controller sees. Judged on the
+true state: unsafe = inside an obstacle; refused = the plan failed; missed = flown, not arrived
+within the reach tolerance. Outputs: a summary on stdout, --json, --plot (histograms and the
+worst flights), --worst DIR (the worst maps as mission files, replayable with `simulate`).
+Runs on all cores by default (a process pool; --workers 1 runs in this process).
+
+Exit status: 0 no unsafe flight and no refusal on a map the enclosure check leaves open;
+1 otherwise; 2 bad options.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+import os
+import sys
+import time
+from collections.abc import Iterable, Sequence
+from pathlib import Path
+
+import numpy as np
+
+PROG = "genex-companion campaign"
+MODELS = ("kinematic", "px4", "ardupilot")
+# Physics step of the point-mass models [s] (the controller ticks at the daemon's rate).
+PHYSICS_DT_S = 0.005
+# The path kept per flight for the picture (decimated to about this many points).
+PATH_POINTS = 200
+
+
+@dataclasses.dataclass(frozen=True)
+class CampaignOptions:
+    """One campaign (picklable: sent to every worker)."""
+
+    spec: object  # core.scenarios.MapSpec
+    model: str
+    wind_m_s: float
+    wind_dir_deg: float
+    gust_m_s: float
+    position_noise_m: float
+    velocity_noise_m_s: float
+    altitude_m: float
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--maps", type=int, default=100, help="number of maps (default 100)")
+    parser.add_argument("--first-seed", type=int, default=0, help="seed of the first map")
+    parser.add_argument("--dim", choices=("2", "3", "both"), default="2",
+                        help="2D circles, 3D spheres, or half of each (default 2)")  # fmt: skip
+    parser.add_argument("--model", choices=MODELS, default="kinematic",
+                        help="vehicle response model (default kinematic)")  # fmt: skip
+    parser.add_argument("--obstacles", type=int, nargs=2, metavar=("MIN", "MAX"), default=(3, 8))
+    parser.add_argument("--radius", type=float, nargs=2, metavar=("MIN", "MAX"),
+                        default=(2.0, 7.0), help="obstacle radius range [m]")  # fmt: skip
+    parser.add_argument("--leg", type=float, nargs=2, metavar=("MIN", "MAX"),
+                        default=(40.0, 80.0), help="start-destination distance [m]")  # fmt: skip
+    parser.add_argument("--lateral", type=float, default=12.0,
+                        help="obstacles lie within this of the line [m] (density)")  # fmt: skip
+    parser.add_argument("--start-spread", type=float, default=60.0,
+                        help="start heading up to this off the line of sight [deg]")  # fmt: skip
+    parser.add_argument("--dest-spread", type=float, default=180.0,
+                        help="destination heading up to this off the line of sight [deg]")  # fmt: skip
+    parser.add_argument("--speed", type=float, default=10.0, help="mission speed [m/s]")
+    parser.add_argument("--wind", type=float, default=0.0, help="steady wind speed [m/s]")
+    parser.add_argument("--wind-dir", type=float, default=0.0,
+                        help="direction the wind blows toward, math heading [deg]")  # fmt: skip
+    parser.add_argument("--gust", type=float, default=0.0, help="gust sigma [m/s]")
+    parser.add_argument("--position-noise", type=float, default=0.0,
+                        help="sigma of the position the controller sees [m]")  # fmt: skip
+    parser.add_argument("--velocity-noise", type=float, default=0.0,
+                        help="sigma of the velocity the controller sees [m/s]")  # fmt: skip
+    parser.add_argument("--workers", type=int, default=0, help="processes (default: all cores)")
+    parser.add_argument("--json", metavar="FILE", help="write the summary and flights as JSON")
+    parser.add_argument("--plot", metavar="PNG", help="write histograms and the worst flights")
+    parser.add_argument("--worst", metavar="DIR", help="write the worst maps as mission files")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def _error(message: str) -> int:
+    print(f"{PROG}: error: {message}", file=sys.stderr)
+    return 2
+
+
+def options_from_args(args: argparse.Namespace, dim: int) -> CampaignOptions:
+    from genex_companion.core.scenarios import MapSpec
+
+    spec = MapSpec(
+        dim=dim, leg_m=tuple(args.leg), obstacles=tuple(args.obstacles),
+        radius_m=tuple(args.radius), lateral_m=args.lateral,
+        start_spread_deg=args.start_spread, dest_spread_deg=args.dest_spread,
+        speed_m_s=args.speed,
+    )  # fmt: skip
+    return CampaignOptions(
+        spec=spec, model=args.model, wind_m_s=args.wind, wind_dir_deg=args.wind_dir,
+        gust_m_s=args.gust, position_noise_m=args.position_noise,
+        velocity_noise_m_s=args.velocity_noise, altitude_m=START_ALTITUDE_M,
+    )  # fmt: skip
+
+
+# 2D maps are flown at this height, 3D maps start there (their destination is 15 m below to
+# 25 m above) [m].
+START_ALTITUDE_M = 30.0
+
+
+def mission_text(sc, altitude_m: float) -> str:
+    """The scenario as a mission file (ENU frame, math headings), for the daemon's loader and
+    for replaying with `simulate`."""
+    def pt(p: Sequence[float]) -> str:
+        return "[" + ", ".join(f"{x:.6f}" for x in p) + "]"
+
+    def angles(d: Sequence[float]) -> str:
+        h = math.degrees(math.atan2(d[1], d[0]))
+        if len(d) == 2:
+            return f"heading_deg: {h:.6f}"
+        return f"heading_deg: {h:.6f}, pitch_deg: {math.degrees(math.asin(max(-1.0, min(1.0, d[2])))):.6f}"
+
+    shift = (0.0, 0.0, altitude_m) if sc.dim == 3 else (0.0, 0.0)
+    move = lambda p: [a + b for a, b in zip(p, shift, strict=True)]  # noqa: E731
+    lines = [
+        f"name: campaign-{sc.dim}d-seed-{sc.seed}",
+        "frame: enu",
+        f"start: {{position_m: {pt(move(sc.start_m))}, speed_m_s: {sc.speed_m_s:g}, "
+        f"{angles(sc.start_dir)}}}",
+        f"destination: {{position_m: {pt(move(sc.destination_m))}, {angles(sc.destination_dir)}}}",
+    ]
+    if sc.dim == 2:
+        lines.append(f"altitude_m: {altitude_m:g}")
+    if sc.obstacles:
+        lines.append("obstacles:")
+        lines += [f"  - {{center_m: {pt(move(o.center_m))}, radius_m: {o.radius_m:.6f}}}"
+                  for o in sc.obstacles]  # fmt: skip
+    else:
+        lines.append("obstacles: []")
+    return "\n".join(lines) + "\n"
+
+
+def fly_one(task: tuple[CampaignOptions, int]) -> dict:
+    """Plan and fly one map; a JSON-ready record (the worker function)."""
+    from genex_companion.core.geometry import clearance_m, heading_pitch_rad, wrap_angle_rad
+    from genex_companion.core.response import (
+        Kinematic,
+        PointMass,
+        Wind,
+        WindParams,
+        ardupilot_like,
+        px4_like,
+    )
+    from genex_companion.core.scenarios import draw_scenario
+    from genex_companion.mission import parse_mission_text
+    from genex_companion.runtime.config import CompanionConfig
+    from genex_companion.runtime.control import FlightController
+    from genex_companion.runtime.flightplan import FlightPlanError, prepare_flight
+    from genex_companion.runtime.statemachine import Event, State
+    from genex_companion.runtime.telemetry import VehicleState
+
+    opts, seed = task
+    sc = draw_scenario(opts.spec, seed)
+    text = mission_text(sc, opts.altitude_m)
+    mission = parse_mission_text(text, f"<campaign seed {seed}>")
+    cfg = CompanionConfig()
+    rec: dict = {"seed": seed, "dim": sc.dim, "obstacles": len(sc.obstacles), "model": opts.model}
+    start3 = (*mission.start.position_m[:2], opts.altitude_m if sc.dim == 2
+              else mission.start.position_m[2])  # fmt: skip
+    t0 = time.perf_counter()
+    try:
+        plan = prepare_flight(mission, start3, cfg)
+    except FlightPlanError as exc:
+        rec.update(status="refused", reason=str(exc), walled=_walled(mission),
+                   plan_s=time.perf_counter() - t0)  # fmt: skip
+        return rec
+    rec["plan_s"] = time.perf_counter() - t0
+    rec["waypoints"] = len(plan.waypoints)
+    rec["cruise_speed_m_s"] = plan.cruise_speed_m_s
+    ctrl = FlightController(mission, plan, cfg)
+    rng = np.random.default_rng([seed, sc.dim, 7])
+    d3 = (*plan.direction, 0.0) if sc.dim == 2 else tuple(plan.direction)
+    if opts.model == "kinematic":
+        h = plan.handover_position_m
+        p0 = (h[0], h[1], plan.altitude_m) if sc.dim == 2 else tuple(h)
+        vehicle = Kinematic(p0, tuple(plan.cruise_speed_m_s * x for x in d3), sc.dim)
+        phase = State.GUIDING
+        physics_dt = 1.0 / cfg.tick.rate_hz
+    else:
+        params = px4_like() if opts.model == "px4" else ardupilot_like()
+        vehicle = PointMass(params, plan.start_position_m, (0.0, 0.0, 0.0))
+        phase = State.ACCELERATING
+        physics_dt = PHYSICS_DT_S
+    a_w = math.radians(opts.wind_dir_deg)
+    wind = Wind(WindParams((opts.wind_m_s * math.cos(a_w), opts.wind_m_s * math.sin(a_w), 0.0),
+                           opts.gust_m_s), rng)  # fmt: skip
+    tick = 1.0 / cfg.tick.rate_hz
+    sub = max(1, round(tick / physics_dt))
+    length = sum(math.dist(a.position_m, b.position_m)
+                 for a, b in zip(plan.waypoints[:-1], plan.waypoints[1:], strict=True))  # fmt: skip
+    length += math.dist(plan.handover_position_m, plan.waypoints[0].position_m)
+    t_max = 30.0 + 3.0 * length / plan.cruise_speed_m_s
+    dest = plan.waypoints[-1].position_m
+    dim = sc.dim
+    t = 0.0
+    effort = 0.0
+    min_clear = math.inf
+    miss = math.inf
+    arrived_v = None
+    guiding_s = 0.0 if phase is State.GUIDING else None
+    path = []
+    prev = vehicle.position_m
+    sp, sv = opts.position_noise_m, opts.velocity_noise_m_s
+    while t < t_max:
+        p, v = vehicle.position_m, vehicle.velocity_m_s
+        path.append(p)
+        min_clear = min(min_clear, clearance_m(p[:dim], mission.obstacles))
+        if ctrl.guidance.waypoint_index >= len(plan.waypoints) - 1:
+            miss = min(miss, _segment_distance(dest, prev[:dim], p[:dim]))
+        prev = p
+        if sp or sv:
+            n = rng.standard_normal(6)
+            p = (p[0] + sp * n[0], p[1] + sp * n[1], p[2] + sp * n[2])
+            v = (v[0] + sv * n[3], v[1] + sv * n[4], v[2] + sv * n[5])
+        res = ctrl.step(phase, t, VehicleState(p, v, t, int(t * 1000)))
+        if res.event is Event.AT_SPEED:
+            phase = State.GUIDING
+            guiding_s = t
+        elif res.event is Event.ARRIVED:
+            arrived_v = vehicle.velocity_m_s
+            break
+        if res.accel_enu_m_s2 is not None:
+            a = res.accel_enu_m_s2
+        else:  # a velocity setpoint (hold): a P loop on velocity, as the autopilot would
+            vs = res.setpoint.value_ned if res.setpoint else (0.0, 0.0, 0.0)
+            target = (vs[1], vs[0], -vs[2])
+            a = tuple(1.5 * (x - y) for x, y in zip(target, vehicle.velocity_m_s, strict=True))
+        if phase is State.GUIDING:
+            effort += (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]) * tick
+        for _ in range(sub):
+            vehicle.step(physics_dt, a, wind.sample(physics_dt))
+        t += tick
+    p = vehicle.position_m
+    min_clear = min(min_clear, clearance_m(p[:dim], mission.obstacles))
+    rec["min_clearance_m"] = min_clear
+    rec["effort_m2_s3"] = effort
+    rec["path"] = _decimate(path, dim)
+    rec["destination_m"] = list(dest)
+    rec["obstacle_list"] = [[*o.center_m, o.radius_m] for o in mission.obstacles]
+    if arrived_v is None:
+        rec.update(status="missed", miss_m=miss, flight_time_s=t - (guiding_s or 0.0))
+    else:
+        h, pch = heading_pitch_rad(arrived_v[:dim])
+        fh, fp = heading_pitch_rad(mission.destination.direction)
+        rec["heading_error_deg"] = math.degrees(wrap_angle_rad(h - fh))
+        rec["pitch_error_deg"] = math.degrees(pch - fp) if dim == 3 else 0.0
+        rec["miss_m"] = miss
+        rec["flight_time_s"] = t - (guiding_s or 0.0)
+        reached = miss <= cfg.control.reach_tolerance_m
+        rec["status"] = "flown" if reached else "missed"
+    if min_clear <= 0.0:
+        rec["status"] = "unsafe"
+    return rec
+
+
+def _walled(mission) -> bool:
+    """The enclosure check's verdict for a refused map (True: proven walled off)."""
+    from genex_companion.core.planner import inputs
+    from genex_companion.core.planner.enclosure import enclosure
+    from genex_companion.core.planner.obstacle_index import ObstacleIndex
+
+    dim = mission.dim
+    centres, radii = inputs.obstacle_arrays(mission.obstacles, dim)
+    if not len(radii):
+        return False
+    wall = enclosure(ObstacleIndex(centres, radii), np.asarray(mission.start.position_m),
+                     np.asarray(mission.destination.position_m), mission.vehicle.min_gap_m)  # fmt: skip
+    return wall is not None
+
+
+def _segment_distance(point, a, b) -> float:
+    ab = [y - x for x, y in zip(a, b, strict=True)]
+    den = sum(x * x for x in ab)
+    s = 0.0
+    if den > 0.0:
+        s = sum((pt - x) * d for pt, x, d in zip(point, a, ab, strict=True)) / den
+        s = max(0.0, min(1.0, s))
+    return math.dist(point, [x + s * d for x, d in zip(a, ab, strict=True)])
+
+
+def _decimate(path: list, dim: int) -> list:
+    step = max(1, len(path) // PATH_POINTS)
+    kept = path[::step] + ([path[-1]] if len(path) % step != 1 else [])
+    return [[round(x, 3) for x in p[:dim]] for p in kept]
+
+
+def run_campaign(
+    tasks: Sequence[tuple[CampaignOptions, int]], workers: int, progress: bool
+) -> list[dict]:
+    """Fly every task, on `workers` processes (1: here), with a progress bar on stderr."""
+    out: list[dict] = []
+    start = time.perf_counter()
+    bar = _Progress(len(tasks), progress)
+    if workers <= 1:
+        for task in tasks:
+            out.append(fly_one(task))
+            bar.update(len(out), out[-1])
+    else:
+        import multiprocessing
+
+        ctx = multiprocessing.get_context("spawn" if sys.platform == "darwin" else "fork")
+        with ctx.Pool(workers) as pool:
+            for rec in pool.imap_unordered(fly_one, tasks, chunksize=2):
+                out.append(rec)
+                bar.update(len(out), rec)
+    bar.done(time.perf_counter() - start)
+    out.sort(key=lambda r: (r["dim"], r["seed"]))
+    return out
+
+
+class _Progress:
+    def __init__(self, total: int, enabled: bool) -> None:
+        self.total = total
+        self.enabled = enabled and total > 0
+        self.bad = 0
+
+    def update(self, n: int, rec: dict) -> None:
+        self.bad += rec["status"] in ("unsafe", "refused", "missed")
+        if self.enabled and (n == self.total or n % max(1, self.total // 200) == 0):
+            width = 30
+            full = width * n // self.total
+            sys.stderr.write(f"\r[{'#' * full}{'.' * (width - full)}] {n}/{self.total} "
+                             f"({self.bad} not flown clean)")  # fmt: skip
+            sys.stderr.flush()
+
+    def done(self, seconds: float) -> None:
+        if self.enabled:
+            sys.stderr.write(f"  {seconds:.1f} s\n")
+
+
+def summarize(records: Sequence[dict], seconds: float | None = None) -> dict:
+    """Counts, distributions and the worst seeds of a campaign."""
+    counts = {k: sum(r["status"] == k for r in records)
+              for k in ("flown", "missed", "refused", "unsafe")}  # fmt: skip
+    refused_open = [r for r in records if r["status"] == "refused" and not r.get("walled")]
+    counts["refused_open"] = len(refused_open)
+    arrived = [r for r in records if "heading_error_deg" in r]
+    dist = {}
+    for key in ("miss_m", "heading_error_deg", "pitch_error_deg", "min_clearance_m",
+                "effort_m2_s3", "flight_time_s", "plan_s"):  # fmt: skip
+        vals = np.array([abs(r[key]) if key.endswith("error_deg") else r[key]
+                         for r in records if key in r and math.isfinite(r[key])])  # fmt: skip
+        if len(vals):
+            dist[key] = {"n": int(len(vals)), "min": float(vals.min()),
+                         "median": float(np.median(vals)), "p95": float(np.percentile(vals, 95)),
+                         "max": float(vals.max())}  # fmt: skip
+
+    def worst(key: str, largest: bool = True, n: int = 5) -> list[dict]:
+        pool = [r for r in records if key in r and math.isfinite(r[key])]
+        pool.sort(key=lambda r: abs(r[key]) if largest else r[key], reverse=largest)
+        return [{"seed": r["seed"], "dim": r["dim"], key: r[key]} for r in pool[:n]]
+
+    return {
+        "maps": len(records), "counts": counts,
+        "within_0_5_deg": sum(max(abs(r["heading_error_deg"]), abs(r["pitch_error_deg"])) <= 0.5
+                              for r in arrived),  # fmt: skip
+        "arrived": len(arrived), "distributions": dist,
+        "worst": {
+            "heading_error_deg": worst("heading_error_deg"),
+            "pitch_error_deg": worst("pitch_error_deg"),
+            "min_clearance_m": worst("min_clearance_m", largest=False),
+            "miss_m": worst("miss_m"),
+        },
+        "not_flown": [{"seed": r["seed"], "dim": r["dim"], "status": r["status"],
+                       "reason": r.get("reason", "")[:300]}
+                      for r in records if r["status"] != "flown"][:50],  # fmt: skip
+        "seconds": seconds,
+    }  # fmt: skip
+
+
+def _summary_text(s: dict, opts_text: str) -> str:
+    c = s["counts"]
+    lines = [
+        f"campaign {opts_text}",
+        f"maps {s['maps']}: flown {c['flown']}, missed {c['missed']}, unsafe {c['unsafe']}, "
+        f"refused {c['refused']} ({c['refused_open']} on maps the enclosure check leaves open)",
+        f"arrived within 0.5 deg of the heading (and pitch): {s['within_0_5_deg']}/{s['arrived']}",
+    ]
+    for key, d in s["distributions"].items():
+        lines.append(f"  {key:18s} median {d['median']:.4g}  p95 {d['p95']:.4g}  "
+                     f"max {d['max']:.4g}  min {d['min']:.4g}  (n={d['n']})")  # fmt: skip
+    for key, rows in s["worst"].items():
+        shown = ", ".join(f"{r['dim']}D seed {r['seed']} ({r[key]:.3g})" for r in rows[:3])
+        lines.append(f"  worst {key}: {shown}")
+    for r in s["not_flown"][:10]:
+        lines.append(f"  {r['status']}: {r['dim']}D seed {r['seed']} {r['reason'][:160]}")
+    if s["seconds"]:
+        lines.append(f"{s['maps'] / s['seconds']:.1f} flights/s ({s['seconds']:.1f} s)")
+    return "\n".join(lines)
+
+
+def write_worst(records: Sequence[dict], opts_by_dim: dict, directory: str, n: int = 5) -> list:
+    """The worst maps (heading, pitch, clearance, and every flight not flown clean) as mission
+    files; returns their paths."""
+    from genex_companion.core.scenarios import draw_scenario
+
+    out_dir = Path(directory)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    chosen: dict[tuple[int, int], None] = {}
+    for key, largest in (("heading_error_deg", True), ("pitch_error_deg", True),
+                         ("min_clearance_m", False)):  # fmt: skip
+        pool = [r for r in records if key in r]
+        pool.sort(key=lambda r: abs(r[key]) if largest else r[key], reverse=largest)
+        for r in pool[:n]:
+            chosen[(r["dim"], r["seed"])] = None
+    for r in records:
+        if r["status"] != "flown":
+            chosen[(r["dim"], r["seed"])] = None
+    paths = []
+    for dim, seed in chosen:
+        opts = opts_by_dim[dim]
+        sc = draw_scenario(opts.spec, seed)
+        path = out_dir / f"campaign-{dim}d-seed-{seed}.yaml"
+        path.write_text(mission_text(sc, opts.altitude_m), encoding="utf-8")
+        paths.append(path)
+    return paths
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.maps < 1:
+        return _error(f"--maps: expected at least 1, got {args.maps}")
+    dims = (2, 3) if args.dim == "both" else (int(args.dim),)
+    try:
+        opts_by_dim = {d: options_from_args(args, d) for d in dims}
+    except ValueError as exc:
+        return _error(str(exc))
+    for name in ("wind", "gust", "position_noise", "velocity_noise"):
+        value = getattr(args, name)
+        if not (math.isfinite(value) and value >= 0.0):
+            return _error(f"--{name.replace('_', '-')}: expected a number >= 0, got {value!r}")
+    tasks: list[tuple[CampaignOptions, int]] = []
+    per_dim = _split(args.maps, len(dims))
+    for d, count in zip(dims, per_dim, strict=True):
+        tasks += [(opts_by_dim[d], args.first_seed + k) for k in range(count)]
+    workers = args.workers or os.cpu_count() or 1
+    t0 = time.perf_counter()
+    records = run_campaign(tasks, workers, not args.no_progress)
+    summary = summarize(records, time.perf_counter() - t0)
+    opts_text = (f"model {args.model}, {args.dim}D, wind {args.wind:g} m/s gusts {args.gust:g}, "
+                 f"noise {args.position_noise:g} m / {args.velocity_noise:g} m/s")  # fmt: skip
+    summary["options"] = opts_text
+    print(_summary_text(summary, opts_text), flush=True)
+    try:
+        if args.worst:
+            paths = write_worst(records, opts_by_dim, args.worst)
+            print(f"worst maps: {len(paths)} mission files in {args.worst} "
+                  f"(replay: genex-companion simulate {paths[0] if paths else 'FILE'})")  # fmt: skip
+        if args.json:
+            slim = [{k: v for k, v in r.items() if k not in ("path", "obstacle_list")}
+                    for r in records]  # fmt: skip
+            Path(args.json).write_text(json.dumps({"summary": summary, "flights": slim}, indent=1)
+                                       + "\n", encoding="utf-8")  # fmt: skip
+        if args.plot:
+            plot_campaign(records, summary, args.plot)
+    except OSError as exc:
+        print(f"{PROG}: cannot write output: {exc}", file=sys.stderr)
+        return 1
+    c = summary["counts"]
+    return 0 if c["unsafe"] == 0 and c["refused_open"] == 0 else 1
+
+
+def _split(total: int, parts: int) -> list[int]:
+    base = [total // parts] * parts
+    for k in range(total - sum(base)):
+        base[k] += 1
+    return base
+
+
+def plot_campaign(records: Iterable[dict], summary: dict, path: str) -> None:
+    """Histograms of the distributions and the four worst flights (by heading error and by
+    clearance), drawn from above."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    records = list(records)
+    keys = [("heading_error_deg", "|heading error| [deg]"), ("pitch_error_deg", "|pitch error| [deg]"),
+            ("miss_m", "miss [m]"), ("min_clearance_m", "min clearance [m]"),
+            ("effort_m2_s3", "∫|u|² dt [m²/s³]"), ("flight_time_s", "flight time [s]")]  # fmt: skip
+    fig, axes = plt.subplots(3, 4, figsize=(16, 11))
+    flat = axes.ravel()
+    for ax, (key, label) in zip(flat[:6], keys, strict=True):
+        vals = [abs(r[key]) if key.endswith("deg") else r[key] for r in records
+                if key in r and math.isfinite(r[key]) and not (key == "pitch_error_deg" and r["dim"] == 2)]  # fmt: skip
+        if vals:
+            ax.hist(vals, bins=40, color="tab:blue")
+        ax.set_xlabel(label)
+        ax.set_ylabel("flights")
+    c = summary["counts"]
+    flat[6].axis("off")
+    flat[6].text(0.0, 0.9, f"{summary['options']}\nmaps {summary['maps']}: flown {c['flown']}, "
+                 f"missed {c['missed']}\nunsafe {c['unsafe']}, refused {c['refused']} "
+                 f"({c['refused_open']} open)\nwithin 0.5°: {summary['within_0_5_deg']}/"
+                 f"{summary['arrived']}", va="top", fontsize=10)  # fmt: skip
+    flat[7].axis("off")
+    flown = [r for r in records if "path" in r]
+    by_heading = sorted(flown, key=lambda r: -abs(r.get("heading_error_deg", 0.0)))[:3]
+    by_clear = sorted(flown, key=lambda r: r["min_clearance_m"])[:2]
+    for ax, r in zip(flat[8:], (*by_heading, *by_clear)[:4], strict=False):
+        for *c_xy, rad in r["obstacle_list"]:
+            ax.add_patch(plt.Circle((c_xy[0], c_xy[1]), rad, color="0.6", alpha=0.6))
+        xy = np.array(r["path"])
+        ax.plot(xy[:, 0], xy[:, 1], "-", color="tab:red", lw=1.2)
+        ax.plot(*r["destination_m"][:2], "k*", ms=10)
+        ax.set_aspect("equal", adjustable="datalim")
+        he = r.get("heading_error_deg", math.nan)
+        ax.set_title(f"{r['dim']}D seed {r['seed']}: {r['status']}, heading err {he:.2f}°,\n"
+                     f"clearance {r['min_clearance_m']:.2f} m", fontsize=9)  # fmt: skip
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
