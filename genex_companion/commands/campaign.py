@@ -54,30 +54,74 @@ class CampaignOptions:
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--maps", type=int, default=100, help="number of maps (default 100)")
     parser.add_argument("--first-seed", type=int, default=0, help="seed of the first map")
-    parser.add_argument("--dim", choices=("2", "3", "both"), default="2",
-                        help="2D circles, 3D spheres, or half of each (default 2)")  # fmt: skip
-    parser.add_argument("--model", choices=MODELS, default="kinematic",
-                        help="vehicle response model (default kinematic)")  # fmt: skip
+    parser.add_argument(
+        "--dim",
+        choices=("2", "3", "both"),
+        default="2",
+        help="2D circles, 3D spheres, or half of each (default 2)",
+    )
+    parser.add_argument(
+        "--model",
+        choices=MODELS,
+        default="kinematic",
+        help="vehicle response model (default kinematic)",
+    )
     parser.add_argument("--obstacles", type=int, nargs=2, metavar=("MIN", "MAX"), default=(3, 8))
-    parser.add_argument("--radius", type=float, nargs=2, metavar=("MIN", "MAX"),
-                        default=(2.0, 7.0), help="obstacle radius range [m]")  # fmt: skip
-    parser.add_argument("--leg", type=float, nargs=2, metavar=("MIN", "MAX"),
-                        default=(40.0, 80.0), help="start-destination distance [m]")  # fmt: skip
-    parser.add_argument("--lateral", type=float, default=12.0,
-                        help="obstacles lie within this of the line [m] (density)")  # fmt: skip
-    parser.add_argument("--start-spread", type=float, default=60.0,
-                        help="start heading up to this off the line of sight [deg]")  # fmt: skip
-    parser.add_argument("--dest-spread", type=float, default=180.0,
-                        help="destination heading up to this off the line of sight [deg]")  # fmt: skip
+    parser.add_argument(
+        "--radius",
+        type=float,
+        nargs=2,
+        metavar=("MIN", "MAX"),
+        default=(2.0, 7.0),
+        help="obstacle radius range [m]",
+    )
+    parser.add_argument(
+        "--leg",
+        type=float,
+        nargs=2,
+        metavar=("MIN", "MAX"),
+        default=(40.0, 80.0),
+        help="start-destination distance [m]",
+    )
+    parser.add_argument(
+        "--lateral",
+        type=float,
+        default=12.0,
+        help="obstacles lie within this of the line [m] (density)",
+    )
+    parser.add_argument(
+        "--start-spread",
+        type=float,
+        default=60.0,
+        help="start heading up to this off the line of sight [deg]",
+    )
+    parser.add_argument(
+        "--dest-spread",
+        type=float,
+        default=180.0,
+        help="destination heading up to this off the line of sight [deg]",
+    )
     parser.add_argument("--speed", type=float, default=10.0, help="mission speed [m/s]")
     parser.add_argument("--wind", type=float, default=0.0, help="steady wind speed [m/s]")
-    parser.add_argument("--wind-dir", type=float, default=0.0,
-                        help="direction the wind blows toward, math heading [deg]")  # fmt: skip
+    parser.add_argument(
+        "--wind-dir",
+        type=float,
+        default=0.0,
+        help="direction the wind blows toward, math heading [deg]",
+    )
     parser.add_argument("--gust", type=float, default=0.0, help="gust sigma [m/s]")
-    parser.add_argument("--position-noise", type=float, default=0.0,
-                        help="sigma of the position the controller sees [m]")  # fmt: skip
-    parser.add_argument("--velocity-noise", type=float, default=0.0,
-                        help="sigma of the velocity the controller sees [m/s]")  # fmt: skip
+    parser.add_argument(
+        "--position-noise",
+        type=float,
+        default=0.0,
+        help="sigma of the position the controller sees [m]",
+    )
+    parser.add_argument(
+        "--velocity-noise",
+        type=float,
+        default=0.0,
+        help="sigma of the velocity the controller sees [m/s]",
+    )
     parser.add_argument("--workers", type=int, default=0, help="processes (default: all cores)")
     parser.add_argument("--json", metavar="FILE", help="write the summary and flights as JSON")
     parser.add_argument("--plot", metavar="PNG", help="write histograms and the worst flights")
@@ -94,16 +138,25 @@ def options_from_args(args: argparse.Namespace, dim: int) -> CampaignOptions:
     from genex_companion.core.scenarios import MapSpec
 
     spec = MapSpec(
-        dim=dim, leg_m=tuple(args.leg), obstacles=tuple(args.obstacles),
-        radius_m=tuple(args.radius), lateral_m=args.lateral,
-        start_spread_deg=args.start_spread, dest_spread_deg=args.dest_spread,
+        dim=dim,
+        leg_m=tuple(args.leg),
+        obstacles=tuple(args.obstacles),
+        radius_m=tuple(args.radius),
+        lateral_m=args.lateral,
+        start_spread_deg=args.start_spread,
+        dest_spread_deg=args.dest_spread,
         speed_m_s=args.speed,
-    )  # fmt: skip
+    )
     return CampaignOptions(
-        spec=spec, model=args.model, wind_m_s=args.wind, wind_dir_deg=args.wind_dir,
-        gust_m_s=args.gust, position_noise_m=args.position_noise,
-        velocity_noise_m_s=args.velocity_noise, altitude_m=START_ALTITUDE_M,
-    )  # fmt: skip
+        spec=spec,
+        model=args.model,
+        wind_m_s=args.wind,
+        wind_dir_deg=args.wind_dir,
+        gust_m_s=args.gust,
+        position_noise_m=args.position_noise,
+        velocity_noise_m_s=args.velocity_noise,
+        altitude_m=START_ALTITUDE_M,
+    )
 
 
 # 2D maps are flown at this height, 3D maps start there (their destination is 15 m below to
@@ -114,6 +167,7 @@ START_ALTITUDE_M = 30.0
 def mission_text(sc, altitude_m: float) -> str:
     """The scenario as a mission file (ENU frame, math headings), for the daemon's loader and
     for replaying with `simulate`."""
+
     def pt(p: Sequence[float]) -> str:
         return "[" + ", ".join(f"{x:.6f}" for x in p) + "]"
 
@@ -121,7 +175,8 @@ def mission_text(sc, altitude_m: float) -> str:
         h = math.degrees(math.atan2(d[1], d[0]))
         if len(d) == 2:
             return f"heading_deg: {h:.6f}"
-        return f"heading_deg: {h:.6f}, pitch_deg: {math.degrees(math.asin(max(-1.0, min(1.0, d[2])))):.6f}"
+        pitch = math.degrees(math.asin(max(-1.0, min(1.0, d[2]))))
+        return f"heading_deg: {h:.6f}, pitch_deg: {pitch:.6f}"
 
     shift = (0.0, 0.0, altitude_m) if sc.dim == 3 else (0.0, 0.0)
     move = lambda p: [a + b for a, b in zip(p, shift, strict=True)]  # noqa: E731
@@ -136,8 +191,10 @@ def mission_text(sc, altitude_m: float) -> str:
         lines.append(f"altitude_m: {altitude_m:g}")
     if sc.obstacles:
         lines.append("obstacles:")
-        lines += [f"  - {{center_m: {pt(move(o.center_m))}, radius_m: {o.radius_m:.6f}}}"
-                  for o in sc.obstacles]  # fmt: skip
+        lines += [
+            f"  - {{center_m: {pt(move(o.center_m))}, radius_m: {o.radius_m:.6f}}}"
+            for o in sc.obstacles
+        ]
     else:
         lines.append("obstacles: []")
     return "\n".join(lines) + "\n"
@@ -168,14 +225,20 @@ def fly_one(task: tuple[CampaignOptions, int]) -> dict:
     mission = parse_mission_text(text, f"<campaign seed {seed}>")
     cfg = CompanionConfig()
     rec: dict = {"seed": seed, "dim": sc.dim, "obstacles": len(sc.obstacles), "model": opts.model}
-    start3 = (*mission.start.position_m[:2], opts.altitude_m if sc.dim == 2
-              else mission.start.position_m[2])  # fmt: skip
+    start3 = (
+        *mission.start.position_m[:2],
+        opts.altitude_m if sc.dim == 2 else mission.start.position_m[2],
+    )
     t0 = time.perf_counter()
     try:
         plan = prepare_flight(mission, start3, cfg)
     except FlightPlanError as exc:
-        rec.update(status="refused", reason=str(exc), walled=_walled(mission),
-                   plan_s=time.perf_counter() - t0)  # fmt: skip
+        rec.update(
+            status="refused",
+            reason=str(exc),
+            walled=_walled(mission),
+            plan_s=time.perf_counter() - t0,
+        )
         return rec
     rec["plan_s"] = time.perf_counter() - t0
     rec["waypoints"] = len(plan.waypoints)
@@ -195,12 +258,18 @@ def fly_one(task: tuple[CampaignOptions, int]) -> dict:
         phase = State.ACCELERATING
         physics_dt = PHYSICS_DT_S
     a_w = math.radians(opts.wind_dir_deg)
-    wind = Wind(WindParams((opts.wind_m_s * math.cos(a_w), opts.wind_m_s * math.sin(a_w), 0.0),
-                           opts.gust_m_s), rng)  # fmt: skip
+    wind = Wind(
+        WindParams(
+            (opts.wind_m_s * math.cos(a_w), opts.wind_m_s * math.sin(a_w), 0.0), opts.gust_m_s
+        ),
+        rng,
+    )
     tick = 1.0 / cfg.tick.rate_hz
     sub = max(1, round(tick / physics_dt))
-    length = sum(math.dist(a.position_m, b.position_m)
-                 for a, b in zip(plan.waypoints[:-1], plan.waypoints[1:], strict=True))  # fmt: skip
+    length = sum(
+        math.dist(a.position_m, b.position_m)
+        for a, b in zip(plan.waypoints[:-1], plan.waypoints[1:], strict=True)
+    )
     length += math.dist(plan.handover_position_m, plan.waypoints[0].position_m)
     t_max = 30.0 + 3.0 * length / plan.cruise_speed_m_s
     dest = plan.waypoints[-1].position_m
@@ -276,8 +345,12 @@ def _walled(mission) -> bool:
     centres, radii = inputs.obstacle_arrays(mission.obstacles, dim)
     if not len(radii):
         return False
-    wall = enclosure(ObstacleIndex(centres, radii), np.asarray(mission.start.position_m),
-                     np.asarray(mission.destination.position_m), mission.vehicle.min_gap_m)  # fmt: skip
+    wall = enclosure(
+        ObstacleIndex(centres, radii),
+        np.asarray(mission.start.position_m),
+        np.asarray(mission.destination.position_m),
+        mission.vehicle.min_gap_m,
+    )
     return wall is not None
 
 
@@ -332,8 +405,10 @@ class _Progress:
         if self.enabled and (n == self.total or n % max(1, self.total // 200) == 0):
             width = 30
             full = width * n // self.total
-            sys.stderr.write(f"\r[{'#' * full}{'.' * (width - full)}] {n}/{self.total} "
-                             f"({self.bad} not flown clean)")  # fmt: skip
+            sys.stderr.write(
+                f"\r[{'#' * full}{'.' * (width - full)}] {n}/{self.total} "
+                f"({self.bad} not flown clean)"
+            )
             sys.stderr.flush()
 
     def done(self, seconds: float) -> None:
@@ -343,20 +418,37 @@ class _Progress:
 
 def summarize(records: Sequence[dict], seconds: float | None = None) -> dict:
     """Counts, distributions and the worst seeds of a campaign."""
-    counts = {k: sum(r["status"] == k for r in records)
-              for k in ("flown", "missed", "refused", "unsafe")}  # fmt: skip
+    counts = {
+        k: sum(r["status"] == k for r in records) for k in ("flown", "missed", "refused", "unsafe")
+    }
     refused_open = [r for r in records if r["status"] == "refused" and not r.get("walled")]
     counts["refused_open"] = len(refused_open)
     arrived = [r for r in records if "heading_error_deg" in r]
     dist = {}
-    for key in ("miss_m", "heading_error_deg", "pitch_error_deg", "min_clearance_m",
-                "effort_m2_s3", "flight_time_s", "plan_s"):  # fmt: skip
-        vals = np.array([abs(r[key]) if key.endswith("error_deg") else r[key]
-                         for r in records if key in r and math.isfinite(r[key])])  # fmt: skip
+    for key in (
+        "miss_m",
+        "heading_error_deg",
+        "pitch_error_deg",
+        "min_clearance_m",
+        "effort_m2_s3",
+        "flight_time_s",
+        "plan_s",
+    ):
+        vals = np.array(
+            [
+                abs(r[key]) if key.endswith("error_deg") else r[key]
+                for r in records
+                if key in r and math.isfinite(r[key])
+            ]
+        )
         if len(vals):
-            dist[key] = {"n": int(len(vals)), "min": float(vals.min()),
-                         "median": float(np.median(vals)), "p95": float(np.percentile(vals, 95)),
-                         "max": float(vals.max())}  # fmt: skip
+            dist[key] = {
+                "n": len(vals),
+                "min": float(vals.min()),
+                "median": float(np.median(vals)),
+                "p95": float(np.percentile(vals, 95)),
+                "max": float(vals.max()),
+            }
 
     def worst(key: str, largest: bool = True, n: int = 5) -> list[dict]:
         pool = [r for r in records if key in r and math.isfinite(r[key])]
@@ -364,21 +456,31 @@ def summarize(records: Sequence[dict], seconds: float | None = None) -> dict:
         return [{"seed": r["seed"], "dim": r["dim"], key: r[key]} for r in pool[:n]]
 
     return {
-        "maps": len(records), "counts": counts,
-        "within_0_5_deg": sum(max(abs(r["heading_error_deg"]), abs(r["pitch_error_deg"])) <= 0.5
-                              for r in arrived),  # fmt: skip
-        "arrived": len(arrived), "distributions": dist,
+        "maps": len(records),
+        "counts": counts,
+        "within_0_5_deg": sum(
+            max(abs(r["heading_error_deg"]), abs(r["pitch_error_deg"])) <= 0.5 for r in arrived
+        ),
+        "arrived": len(arrived),
+        "distributions": dist,
         "worst": {
             "heading_error_deg": worst("heading_error_deg"),
             "pitch_error_deg": worst("pitch_error_deg"),
             "min_clearance_m": worst("min_clearance_m", largest=False),
             "miss_m": worst("miss_m"),
         },
-        "not_flown": [{"seed": r["seed"], "dim": r["dim"], "status": r["status"],
-                       "reason": r.get("reason", "")[:300]}
-                      for r in records if r["status"] != "flown"][:50],  # fmt: skip
+        "not_flown": [
+            {
+                "seed": r["seed"],
+                "dim": r["dim"],
+                "status": r["status"],
+                "reason": r.get("reason", "")[:300],
+            }
+            for r in records
+            if r["status"] != "flown"
+        ][:50],
         "seconds": seconds,
-    }  # fmt: skip
+    }
 
 
 def _summary_text(s: dict, opts_text: str) -> str:
@@ -390,8 +492,10 @@ def _summary_text(s: dict, opts_text: str) -> str:
         f"arrived within 0.5 deg of the heading (and pitch): {s['within_0_5_deg']}/{s['arrived']}",
     ]
     for key, d in s["distributions"].items():
-        lines.append(f"  {key:18s} median {d['median']:.4g}  p95 {d['p95']:.4g}  "
-                     f"max {d['max']:.4g}  min {d['min']:.4g}  (n={d['n']})")  # fmt: skip
+        lines.append(
+            f"  {key:18s} median {d['median']:.4g}  p95 {d['p95']:.4g}  "
+            f"max {d['max']:.4g}  min {d['min']:.4g}  (n={d['n']})"
+        )
     for key, rows in s["worst"].items():
         shown = ", ".join(f"{r['dim']}D seed {r['seed']} ({r[key]:.3g})" for r in rows[:3])
         lines.append(f"  worst {key}: {shown}")
@@ -410,8 +514,11 @@ def write_worst(records: Sequence[dict], opts_by_dim: dict, directory: str, n: i
     out_dir = Path(directory)
     out_dir.mkdir(parents=True, exist_ok=True)
     chosen: dict[tuple[int, int], None] = {}
-    for key, largest in (("heading_error_deg", True), ("pitch_error_deg", True),
-                         ("min_clearance_m", False)):  # fmt: skip
+    for key, largest in (
+        ("heading_error_deg", True),
+        ("pitch_error_deg", True),
+        ("min_clearance_m", False),
+    ):
         pool = [r for r in records if key in r]
         pool.sort(key=lambda r: abs(r[key]) if largest else r[key], reverse=largest)
         for r in pool[:n]:
@@ -449,20 +556,26 @@ def run(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     records = run_campaign(tasks, workers, not args.no_progress)
     summary = summarize(records, time.perf_counter() - t0)
-    opts_text = (f"model {args.model}, {args.dim}D, wind {args.wind:g} m/s gusts {args.gust:g}, "
-                 f"noise {args.position_noise:g} m / {args.velocity_noise:g} m/s")  # fmt: skip
+    opts_text = (
+        f"model {args.model}, {args.dim}D, wind {args.wind:g} m/s gusts {args.gust:g}, "
+        f"noise {args.position_noise:g} m / {args.velocity_noise:g} m/s"
+    )
     summary["options"] = opts_text
     print(_summary_text(summary, opts_text), flush=True)
     try:
         if args.worst:
             paths = write_worst(records, opts_by_dim, args.worst)
-            print(f"worst maps: {len(paths)} mission files in {args.worst} "
-                  f"(replay: genex-companion simulate {paths[0] if paths else 'FILE'})")  # fmt: skip
+            print(
+                f"worst maps: {len(paths)} mission files in {args.worst} "
+                f"(replay: genex-companion simulate {paths[0] if paths else 'FILE'})"
+            )
         if args.json:
-            slim = [{k: v for k, v in r.items() if k not in ("path", "obstacle_list")}
-                    for r in records]  # fmt: skip
-            Path(args.json).write_text(json.dumps({"summary": summary, "flights": slim}, indent=1)
-                                       + "\n", encoding="utf-8")  # fmt: skip
+            slim = [
+                {k: v for k, v in r.items() if k not in ("path", "obstacle_list")} for r in records
+            ]
+            Path(args.json).write_text(
+                json.dumps({"summary": summary, "flights": slim}, indent=1) + "\n", encoding="utf-8"
+            )
         if args.plot:
             plot_campaign(records, summary, args.plot)
     except OSError as exc:
@@ -488,24 +601,40 @@ def plot_campaign(records: Iterable[dict], summary: dict, path: str) -> None:
     import matplotlib.pyplot as plt
 
     records = list(records)
-    keys = [("heading_error_deg", "|heading error| [deg]"), ("pitch_error_deg", "|pitch error| [deg]"),
-            ("miss_m", "miss [m]"), ("min_clearance_m", "min clearance [m]"),
-            ("effort_m2_s3", "∫|u|² dt [m²/s³]"), ("flight_time_s", "flight time [s]")]  # fmt: skip
+    keys = [
+        ("heading_error_deg", "|heading error| [deg]"),
+        ("pitch_error_deg", "|pitch error| [deg]"),
+        ("miss_m", "miss [m]"),
+        ("min_clearance_m", "min clearance [m]"),
+        ("effort_m2_s3", "∫|u|² dt [m²/s³]"),
+        ("flight_time_s", "flight time [s]"),
+    ]
     fig, axes = plt.subplots(3, 4, figsize=(16, 11))
     flat = axes.ravel()
     for ax, (key, label) in zip(flat[:6], keys, strict=True):
-        vals = [abs(r[key]) if key.endswith("deg") else r[key] for r in records
-                if key in r and math.isfinite(r[key]) and not (key == "pitch_error_deg" and r["dim"] == 2)]  # fmt: skip
+        vals = [
+            abs(r[key]) if key.endswith("deg") else r[key]
+            for r in records
+            if key in r
+            and math.isfinite(r[key])
+            and not (key == "pitch_error_deg" and r["dim"] == 2)
+        ]
         if vals:
             ax.hist(vals, bins=40, color="tab:blue")
         ax.set_xlabel(label)
         ax.set_ylabel("flights")
     c = summary["counts"]
     flat[6].axis("off")
-    flat[6].text(0.0, 0.9, f"{summary['options']}\nmaps {summary['maps']}: flown {c['flown']}, "
-                 f"missed {c['missed']}\nunsafe {c['unsafe']}, refused {c['refused']} "
-                 f"({c['refused_open']} open)\nwithin 0.5°: {summary['within_0_5_deg']}/"
-                 f"{summary['arrived']}", va="top", fontsize=10)  # fmt: skip
+    flat[6].text(
+        0.0,
+        0.9,
+        f"{summary['options']}\nmaps {summary['maps']}: flown {c['flown']}, "
+        f"missed {c['missed']}\nunsafe {c['unsafe']}, refused {c['refused']} "
+        f"({c['refused_open']} open)\nwithin 0.5°: {summary['within_0_5_deg']}/"
+        f"{summary['arrived']}",
+        va="top",
+        fontsize=10,
+    )
     flat[7].axis("off")
     flown = [r for r in records if "path" in r]
     by_heading = sorted(flown, key=lambda r: -abs(r.get("heading_error_deg", 0.0)))[:3]
@@ -518,8 +647,11 @@ def plot_campaign(records: Iterable[dict], summary: dict, path: str) -> None:
         ax.plot(*r["destination_m"][:2], "k*", ms=10)
         ax.set_aspect("equal", adjustable="datalim")
         he = r.get("heading_error_deg", math.nan)
-        ax.set_title(f"{r['dim']}D seed {r['seed']}: {r['status']}, heading err {he:.2f}°,\n"
-                     f"clearance {r['min_clearance_m']:.2f} m", fontsize=9)  # fmt: skip
+        ax.set_title(
+            f"{r['dim']}D seed {r['seed']}: {r['status']}, heading err {he:.2f}°,\n"
+            f"clearance {r['min_clearance_m']:.2f} m",
+            fontsize=9,
+        )
     fig.tight_layout()
     fig.savefig(path, dpi=90)
     plt.close(fig)

@@ -165,9 +165,12 @@ def test_ned_mission_outputs_are_in_ned(tmp_path):
     # WHEN simulated
     assert main(["simulate", str(path), "--json", str(js), "--csv", str(cs)]) == 0
     s = json.loads(js.read_text())
-    # THEN it flies the same gate, reported back in NED: GMP (north 25.90, east 14.51)
-    (gmp,) = [w for w in s["waypoints"] if w["gate"] is not None]
-    assert gmp["position_m"] == pytest.approx([25.90, 14.51], abs=0.005)
+    # THEN the waypoints are reported back in NED:
+    # the approach point 10 m before the destination along its heading (math 0 = east; in NED
+    # 10 m less east), heading the destination's way as a compass yaw (90)
+    approach = s["waypoints"][-2]
+    assert approach["position_m"] == pytest.approx([45.0, 15.0], abs=1e-6)
+    assert approach["heading_deg"] == pytest.approx(90.0, abs=1e-6)
     assert s["waypoints"][-1]["position_m"] == [45.0, 25.0]
     last = cs.read_text().splitlines()[-1].split(",")
     assert [float(x) for x in last[1:3]] == pytest.approx([45.0, 25.0], abs=0.5)

@@ -56,25 +56,28 @@ def test_ned_missions_are_reported_in_ned_with_compass_headings(capsys, tmp_path
 
 
 def test_planner_route_and_flyable_speed_scale_with_the_budget(capsys, tmp_path):
-    # GIVEN the paper's five-obstacle mission and two budgets four times apart
-    def fitted(budget: float) -> tuple[float, str]:
+    # GIVEN two budgets four times apart, the paper's five-obstacle mission (planner) and the
+    # barrier-walls mission (its route is fixed by the file, so both budgets fly the same one)
+    def fitted(mission: str, budget: float) -> tuple[float, str]:
         cfg = tmp_path / f"budget-{budget}.yaml"
         cfg.write_text(f"speed: {{guidance_accel_budget_m_s2: {budget}}}\n"
                        "vehicle: {max_accel_horizontal_m_s2: 20.0}\n")  # fmt: skip
-        code, out, err = check(capsys, MISSIONS / "paper-2d-five.yaml", "--config", cfg)
+        code, out, err = check(capsys, MISSIONS / f"{mission}.yaml", "--config", cfg)
         assert code == 0, err
         return _fitted_speed(out), out
 
-    slow, out = fitted(1.0)
-    fast, _ = fitted(4.0)
-    # THEN the planner's waypoints are listed (gates or turn points), then the destination ...
+    slow, out = fitted("paper-2d-five", 1.0)
+    # THEN the planner's waypoints are listed (gates or turn points), then the destination,
+    # and the flown speed is within the fit
     assert len(re.findall(r"^  \d+\. (gate between obstacles|turn point)", out, re.M)) >= 1
     assert re.search(r"^  \d+\. destination", out, re.M)
-    # ... and the speed at which the route fits scales like sqrt(budget) (command ~ V^2),
-    # within what the barrier and the metre/second floors allow
-    assert fast / slow == pytest.approx(math.sqrt(4.0), rel=0.15)
     flown = float(re.search(r"^flyable: yes, at ([\d.]+) m/s", out, re.M).group(1))
     assert flown <= slow * 1.001
+    # ... and on one route the speed at which it fits scales like sqrt(budget) (command ~ V^2),
+    # within what the barrier and the metre/second floors allow
+    slow, _ = fitted("barrier-walls", 1.0)
+    fast, _ = fitted("barrier-walls", 4.0)
+    assert fast / slow == pytest.approx(math.sqrt(4.0), rel=0.15)
 
 
 def test_refuse_policy_exits_2_with_the_speed_that_would_fit(capsys, tmp_path):

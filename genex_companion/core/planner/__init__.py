@@ -65,8 +65,12 @@ FINAL_DIRECTION_TOLERANCE_DEG = 0.5
 # 0.15 deg, 150 deg off only within ~6-8 deg).
 ENTRY_CONE_DEG = 75.0
 START_CONE_DEG = 90.0
+# Without the straight approach, the destination is entered only this close to its direction
+# [deg]: then the end-game has nothing left to turn when a terminal fade (the daemon's
+# control.terminal_fade_s) takes the command away.
+DIRECT_CONE_DEG = 15.0
 # Straight final approach: at least this long [m], and several tightest turn radii.
-MIN_APPROACH_M = 5.0
+MIN_APPROACH_M = 10.0
 
 
 def plan_route(
@@ -148,6 +152,7 @@ def plan(
     settings = SearchSettings(
         min_gap_m=min_gap, margin_m=margin, standoff_m=standoff, approach_m=approach,
         start_cone_deg=START_CONE_DEG, entry_cone_deg=ENTRY_CONE_DEG,
+        direct_cone_deg=DIRECT_CONE_DEG,
         neighbours=int(neighbours) if neighbours else (10 if dim == 2 else 26),
         max_gap_m=max(4.0 * standoff, 2.0 * min_gap),
     )  # fmt: skip

@@ -14,7 +14,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy import ndimage
 
 from genex_companion.core.planner.obstacle_index import ObstacleIndex
 
@@ -27,6 +26,8 @@ def enclosure(
 ) -> tuple[int, ...] | None:
     """The obstacles walling the destination off from the start (0-based), or None when the
     grid does not prove them separated."""
+    from scipy import ndimage  # only when a search failed (its import costs ~0.5 s)
+
     dim = start.size
     if not index.n:
         return None

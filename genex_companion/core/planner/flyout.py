@@ -23,7 +23,7 @@ from genex_companion.core.simulator import Flight, fly
 
 # Obstacles farther than this plus their barrier zone from the route's polyline are left out
 # of the fly-out [m] (checked afterwards, see the module docstring).
-CORRIDOR_M = 6.0
+CORRIDOR_M = 2.0
 
 
 @dataclass(frozen=True, slots=True)

@@ -25,9 +25,12 @@ from scipy.spatial import cKDTree
 from genex_companion.core.gates import Gate
 from genex_companion.core.planner.obstacle_index import ObstacleIndex
 
-# Nodes looked at per expansion (nearest first), and edges kept per direction sector.
-CANDIDATES = 48
-PER_SECTOR = 2
+# Nodes looked at per expansion (nearest first), and edges kept per direction sector; the
+# heuristic weight > 1 trades a little path length (the shortcut takes it back) for far fewer
+# expansions (docs/planner.md).
+HEURISTIC_WEIGHT = 1.5
+CANDIDATES = 32
+PER_SECTOR = 1
 
 
 class NodeKind:
@@ -39,6 +42,7 @@ class NodeKind:
     BESIDE = "beside obstacle"
     GMP = "gap middle point"
     OPEN = "open"
+    APPROACH_RING = "round the approach point"
 
 
 @dataclass(frozen=True, slots=True)
@@ -90,9 +94,25 @@ class Roadmap:
     entry_cone_rad: float
     neighbours: int
     sectors: np.ndarray
+    approach_m: float = 0.0
+    direct_cone_rad: float = 0.0
+    approach_ring: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
     blocked: set[tuple[int, int]] = field(default_factory=set)
     expanded: int = 0
     _edge: dict[tuple[int, int], bool] = field(default_factory=dict)
+
+    def entry_ok(self, chord: np.ndarray, b: int, a: int | None = None) -> bool:
+        """A leg along `chord` may end at node b (the destination or its approach point): into
+        the approach point within entry_cone_rad of the destination's direction, straight into
+        the destination within direct_cone_rad (from the approach point: always)."""
+        if b == self.approach:
+            return angle_rad(self.dest_dir, chord) <= self.entry_cone_rad
+        if b == self.destination:
+            if a is not None and a == self.approach:
+                return True
+            cone = self.direct_cone_rad if self.approach is not None else self.entry_cone_rad
+            return angle_rad(self.dest_dir, chord) <= cone
+        return True
 
     def edge_ok(self, a: int, b: int) -> bool:
         """The straight segment a -> b is free (and meets the start/entry direction rules)."""
@@ -101,12 +121,17 @@ class Roadmap:
         pa, pb = self.points[a], self.points[b]
         if a == self.start and angle_rad(self.start_dir, pb - pa) > self.start_cone_rad:
             return False
-        if b in (self.destination, self.approach) and (
-            angle_rad(self.dest_dir, pb - pa) > self.entry_cone_rad
-        ):
+        if b in (self.destination, self.approach) and not self.entry_ok(pb - pa, b, a):
             return False
         if a == self.destination or (b == self.approach and a == self.destination):
             return False
+        if (
+            b == self.destination
+            and a != self.approach
+            and a != self.start
+            and (float(np.linalg.norm(pb - pa)) < self.approach_m)
+        ):
+            return False  # a short last leg would have to turn hard just before arriving
         if a == self.approach and b != self.destination:
             return False
         key = (min(a, b), max(a, b))
@@ -129,7 +154,7 @@ class Roadmap:
         parent: dict[int, int] = {}
         heap = [(float(h[self.start]), 0.0, self.start)]
         done: set[int] = set()
-        k = min(CANDIDATES, len(self.points))
+        k = min(CANDIDATES * (1 if self.points.shape[1] == 2 else 3), len(self.points))
         while heap:
             _, g, u = heapq.heappop(heap)
             if u in done:
@@ -149,7 +174,7 @@ class Roadmap:
                     continue
                 best[v] = cost
                 parent[v] = u
-                heapq.heappush(heap, (cost + float(h[v]), cost, v))
+                heapq.heappush(heap, (cost + HEURISTIC_WEIGHT * float(h[v]), cost, v))
         return None
 
     end_clearance: dict[int, float] = field(default_factory=dict)
@@ -163,25 +188,24 @@ class Roadmap:
         if u == self.approach:
             return [self.destination] if self.edge_ok(u, self.destination) else []
         dist, near = self.tree.query(self.points[u], k=k)
+        dist, near = np.atleast_1d(dist), np.atleast_1d(near)
+        ok = (near != u) & (near < len(self.points)) & (dist > 0.0)
+        near = near[ok]
         out = [v for v in (self.destination, self.approach) if v is not None and self.edge_ok(u, v)]
+        # the points round the approach point, which the entry rule makes the way in
+        ring = self.approach_ring
+        order = np.argsort(np.linalg.norm(self.points[ring] - self.points[u], axis=1))
+        for v in ring[order][:3].tolist():
+            if v != u and self.edge_ok(u, v):
+                out.append(v)
+        sector = np.argmax((self.points[near] - self.points[u]) @ self.sectors.T, axis=1)
         taken = np.zeros(len(self.sectors), dtype=int)
-        pu = self.points[u]
-        for d, v in zip(np.atleast_1d(dist).tolist(), np.atleast_1d(near).tolist(), strict=True):
-            if (
-                v == u
-                or v >= len(self.points)
-                or d <= 0.0
-                or v in (self.destination, self.approach)
-            ):
-                continue
-            sector = int(np.argmax(self.sectors @ (self.points[v] - pu)))
-            if taken[sector] >= PER_SECTOR:
+        for v, sec in zip(near.tolist(), sector.tolist(), strict=True):
+            if taken[sec] >= PER_SECTOR or v in (self.destination, self.approach):
                 continue
             if self.edge_ok(u, v):
-                taken[sector] += 1
+                taken[sec] += 1
                 out.append(v)
-            if taken.sum() >= PER_SECTOR * len(self.sectors):
-                break
         return out
 
 
@@ -197,6 +221,7 @@ def build_roadmap(
     approach_m: float,
     start_cone_deg: float,
     entry_cone_deg: float,
+    direct_cone_deg: float,
     neighbours: int,
     extra: list[Node] | None = None,
 ) -> Roadmap:
@@ -222,7 +247,7 @@ def build_roadmap(
             approach = len(nodes)
             nodes.append(Node(a_point, NodeKind.APPROACH))
             for u in dirs:
-                nodes.append(Node(a_point + length * u, NodeKind.OPEN))
+                nodes.append(Node(a_point + length * u, NodeKind.APPROACH_RING))
             break
     for u in dirs:
         if angle_rad(u, start_dir) <= math.radians(start_cone_deg) + 1e-9:
@@ -249,9 +274,13 @@ def build_roadmap(
         index=index, nodes=nodes, points=points, tree=cKDTree(points), start=0, destination=1,
         approach=approach, start_dir=start_dir, dest_dir=dest_dir, need_m=need,
         start_cone_rad=math.radians(start_cone_deg), entry_cone_rad=math.radians(entry_cone_deg),
-        neighbours=neighbours, sectors=unit_directions(dim),
+        neighbours=neighbours, sectors=unit_directions(dim), approach_m=approach_m,
+        direct_cone_rad=math.radians(direct_cone_deg),
     )  # fmt: skip
     rm.end_clearance = {0: float(clear[0]), 1: float(clear[1])}
+    rm.approach_ring = np.array(
+        [k for k, n in enumerate(nodes) if n.kind == NodeKind.APPROACH_RING], dtype=int
+    )
     return rm
 
 

@@ -47,6 +47,7 @@ class SearchSettings:
     approach_m: float
     start_cone_deg: float
     entry_cone_deg: float
+    direct_cone_deg: float
     neighbours: int
     max_gap_m: float
 
@@ -100,7 +101,8 @@ def search(
         index, start, start_dir, dest, dest_dir,
         min_gap_m=s.min_gap_m, standoff_m=np.full(index.n, s.standoff_m),
         approach_m=s.approach_m, start_cone_deg=s.start_cone_deg,
-        entry_cone_deg=s.entry_cone_deg, neighbours=s.neighbours,
+        entry_cone_deg=s.entry_cone_deg, direct_cone_deg=s.direct_cone_deg,
+        neighbours=s.neighbours,
         extra=narrow_gap_nodes(index, finder, s.min_gap_m, 2.0 * s.standoff_m + s.min_gap_m),
     )  # fmt: skip
     candidates: list[Candidate] = []

@@ -71,10 +71,7 @@ def route_points(rm: Roadmap, path: list[int], finder: GateFinder) -> list[Route
                 and angle_rad(rm.start_dir, gmp - p0) > rm.start_cone_rad
             ):
                 continue
-            if (
-                b in (rm.destination, rm.approach)
-                and angle_rad(rm.dest_dir, p1 - gmp) > rm.entry_cone_rad
-            ):
+            if b in (rm.destination, rm.approach) and not rm.entry_ok(p1 - gmp, b):
                 continue
             pts.append(RoutePoint(gmp, NodeKind.GMP, (a, b), gate, gate.i))
             prev = gmp
@@ -107,15 +104,18 @@ def simplify(rm: Roadmap, pts: list[RoutePoint], start: np.ndarray) -> list[Rout
         ok = _free(rm, before, after.position_m)
         if ok and k == 0:
             ok = angle_rad(rm.start_dir, after.position_m - before) <= rm.start_cone_rad
-        if ok and after.kind in (NodeKind.DESTINATION, NodeKind.APPROACH):
-            ok = angle_rad(rm.dest_dir, after.position_m - before) <= rm.entry_cone_rad
-        if (
-            ok
-            and after.kind == NodeKind.DESTINATION
-            and k > 0
-            and out[k - 1].kind == NodeKind.APPROACH
-        ):
-            ok = False
+        if ok and after.kind == NodeKind.APPROACH:
+            ok = rm.entry_ok(after.position_m - before, rm.approach)
+        if ok and after.kind == NodeKind.DESTINATION:
+            prior = out[k - 1].kind if k > 0 else None
+            ok = prior != NodeKind.APPROACH and rm.entry_ok(
+                after.position_m - before, rm.destination
+            )
+        if ok and after.kind == NodeKind.DESTINATION and k > 0:
+            # the last leg stays long enough to turn onto the destination's direction
+            ok = out[k - 1].kind != NodeKind.APPROACH and (
+                float(np.linalg.norm(after.position_m - before)) >= rm.approach_m
+            )
         if ok:
             del out[k]
         else:
@@ -183,9 +183,7 @@ def bisector(incoming: np.ndarray, outgoing: np.ndarray) -> np.ndarray:
 
 def route_length(pts: list[RoutePoint], start: np.ndarray) -> float:
     positions = [start, *(p.position_m for p in pts)]
-    return float(
-        sum(np.linalg.norm(b - a) for a, b in itertools.pairwise(positions))
-    )
+    return float(sum(np.linalg.norm(b - a) for a, b in itertools.pairwise(positions)))
 
 
 def pair_labels(pts: list[RoutePoint]) -> tuple[tuple[int, int], ...]:
