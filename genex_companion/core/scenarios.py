@@ -4,7 +4,8 @@ The default spread is that of the held-out maps in docs/planner.md: a 40-80 m le
 non-overlapping obstacles of radius 2-7 m near the straight line (none over the start or the
 destination), a start heading up to 60 deg off the line of sight, a destination heading drawn
 uniformly from all directions; in 3D the obstacles are spheres and the destination is 15 m
-below to 25 m above the start. Pure numpy, deterministic per (options, seed).
+below to 25 m above the start. The first START_LINE_M of the start direction is kept clear
+(the daemon speeds up along it before GENEX takes over). Pure numpy, deterministic per (options, seed).
 """
 
 from __future__ import annotations
@@ -15,6 +16,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from genex_companion.core.geometry import Obstacle, direction_from_angles
+
+
+# No obstacle within clear_m of the first this-many metres along the start direction [m].
+START_LINE_M = 25.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -108,6 +113,7 @@ def draw_scenario(spec: MapSpec, seed: int) -> Scenario:
         start_dir = direction_from_angles(3, math.radians(start_heading), math.radians(los_pitch))
         pitch = float(rng.uniform(-spec.dest_pitch_deg, spec.dest_pitch_deg))
         dest_dir = direction_from_angles(3, math.radians(dest_heading), math.radians(pitch))
+    start_v = np.asarray(start_dir, dtype=float)
     count = int(rng.integers(spec.obstacles[0], spec.obstacles[1] + 1))
     centres: list[np.ndarray] = []
     radii: list[float] = []
@@ -119,6 +125,11 @@ def draw_scenario(spec: MapSpec, seed: int) -> Scenario:
         offset = rng.uniform(-spec.lateral_m, spec.lateral_m, dim)
         c = start + t * (dest - start) + offset
         if min(np.linalg.norm(c - start), np.linalg.norm(c - dest)) < r + spec.clear_m:
+            continue
+        # the daemon speeds up along the start direction before GENEX takes over: keep that
+        # line (the first START_LINE_M) clear
+        along = float(np.clip((c - start) @ start_v, 0.0, START_LINE_M))
+        if float(np.linalg.norm(c - (start + along * start_v))) < r + spec.clear_m:
             continue
         if centres:
             gaps = np.linalg.norm(np.array(centres) - c, axis=1) - np.array(radii) - r

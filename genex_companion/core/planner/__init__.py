@@ -63,8 +63,8 @@ FINAL_DIRECTION_TOLERANCE_DEG = 0.5
 # and the first leaves the start within START_CONE_DEG of the start direction [deg]
 # (docs/planner.md: GENEX lands a final direction up to ~60 deg off the line of sight within
 # 0.15 deg, 150 deg off only within ~6-8 deg).
-ENTRY_CONE_DEG = 75.0
-START_CONE_DEG = 90.0
+ENTRY_CONE_DEG = 60.0
+START_CONE_DEG = 45.0
 # Without the straight approach, the destination is entered only this close to its direction
 # [deg]: then the end-game has nothing left to turn when a terminal fade (the daemon's
 # control.terminal_fade_s) takes the command away.
@@ -106,7 +106,7 @@ def plan(
     min_gap_m: float = DEFAULT_MIN_GAP_M,
     clearance_margin_m: float = 0.2,
     flyout_step_m: float = 0.2,
-    verify_step_m: float | None = None,
+    verify_step_m: float | None = 0.05,
     neighbours: int | None = None,
     final_direction_tolerance_deg: float = FINAL_DIRECTION_TOLERANCE_DEG,
 ) -> PlanReport:
@@ -116,8 +116,9 @@ def plan(
     min_gap_m: a passage must be wider than this: the vehicle width plus margin [m].
     clearance_margin_m: the accepted fly-out keeps more than this from every surface [m].
     flyout_step_m: distance flown per fly-out step [m] (with T = R/V the path does not depend
-    on the speed, so a distance keeps the accuracy). verify_step_m: when set, the accepted
-    route is flown again at this step and must pass there too [m].
+    on the speed, so a distance keeps the accuracy). verify_step_m: a route that passes is
+    flown again at this step and must pass there too, else the search goes on [m] (None:
+    no second flight; faster, and a route whose flight changes with the step may pass).
     neighbours: roadmap nodes each expanded node is joined to (default 10 in 2D, 26 in 3D).
     final_direction_tolerance_deg: the accepted fly-out's heading and pitch errors at arrival
     are within this [deg].
@@ -159,14 +160,9 @@ def plan(
     tolerance = math.radians(final_direction_tolerance_deg)
     check = FlyOutCheck(start, start_dir, obstacles, index, params, speed_m_s=float(speed_m_s),
                         step_m=float(flyout_step_m), margin_m=margin,
+                        verify_step_m=None if verify_step_m is None else float(verify_step_m),
                         tolerance_rad=tolerance)  # fmt: skip
     result = search(start, start_dir, dest, dest_dir, obstacles, index, params, check, settings)
-    if result.waypoints is not None and verify_step_m is not None:
-        fine = FlyOutCheck(start, start_dir, obstacles, index, params, speed_m_s=float(speed_m_s),
-                           step_m=float(verify_step_m), margin_m=margin,
-                           tolerance_rad=tolerance)  # fmt: skip
-        if not fine.fly(result.waypoints).ok:
-            result.waypoints = None
     wall: tuple[int, ...] = ()
     if result.waypoints is None:
         wall = enclosure(index, start, dest, min_gap) or ()

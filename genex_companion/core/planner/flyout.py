@@ -57,6 +57,7 @@ class FlyOutCheck:
         *,
         speed_m_s: float,
         step_m: float,
+        verify_step_m: float | None,
         margin_m: float,
         tolerance_rad: float,
     ) -> None:
@@ -67,6 +68,7 @@ class FlyOutCheck:
         self.params = params
         self.speed = speed_m_s
         self.dt = step_m / speed_m_s
+        self.verify_dt = None if verify_step_m is None else verify_step_m / speed_m_s
         self.margin = margin_m
         self.tolerance = tolerance_rad
         rs = params.barrier_safety_radius_m if params.barrier_enabled else 0.0
@@ -92,11 +94,20 @@ class FlyOutCheck:
         return np.array(sorted(found), dtype=int)
 
     def fly(self, wps: Sequence[Waypoint]) -> FlyOut:
+        """Fly at the check's step and, when that passes, again at the verification step (a
+        route whose flight changes with the step is not accepted: the daemon's tick and the
+        vehicle are neither)."""
+        coarse = self._fly(wps, self.dt)
+        if not coarse.ok or self.verify_dt is None:
+            return coarse
+        return self._fly(wps, self.verify_dt)
+
+    def _fly(self, wps: Sequence[Waypoint], dt: float) -> FlyOut:
         subset = self.near_route(wps)
         while True:
             self.flights += 1
             near = [self.obstacles[i] for i in subset.tolist()]
-            flight = fly(self.start, self.velocity, tuple(wps), near, self.params, self.dt)
+            flight = fly(self.start, self.velocity, tuple(wps), near, self.params, dt)
             clear, which = self.index.clearance(flight.position_m)
             left_out = np.ones(self.index.n, dtype=bool)
             left_out[subset] = False

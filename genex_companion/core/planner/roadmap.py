@@ -217,6 +217,7 @@ def build_roadmap(
     dest_dir: np.ndarray,
     *,
     min_gap_m: float,
+    need_m: float,
     standoff_m: np.ndarray,
     approach_m: float,
     start_cone_deg: float,
@@ -232,7 +233,7 @@ def build_roadmap(
     extra: more nodes (e.g. GMPs).
     """
     dim = start.size
-    need = 0.5 * min_gap_m
+    need = max(need_m, 0.5 * min_gap_m)
     dirs = unit_directions(dim)
     nodes: list[Node] = [Node(start, NodeKind.START), Node(dest, NodeKind.DESTINATION)]
     approach = None

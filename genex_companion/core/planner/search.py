@@ -34,7 +34,9 @@ from genex_companion.core.planner.report import (
 from genex_companion.core.planner.roadmap import Node, NodeKind, Roadmap, build_roadmap
 
 MAX_SPLITS = 6
-MAX_ROUNDS = 400
+MAX_ROUNDS = 200
+# The first roadmap's segments keep this fraction of the standoff from every surface.
+COMFORT = 0.8
 
 
 @dataclass(frozen=True, slots=True)
@@ -97,19 +99,40 @@ def search(
 ) -> SearchResult:
     s = settings
     finder = GateFinder(obstacles, index, s.min_gap_m, s.max_gap_m)
-    rm: Roadmap = build_roadmap(
-        index, start, start_dir, dest, dest_dir,
-        min_gap_m=s.min_gap_m, standoff_m=np.full(index.n, s.standoff_m),
-        approach_m=s.approach_m, start_cone_deg=s.start_cone_deg,
-        entry_cone_deg=s.entry_cone_deg, direct_cone_deg=s.direct_cone_deg,
-        neighbours=s.neighbours,
-        extra=narrow_gap_nodes(index, finder, s.min_gap_m, 2.0 * s.standoff_m + s.min_gap_m),
-    )  # fmt: skip
+    narrow = narrow_gap_nodes(index, finder, s.min_gap_m, 2.0 * s.standoff_m + s.min_gap_m)
     candidates: list[Candidate] = []
+    expanded = 0
+    exhausted = False
+    # First a roadmap whose segments keep COMFORT of the standoff from every surface (GENEX's
+    # curves between the waypoints then stay clear without refinement), then the one that only
+    # asks for the passability threshold (narrow passages).
+    for need in (COMFORT * s.standoff_m, 0.5 * s.min_gap_m):
+        rm: Roadmap = build_roadmap(
+            index, start, start_dir, dest, dest_dir,
+            min_gap_m=s.min_gap_m, need_m=need, standoff_m=np.full(index.n, s.standoff_m),
+            approach_m=s.approach_m, start_cone_deg=s.start_cone_deg,
+            entry_cone_deg=s.entry_cone_deg, direct_cone_deg=s.direct_cone_deg,
+            neighbours=s.neighbours, extra=narrow,
+        )  # fmt: skip
+        wps, result, exhausted = _rounds(rm, start, finder, check, candidates)
+        expanded += rm.expanded
+        if wps is not None:
+            return SearchResult(wps, result, candidates, expanded, False)
+    return SearchResult(None, None, candidates, expanded, exhausted)
+
+
+def _rounds(
+    rm: Roadmap,
+    start: np.ndarray,
+    finder: GateFinder,
+    check: FlyOutCheck,
+    candidates: list[Candidate],
+) -> tuple[tuple[Waypoint, ...] | None, FlyOut | None, bool]:
+    """Fly roadmap paths until one passes: (waypoints, fly-out, budget exhausted)."""
     for _ in range(MAX_ROUNDS):
         path = rm.search()
         if path is None:
-            return SearchResult(None, None, candidates, rm.expanded, False)
+            return None, None, False
         pts = shaping.route_points(rm, shaping.shortcut(rm, path), finder)
         pts = shaping.simplify(rm, pts, start)
         for _split in range(MAX_SPLITS + 1):
@@ -117,7 +140,7 @@ def search(
             result = check.fly(wps)
             candidates.append(_candidate(pts, start, result))
             if result.ok:
-                return SearchResult(wps, result, candidates, rm.expanded, False)
+                return wps, result, False
             if result.hit_leg is None:
                 break
             finer = shaping.split_leg(pts, start, result.hit_leg)
@@ -125,9 +148,15 @@ def search(
                 break
             pts = finer
         leg = result.hit_leg if result.hit_leg is not None else len(pts) - 1
-        a, b = pts[min(leg, len(pts) - 1)].segment
+        leg = min(leg, len(pts) - 1)
+        # the straight approach itself is never the culprit: block the way into it instead
+        while leg > 0 and pts[leg].segment == (rm.approach, rm.destination):
+            leg -= 1
+        a, b = pts[leg].segment
+        if (a, b) in rm.blocked:
+            return None, None, False  # nothing new to try (defensive: cannot happen)
         rm.blocked.update({(a, b), (b, a)})
-    return SearchResult(None, None, candidates, rm.expanded, True)
+    return None, None, True
 
 
 def _candidate(pts: list[shaping.RoutePoint], start: np.ndarray, r: FlyOut) -> Candidate:

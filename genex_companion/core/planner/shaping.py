@@ -141,7 +141,7 @@ def split_leg(pts: list[RoutePoint], start: np.ndarray, leg: int) -> list[RouteP
 
 
 # Legs are not split below this length [m]: a shorter leg is no easier for GENEX to fly.
-MIN_LEG_M = 1.0
+MIN_LEG_M = 4.0
 
 
 def waypoints(pts: list[RoutePoint], start: np.ndarray) -> tuple[Waypoint, ...]:
