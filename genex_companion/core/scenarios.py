@@ -17,7 +17,6 @@ import numpy as np
 
 from genex_companion.core.geometry import Obstacle, direction_from_angles
 
-
 # No obstacle within clear_m of the first this-many metres along the start direction [m].
 START_LINE_M = 25.0
 
