@@ -5,7 +5,8 @@ non-overlapping obstacles of radius 2-7 m near the straight line (none over the 
 destination), a start heading up to 60 deg off the line of sight, a destination heading drawn
 uniformly from all directions; in 3D the obstacles are spheres and the destination is 15 m
 below to 25 m above the start. The first START_LINE_M of the start direction is kept clear
-(the daemon speeds up along it before GENEX takes over). Pure numpy, deterministic per (options, seed).
+(the daemon speeds up along it before GENEX takes over). Pure numpy, deterministic per
+(options, seed).
 """
 
 from __future__ import annotations

@@ -16,7 +16,7 @@ from genex_companion.core.simulator import fly
 
 PARAMS = GuidanceParams()
 STEP_M = 0.2  # the planner's default fly-out step
-VERIFY_STEP_M = 0.125  # and its default verification step
+VERIFY_STEP_M = 0.05  # and its default verification step
 SETTINGS = settings(
     max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow], derandomize=True
 )
@@ -43,7 +43,8 @@ def obstacles_between(draw, start, dest, max_size, radius):
 
 
 def check_outcome(start, start_dir, dest, dest_dir, obstacles, speed_m_s):
-    """THEN: a route whose fly-out keeps clearance with bounded finite commands, or NoRouteError."""
+    """THEN: a route whose fly-out keeps clearance with bounded finite commands and lands the
+    destination's direction within 0.5 deg, or a NoRouteError the enclosure check proves."""
     try:
         report = plan(start, start_dir, dest, dest_dir, obstacles, PARAMS, speed_m_s=speed_m_s)
     except NoRouteError as err:
@@ -53,6 +54,8 @@ def check_outcome(start, start_dir, dest, dest_dir, obstacles, speed_m_s):
         assert "nan" not in message.lower()
         if err.report is not None:
             assert all(c.outcome != ACCEPTED for c in err.report.candidates)
+            # completeness: "no route" on a map only when the enclosure check proves it
+            assert err.report.wall, message
         return None
     route = report.waypoints
     event(f"route with {len(report.gates)} gates")
@@ -65,10 +68,11 @@ def check_outcome(start, start_dir, dest, dest_dir, obstacles, speed_m_s):
         flight = fly(start, velocity, route, obstacles, PARAMS, step_m / speed_m_s)
         assert flight.reached
         assert flight.min_clearance_m > 0.0
-        # and it arrives pointing the way the destination asks (not reversed: planner.py)
-        v_end = flight.velocity_m_s[-1] / np.linalg.norm(flight.velocity_m_s[-1])
-        end_error_deg = math.degrees(math.acos(min(1.0, float(v_end @ np.asarray(dest_dir)))))
-        assert end_error_deg <= 5.0 + 1e-6, end_error_deg
+        # and it lands the destination's heading and pitch within 0.5 deg
+        end_error_deg = math.degrees(
+            max(abs(flight.final_heading_error_rad), abs(flight.final_pitch_error_rad))
+        )
+        assert end_error_deg <= 0.5 + 1e-6, end_error_deg
         for arr in (flight.position_m, flight.velocity_m_s, flight.accel_m_s2):
             assert np.isfinite(arr).all()
         assert flight.peak_accel_m_s2 <= PARAMS.accel_limit_m_s2 * (1.0 + 1e-9)

@@ -1,0 +1,82 @@
+"""`genex-companion campaign` on a handful of seeds (the full campaigns: docs/guidance.md)."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from genex_companion.cli import main
+from genex_companion.commands.campaign import (
+    CampaignOptions,
+    fly_one,
+    mission_text,
+    run_campaign,
+)
+from genex_companion.core.scenarios import MapSpec, draw_scenario
+from genex_companion.mission import parse_mission_text
+
+
+def test_kinematic_campaign_flies_clean_and_writes_its_outputs(tmp_path, capsys):
+    # GIVEN four seeded 2D maps / WHEN flown as a kinematic campaign in this process
+    js, png, worst = tmp_path / "c.json", tmp_path / "c.png", tmp_path / "worst"
+    code = main(["campaign", "--maps", "4", "--workers", "1", "--no-progress", "--json", str(js),
+                 "--plot", str(png), "--worst", str(worst)])  # fmt: skip
+    out = capsys.readouterr().out
+    data = json.loads(js.read_text())
+    s = data["summary"]
+    # THEN every map is accounted for, none unsafe, every arrival within 0.5 deg
+    c = s["counts"]
+    assert c["flown"] + c["missed"] + c["refused"] + c["unsafe"] == 4 == len(data["flights"])
+    assert c["unsafe"] == 0
+    assert s["within_0_5_deg"] == s["arrived"] == c["flown"] + c["missed"]
+    assert code == (0 if c["refused_open"] == 0 else 1)
+    assert "maps 4:" in out and "flights/s" in out
+    # and the picture and the worst maps exist; a worst map is a valid mission for `simulate`
+    assert png.stat().st_size > 10_000
+    files = sorted(worst.glob("*.yaml"))
+    assert files
+    assert main(["simulate", str(files[0])]) in (0, 1)
+
+
+def test_mission_text_is_the_drawn_map():
+    # GIVEN a 3D map / WHEN written as a mission and loaded back
+    sc = draw_scenario(MapSpec(dim=3), 5)
+    m = parse_mission_text(mission_text(sc, 30.0))
+    # THEN the start is raised by the altitude, the directions and obstacles are the map's
+    assert m.start.position_m == pytest.approx((0.0, 0.0, 30.0))
+    assert m.destination.position_m == pytest.approx(
+        (sc.destination_m[0], sc.destination_m[1], sc.destination_m[2] + 30.0), abs=1e-5
+    )
+    assert m.destination.direction == pytest.approx(sc.destination_dir, abs=1e-6)
+    assert len(m.obstacles) == len(sc.obstacles)
+
+
+def test_point_mass_with_wind_and_noise_is_judged_on_the_true_state():
+    # GIVEN a 2D map flown by the PX4-like model in 4 m/s wind with gusts and state noise
+    opts = CampaignOptions(MapSpec(dim=2), "px4", 4.0, 30.0, 1.0, 0.05, 0.05, 30.0)
+    rec = fly_one((opts, 0))
+    # THEN it is planned (or refused with a reason) and, when flown, judged: a status, the
+    # clearance of the true path, a control effort and a flight time
+    assert rec["status"] in ("flown", "missed", "unsafe", "refused")
+    if rec["status"] != "refused":
+        assert rec["min_clearance_m"] > 0.0 or rec["status"] == "unsafe"
+        assert rec["effort_m2_s3"] > 0.0 and rec["flight_time_s"] > 0.0
+
+
+def test_process_pool_gives_the_same_flights_as_one_process():
+    # GIVEN two maps / WHEN flown on a pool of 2 processes and in this process
+    opts = CampaignOptions(MapSpec(dim=2), "kinematic", 0.0, 0.0, 0.0, 0.0, 0.0, 30.0)
+    tasks = [(opts, 1), (opts, 2)]
+    pooled = run_campaign(tasks, workers=2, progress=False)
+    here = run_campaign(tasks, workers=1, progress=False)
+    # THEN the records are the same (seeded maps and noise, deterministic flights)
+    strip = [{k: v for k, v in r.items() if k != "plan_s"} for r in pooled]
+    assert strip == [{k: v for k, v in r.items() if k != "plan_s"} for r in here]
+
+
+def test_bad_options_exit_2(capsys):
+    assert main(["campaign", "--maps", "0"]) == 2
+    assert "--maps" in capsys.readouterr().err
+    assert main(["campaign", "--maps", "2", "--wind", "-1"]) == 2
+    assert main(["campaign", "--maps", "2", "--radius", "3", "1"]) == 2

@@ -1,0 +1,160 @@
+"""The planner's pieces one by one: obstacle index, gates, roadmap, shaping, fly-out check,
+enclosure proof (core/planner/, docs/planner.md)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+from genex_companion.core.geometry import Obstacle
+from genex_companion.core.guidance import GuidanceParams, Waypoint
+from genex_companion.core.planner import inputs
+from genex_companion.core.planner.enclosure import enclosure
+from genex_companion.core.planner.flyout import FlyOutCheck
+from genex_companion.core.planner.gategraph import GateFinder
+from genex_companion.core.planner.obstacle_index import ObstacleIndex
+from genex_companion.core.planner.roadmap import NodeKind, build_roadmap
+from genex_companion.core.planner.shaping import bisector, split_leg
+
+PARAMS = GuidanceParams()
+
+
+def index_of(obstacles):
+    centres, radii = inputs.obstacle_arrays(obstacles, len(obstacles[0].center_m))
+    return ObstacleIndex(centres, radii)
+
+
+def random_obstacles(rng, n, dim, side=60.0):
+    return [Obstacle(tuple(rng.uniform(0, side, dim)), float(rng.uniform(0.5, 6.0)))
+            for _ in range(n)]  # fmt: skip
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_index_clearance_is_the_brute_force_nearest_surface(dim):
+    # GIVEN 40 obstacles of very different radii (a big one behind the nearest centres)
+    rng = np.random.default_rng(3)
+    obstacles = random_obstacles(rng, 40, dim)
+    index = index_of(obstacles)
+    points = rng.uniform(-10, 70, (500, dim))
+    # WHEN the index answers the nearest surface
+    value, which = index.clearance(points)
+    # THEN it is exactly the brute-force minimum over all obstacles, and names that obstacle
+    brute = np.linalg.norm(points[:, None, :] - index.centres[None], axis=2) - index.radii
+    assert_allclose(value, brute.min(axis=1), atol=1e-12)
+    assert (brute[np.arange(len(points)), which] == brute.min(axis=1)).all()
+
+
+def test_segment_clearance_is_exact_below_the_reach():
+    # GIVEN a circle of radius 2 at (10, 3) and the segment (0, 0) -> (20, 0)
+    index = index_of([Obstacle((10.0, 3.0), 2.0), Obstacle((50.0, 50.0), 1.0)])
+    p0, p1 = np.array([0.0, 0.0]), np.array([20.0, 0.0])
+    # WHEN its clearance is asked with a reach of 5 m / THEN 3 - 2 = 1 m (closest at x = 10)
+    assert index.segment_clearance(p0, p1, 5.0) == pytest.approx(1.0)
+    # and an end outside the segment's span counts from the end point
+    assert index.segment_clearance(p0, np.array([5.0, 0.0]), 10.0) == pytest.approx(
+        math.hypot(5.0, 3.0) - 2.0
+    )
+
+
+def test_gate_finder_inserts_the_gmp_of_a_gap_the_segment_passes_through():
+    # GIVEN two circles 6 m apart centre to centre (gap 4 m) across a segment going between them
+    obstacles = [Obstacle((10.0, -4.0), 1.0), Obstacle((10.0, 2.0), 1.0)]
+    finder = GateFinder(obstacles, index_of(obstacles), min_gap_m=1.0, max_gap_m=6.0)
+    # WHEN the gates crossed by a segment through the gap, and by one passing outside, are found
+    through = finder.crossed(np.array([0.0, 0.0]), np.array([20.0, 0.0]))
+    outside = finder.crossed(np.array([0.0, 8.0]), np.array([20.0, 8.0]))
+    # THEN the first crosses the one gate, whose GMP is the gap's middle (10, -1); not the second
+    assert [(g.i, g.j) for _, g in through] == [(0, 1)]
+    assert_allclose(through[0][1].gmp_m, (10.0, -1.0), atol=1e-12)
+    assert 0.0 < through[0][0] < 1.0
+    assert outside == []
+    # and a gap narrower than the vehicle is no gate at all
+    narrow = GateFinder(obstacles, index_of(obstacles), min_gap_m=4.5, max_gap_m=6.0)
+    assert narrow.crossed(np.array([0.0, 0.0]), np.array([20.0, 0.0])) == []
+
+
+def test_roadmap_goes_round_a_wall_and_obeys_the_entry_rule():
+    # GIVEN a wall of touching circles across the straight line, open at its ends
+    wall = [Obstacle((20.0, float(y)), 1.6) for y in range(-9, 10, 3)]
+    index = index_of(wall)
+    start, dest = np.array([0.0, 0.0]), np.array([40.0, 0.0])
+    east = np.array([1.0, 0.0])
+    # WHEN the roadmap is searched
+    rm = build_roadmap(index, start, east, dest, east, min_gap_m=1.0, need_m=0.5,
+                       standoff_m=np.full(index.n, 1.5), approach_m=5.0, start_cone_deg=45.0,
+                       entry_cone_deg=60.0, direct_cone_deg=15.0, neighbours=10)  # fmt: skip
+    path = rm.search()
+    # THEN a path exists, every segment of it is free, it passes beyond the wall's end, and
+    # it enters the destination along its direction (through the approach point)
+    assert path is not None and path[0] == rm.start and path[-1] == rm.destination
+    pts = rm.points[path]
+    for a, b in zip(pts[:-1], pts[1:], strict=True):
+        assert index.segment_clearance(a, b, 1.0) > 0.5
+    assert np.abs(pts[:, 1]).max() > 9.0 + 1.6
+    assert rm.nodes[path[-2]].kind == NodeKind.APPROACH
+    # WHEN the segment into the approach point is blocked, the next search avoids it
+    rm.blocked.update({(path[-3], path[-2]), (path[-2], path[-3])})
+    again = rm.search()
+    assert again is not None and again[-3:-1] != path[-3:-1]
+
+
+def test_bisector_and_split():
+    # GIVEN a right-angle corner / THEN the tangent there is at 45 deg
+    assert_allclose(bisector(np.array([1.0, 0.0]), np.array([0.0, 2.0])),
+                    (math.sqrt(0.5), math.sqrt(0.5)))  # fmt: skip
+    # a U-turn gets the left normal of the incoming direction (never NaN)
+    assert_allclose(bisector(np.array([1.0, 0.0]), np.array([-1.0, 0.0])), (0.0, 1.0))
+    # GIVEN a two-point route / WHEN its first leg is split / THEN the middle is inserted with
+    # the chord's direction; a leg shorter than the minimum is not split
+    from genex_companion.core.planner.shaping import RoutePoint
+
+    pts = [RoutePoint(np.array([10.0, 0.0]), NodeKind.OPEN, (0, 2)),
+           RoutePoint(np.array([10.0, 10.0]), NodeKind.DESTINATION, (2, 1))]  # fmt: skip
+    finer = split_leg(pts, np.array([0.0, 0.0]), 0)
+    assert finer is not None and len(finer) == 3
+    assert_allclose(finer[0].position_m, (5.0, 0.0))
+    assert_allclose(finer[0].direction, (1.0, 0.0))
+    assert split_leg(pts, np.array([8.0, 0.0]), 0) is None
+
+
+def test_flyout_check_names_the_leg_and_obstacle_it_hits():
+    # GIVEN a circle on the straight line and a route straight through it
+    ob = [Obstacle((20.0, 0.0), 3.0)]
+    check = FlyOutCheck(np.array([0.0, 0.0]), np.array([1.0, 0.0]), ob, index_of(ob), PARAMS,
+                        speed_m_s=10.0, step_m=0.2, verify_step_m=0.05, margin_m=0.2,
+                        tolerance_rad=math.radians(0.5))  # fmt: skip
+    result = check.fly((Waypoint((40.0, 0.0), (1.0, 0.0)),))
+    # THEN it fails on leg 0 at obstacle 0 with a clearance below the margin
+    assert not result.ok and result.hit_leg == 0 and result.hit_obstacle == 0
+    assert result.min_clearance_m <= 0.2
+    # GIVEN a route round it / THEN it passes, clear and within the heading tolerance
+    ok = check.fly((Waypoint((20.0, 8.0), (1.0, 0.0)), Waypoint((40.0, 0.0), (1.0, 0.0))))
+    assert ok.ok and ok.reached and ok.min_clearance_m > 0.2
+    assert ok.end_error_rad <= math.radians(0.5)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_enclosure_proves_a_shell_walled_off_and_not_an_open_map(dim):
+    # GIVEN a destination inside a closed shell of overlapping circles / spheres
+    if dim == 2:
+        shell = [Obstacle((30 + 8 * math.cos(a), 30 + 8 * math.sin(a)), 2.5)
+                 for a in np.linspace(0, 2 * math.pi, 16, endpoint=False)]  # fmt: skip
+    else:
+        golden = math.pi * (3.0 - math.sqrt(5.0))
+        shell = []
+        for k in range(80):
+            z = 1 - 2 * (k + 0.5) / 80
+            r = math.sqrt(1 - z * z)
+            shell.append(Obstacle((30 + 8 * r * math.cos(golden * k),
+                                   30 + 8 * r * math.sin(golden * k), 30 + 8 * z), 3.0))  # fmt: skip
+    index = index_of(shell)
+    start, inside = np.full(dim, 15.0), np.full(dim, 30.0)
+    # WHEN the enclosure check runs / THEN it names shell obstacles as the wall
+    wall = enclosure(index, start, inside, min_gap_m=1.0)
+    assert wall is not None and len(wall) >= 4 and set(wall) <= set(range(len(shell)))
+    # and with half the shell removed there is no proof
+    open_index = index_of(shell[: len(shell) // 2])
+    assert enclosure(open_index, start, inside, min_gap_m=1.0) is None
