@@ -3,6 +3,7 @@ enclosure proof (core/planner/, docs/planner.md)."""
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -91,7 +92,7 @@ def test_roadmap_goes_round_a_wall_and_obeys_the_entry_rule():
     # it enters the destination along its direction (through the approach point)
     assert path is not None and path[0] == rm.start and path[-1] == rm.destination
     pts = rm.points[path]
-    for a, b in zip(pts[:-1], pts[1:], strict=True):
+    for a, b in itertools.pairwise(pts):
         assert index.segment_clearance(a, b, 1.0) > 0.5
     assert np.abs(pts[:, 1]).max() > 9.0 + 1.6
     assert rm.nodes[path[-2]].kind == NodeKind.APPROACH
@@ -148,8 +149,9 @@ def test_enclosure_proves_a_shell_walled_off_and_not_an_open_map(dim):
         for k in range(80):
             z = 1 - 2 * (k + 0.5) / 80
             r = math.sqrt(1 - z * z)
-            shell.append(Obstacle((30 + 8 * r * math.cos(golden * k),
-                                   30 + 8 * r * math.sin(golden * k), 30 + 8 * z), 3.0))  # fmt: skip
+            a = golden * k
+            shell.append(Obstacle((30 + 8 * r * math.cos(a), 30 + 8 * r * math.sin(a), 30 + 8 * z),
+                                  3.0))  # fmt: skip
     index = index_of(shell)
     start, inside = np.full(dim, 15.0), np.full(dim, 30.0)
     # WHEN the enclosure check runs / THEN it names shell obstacles as the wall

@@ -36,13 +36,13 @@ def test_px4_like_step_response_reaches_half_at_0_28_s():
     # GIVEN the PX4-like model hovering with no drag in play (speed ~0) and a 1 m/s² step
     m = PointMass(px4_like(), (0.0, 0.0, 10.0), (0.0, 0.0, 0.0))
     lag = []
-    for k in range(100):
+    for _ in range(100):
         m.step(DT, (1.0, 0.0, 0.0))
         lag.append(m._lag[0])
     # THEN nothing moves during the 0.14 s dead time and the achieved demand is at 50 % at
     # 0.28 s (0.14 s + 0.2 s ln 2)
     assert lag[int(0.13 / DT)] == 0.0
-    assert lag[int(round(0.28 / DT)) - 1] == pytest.approx(0.5, abs=0.03)
+    assert lag[round(0.28 / DT) - 1] == pytest.approx(0.5, abs=0.03)
 
 
 def test_px4_like_drag_is_not_compensated_and_tilt_limits_the_thrust():
