@@ -1,5 +1,5 @@
-"""Planner time on random feasible maps with 10, 100 and 1000 obstacles (issue 2 target:
-<= 50 ms median at 100 obstacles).
+"""Planner time and memory on random maps with 10, 100 and 1000 obstacles (targets: median
+<= 5 ms at 100 obstacles, every 1000-obstacle map solved with median <= 0.5 s, memory linear).
 
 Run: .venv/bin/python bench/bench_planner.py [--repeats 3] [--maps 10] [--counts 10 100 1000]
      .venv/bin/python bench/bench_planner.py --paper        (the paper's four maps)
@@ -10,9 +10,10 @@ Maps (seeded, so every run sees the same ones): obstacles of radius 1-3 m droppe
 square whose area grows with the count (one obstacle per 100 m² on average, about 12 % of the
 area covered), never overlapping each other and at least 5 m from the start (one corner) and
 the destination (the opposite corner). The vehicle starts heading at the destination at 10 m/s
-and must arrive heading the same way. A map counts as feasible when the planner finds a route;
-the few seeds it rejects are reported and skipped. Times are the planner's wall time
-(`plan`, which includes the fly-out that accepts the route).
+and must arrive heading the same way. Times are the planner's wall time (`plan`: roadmap search,
+shaping, and the fly-outs that judge the routes, including the verification flight), split into
+the fly-outs and the rest (geometry); memory is the tracemalloc peak of one `plan` call. A map
+with no route is reported with whether the enclosure check proved it walled off.
 """
 
 from __future__ import annotations
@@ -62,34 +63,69 @@ def random_map(count: int, seed: int, dim: int = 2):
 
 
 def bench(count: int, repeats: int, dim: int, maps: int, options: dict) -> dict:
+    import tracemalloc
+
+    from genex_companion.core.planner import flyout
+
     params = GuidanceParams()
     times_ms: list[float] = []
-    rejected = []
-    gates = []
-    flyouts = []
-    for seed in range(maps):
-        start, sdir, dest, ddir, obstacles = random_map(count, seed, dim)
+    flyout_ms: list[float] = []
+    rejected, walled = [], []
+    gates, flyouts, peaks_kb, errors = [], [], [], []
+    spent = [0.0]
+    original = flyout.FlyOutCheck._fly
+
+    def timed(self, wps, dt):
+        t = time.perf_counter()
         try:
-            report = plan(
-                start, sdir, dest, ddir, obstacles, params, speed_m_s=SPEED_M_S, **options
-            )
-        except NoRouteError:
-            rejected.append(seed)
-            continue
-        gates.append(len(report.gates))
-        flyouts.append(report.flyouts)
-        for _ in range(repeats):
-            t0 = time.perf_counter()
-            plan(start, sdir, dest, ddir, obstacles, params, speed_m_s=SPEED_M_S, **options)
-            times_ms.append((time.perf_counter() - t0) * 1e3)
+            return original(self, wps, dt)
+        finally:
+            spent[0] += time.perf_counter() - t
+
+    flyout.FlyOutCheck._fly = timed
+    try:
+        for seed in range(maps):
+            start, sdir, dest, ddir, obstacles = random_map(count, seed, dim)
+            tracemalloc.start()
+            try:
+                report = plan(
+                    start, sdir, dest, ddir, obstacles, params, speed_m_s=SPEED_M_S, **options
+                )
+            except NoRouteError as err:
+                rejected.append(seed)
+                if err.report is not None and err.report.wall:
+                    walled.append(seed)
+                continue
+            finally:
+                peaks_kb.append(tracemalloc.get_traced_memory()[1] / 1024.0)
+                tracemalloc.stop()
+            gates.append(len(report.gates))
+            flyouts.append(report.flyouts)
+            errors.append(report.final_direction_error_deg)
+            for _ in range(repeats):
+                spent[0] = 0.0
+                t0 = time.perf_counter()
+                plan(start, sdir, dest, ddir, obstacles, params, speed_m_s=SPEED_M_S, **options)
+                times_ms.append((time.perf_counter() - t0) * 1e3)
+                flyout_ms.append(spent[0] * 1e3)
+    finally:
+        flyout.FlyOutCheck._fly = original
     return {
         "count": count,
         "median_ms": statistics.median(times_ms) if times_ms else math.nan,
         "max_ms": max(times_ms) if times_ms else math.nan,
+        "flyout_median_ms": statistics.median(flyout_ms) if flyout_ms else math.nan,
+        "geometry_median_ms": (
+            statistics.median(t - f for t, f in zip(times_ms, flyout_ms, strict=True))
+            if times_ms else math.nan
+        ),
         "maps": maps - len(rejected),
         "rejected_seeds": rejected,
+        "walled_seeds": walled,
         "mean_gates": statistics.mean(gates) if gates else math.nan,
         "mean_flyouts": statistics.mean(flyouts) if flyouts else math.nan,
+        "peak_kb": max(peaks_kb) if peaks_kb else math.nan,
+        "max_error_deg": max(errors) if errors else math.nan,
     }
 
 
@@ -128,11 +164,12 @@ def paper(repeats: int, options: dict) -> None:
         for wp in report.waypoints[:-1]:
             g = wp.gate
             where = "(" + ", ".join(f"{x:.2f}" for x in wp.position_m) + ")"
-            route.append(f"{g.i + 1}-{g.j + 1} {where}" if g else f"detour {where}")
+            route.append(f"{g.i + 1}-{g.j + 1} {where}" if g else f"turn {where}")
         print(
             f"{name}: {' -> '.join(route) or 'straight'}; clearance "
-            f"{report.min_clearance_m:.2f} m; {len(report.candidates)} candidates, "
-            f"{report.flyouts} flown; median {statistics.median(times):.1f} ms"
+            f"{report.min_clearance_m:.2f} m; arrival {report.final_direction_error_deg:.3f} deg; "
+            f"{len(report.candidates)} routes, {report.flyouts} flights; median "
+            f"{statistics.median(times):.1f} ms"
         )
 
 
@@ -202,14 +239,18 @@ def main(argv: list[str] | None = None) -> int:
         f"options {options or 'default'}; reference sum(range(100)): {_reference_us():.2f} us"
     )
     print(
-        f"{'obstacles':>9} {'median ms':>10} {'max ms':>8} {'maps':>5} {'gates':>6} {'flyouts':>8}"
+        f"{'obstacles':>9} {'median ms':>10} {'fly-outs':>9} {'geometry':>9} {'max ms':>8} "
+        f"{'maps':>5} {'gates':>6} {'flights':>8} {'peak KiB':>9} {'max err deg':>11}"
     )
     for count in args.counts:
         r = bench(count, args.repeats, args.dim, args.maps, options)
         print(
-            f"{r['count']:>9} {r['median_ms']:>10.1f} {r['max_ms']:>8.1f} {r['maps']:>5} "
-            f"{r['mean_gates']:>6.1f} {r['mean_flyouts']:>8.2f}"
-            + (f"  (no route on seeds {r['rejected_seeds']})" if r["rejected_seeds"] else "")
+            f"{r['count']:>9} {r['median_ms']:>10.1f} {r['flyout_median_ms']:>9.1f} "
+            f"{r['geometry_median_ms']:>9.1f} {r['max_ms']:>8.1f} {r['maps']:>5} "
+            f"{r['mean_gates']:>6.1f} {r['mean_flyouts']:>8.2f} {r['peak_kb']:>9.0f} "
+            f"{r['max_error_deg']:>11.3f}"
+            + (f"  (no route on seeds {r['rejected_seeds']}, walled off: {r['walled_seeds']})"
+               if r["rejected_seeds"] else "")
         )
     return 0
 

@@ -49,6 +49,7 @@ class CampaignOptions:
     position_noise_m: float
     velocity_noise_m_s: float
     altitude_m: float
+    config: object = None  # runtime.config.CompanionConfig (None: the built-in defaults)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -122,6 +123,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=0.0,
         help="sigma of the velocity the controller sees [m/s]",
     )
+    parser.add_argument("--config", metavar="FILE",
+                        help="daemon config to fly with (default: the built-in defaults)")
     parser.add_argument("--workers", type=int, default=0, help="processes (default: all cores)")
     parser.add_argument("--json", metavar="FILE", help="write the summary and flights as JSON")
     parser.add_argument("--plot", metavar="PNG", help="write histograms and the worst flights")
@@ -134,7 +137,7 @@ def _error(message: str) -> int:
     return 2
 
 
-def options_from_args(args: argparse.Namespace, dim: int) -> CampaignOptions:
+def options_from_args(args: argparse.Namespace, dim: int, config=None) -> CampaignOptions:
     from genex_companion.core.scenarios import MapSpec
 
     spec = MapSpec(
@@ -156,6 +159,7 @@ def options_from_args(args: argparse.Namespace, dim: int) -> CampaignOptions:
         position_noise_m=args.position_noise,
         velocity_noise_m_s=args.velocity_noise,
         altitude_m=START_ALTITUDE_M,
+        config=config,
     )
 
 
@@ -223,7 +227,7 @@ def fly_one(task: tuple[CampaignOptions, int]) -> dict:
     sc = draw_scenario(opts.spec, seed)
     text = mission_text(sc, opts.altitude_m)
     mission = parse_mission_text(text, f"<campaign seed {seed}>")
-    cfg = CompanionConfig()
+    cfg = opts.config if opts.config is not None else CompanionConfig()
     rec: dict = {"seed": seed, "dim": sc.dim, "obstacles": len(sc.obstacles), "model": opts.model}
     start3 = (
         *mission.start.position_m[:2],
@@ -540,8 +544,16 @@ def run(args: argparse.Namespace) -> int:
     if args.maps < 1:
         return _error(f"--maps: expected at least 1, got {args.maps}")
     dims = (2, 3) if args.dim == "both" else (int(args.dim),)
+    config = None
+    if args.config:
+        from genex_companion.runtime.config import ConfigError, load_config
+
+        try:
+            config = load_config(args.config)
+        except ConfigError as exc:
+            return _error(str(exc))
     try:
-        opts_by_dim = {d: options_from_args(args, d) for d in dims}
+        opts_by_dim = {d: options_from_args(args, d, config) for d in dims}
     except ValueError as exc:
         return _error(str(exc))
     for name in ("wind", "gust", "position_noise", "velocity_noise"):
