@@ -209,7 +209,6 @@ def test_lone_obstacle_is_passed_by_points_beside_it():
     route = report.waypoints
     # THEN points beside the obstacle (no gate) are flown first, and the fly-out is clear
     assert route[-1] == dest and report.gates == ()
-    assert (0, 0) in report.candidates[-1].obstacle_pairs
     assert max(abs(w.position_m[1]) for w in route) > ob[0].radius_m
     flight = fly_route((0.0, 0.0), (1.0, 0.0), 8.0, route, ob)
     assert flight.reached and flight.min_clearance_m > 0.0

@@ -86,7 +86,7 @@ class Roadmap:
     tree: cKDTree
     start: int
     destination: int
-    approach: int | None
+    approaches: tuple[int, ...]
     start_dir: np.ndarray
     dest_dir: np.ndarray
     need_m: float
@@ -101,16 +101,24 @@ class Roadmap:
     expanded: int = 0
     _edge: dict[tuple[int, int], bool] = field(default_factory=dict)
 
+    def _approach_length(self, node: int) -> float:
+        return float(np.linalg.norm(self.points[self.destination] - self.points[node]))
+
+    @property
+    def approach(self) -> int | None:
+        """The longest straight approach point (None: none is free)."""
+        return self.approaches[0] if self.approaches else None
+
     def entry_ok(self, chord: np.ndarray, b: int, a: int | None = None) -> bool:
         """A leg along `chord` may end at node b (the destination or its approach point): into
         the approach point within entry_cone_rad of the destination's direction, straight into
         the destination within direct_cone_rad (from the approach point: always)."""
-        if b == self.approach:
+        if b in self.approaches:
             return angle_rad(self.dest_dir, chord) <= self.entry_cone_rad
         if b == self.destination:
-            if a is not None and a == self.approach:
+            if a is not None and a in self.approaches:
                 return True
-            cone = self.direct_cone_rad if self.approach is not None else self.entry_cone_rad
+            cone = self.direct_cone_rad if self.approaches else self.entry_cone_rad
             return angle_rad(self.dest_dir, chord) <= cone
         return True
 
@@ -121,18 +129,18 @@ class Roadmap:
         pa, pb = self.points[a], self.points[b]
         if a == self.start and angle_rad(self.start_dir, pb - pa) > self.start_cone_rad:
             return False
-        if b in (self.destination, self.approach) and not self.entry_ok(pb - pa, b, a):
+        if (b == self.destination or b in self.approaches) and not self.entry_ok(pb - pa, b, a):
             return False
-        if a == self.destination or (b == self.approach and a == self.destination):
+        if a == self.destination:
             return False
         if (
             b == self.destination
-            and a != self.approach
+            and a not in self.approaches
             and a != self.start
             and (float(np.linalg.norm(pb - pa)) < self.approach_m)
         ):
             return False  # a short last leg would have to turn hard just before arriving
-        if a == self.approach and b != self.destination:
+        if a in self.approaches and b != self.destination:
             return False
         key = (min(a, b), max(a, b))
         ok = self._edge.get(key)
@@ -170,6 +178,10 @@ class Roadmap:
                 if v in done:
                     continue
                 cost = g + float(np.linalg.norm(self.points[v] - self.points[u]))
+                if v in self.approaches:
+                    # the longest straight approach first: a shorter one costs its shortfall
+                    # twice (its last leg turns harder)
+                    cost += 2.0 * (self.approach_m - self._approach_length(v))
                 if cost >= best.get(v, math.inf):
                     continue
                 best[v] = cost
@@ -185,13 +197,13 @@ class Roadmap:
         destination and its approach point when they can be entered from u. Sectors keep the
         graph connected where the nearest nodes all lie on one side (a ring beside one
         obstacle)."""
-        if u == self.approach:
+        if u in self.approaches:
             return [self.destination] if self.edge_ok(u, self.destination) else []
         dist, near = self.tree.query(self.points[u], k=k)
         dist, near = np.atleast_1d(dist), np.atleast_1d(near)
         ok = (near != u) & (near < len(self.points)) & (dist > 0.0)
         near = near[ok]
-        out = [v for v in (self.destination, self.approach) if v is not None and self.edge_ok(u, v)]
+        out = [v for v in (self.destination, *self.approaches) if self.edge_ok(u, v)]
         # the points round the approach point, which the entry rule makes the way in
         ring = self.approach_ring
         order = np.argsort(np.linalg.norm(self.points[ring] - self.points[u], axis=1))
@@ -201,7 +213,7 @@ class Roadmap:
         sector = np.argmax((self.points[near] - self.points[u]) @ self.sectors.T, axis=1)
         taken = np.zeros(len(self.sectors), dtype=int)
         for v, sec in zip(near.tolist(), sector.tolist(), strict=True):
-            if taken[sec] >= PER_SECTOR or v in (self.destination, self.approach):
+            if taken[sec] >= PER_SECTOR or v == self.destination or v in self.approaches:
                 continue
             if self.edge_ok(u, v):
                 taken[sec] += 1
@@ -236,8 +248,9 @@ def build_roadmap(
     need = max(need_m, 0.5 * min_gap_m)
     dirs = unit_directions(dim)
     nodes: list[Node] = [Node(start, NodeKind.START), Node(dest, NodeKind.DESTINATION)]
-    approach = None
-    # the longest free straight approach of approach_m, /2, /4 (an obstacle may be behind it)
+    # straight approaches of approach_m, /2, /4 where free (an obstacle may be behind the
+    # destination, or its way in blocked at one length and not another); each has its ring
+    rings: list[Node] = []
     for length in (approach_m, 0.5 * approach_m, 0.25 * approach_m):
         if length < 2.0 * need:
             break
@@ -245,11 +258,10 @@ def build_roadmap(
         if index.clearance(a_point[None])[0][0] > need and (
             index.segment_clearance(a_point, dest, need) > min(need, _clear(index, dest) * 0.999)
         ):
-            approach = len(nodes)
             nodes.append(Node(a_point, NodeKind.APPROACH))
-            for u in dirs:
-                nodes.append(Node(a_point + length * u, NodeKind.APPROACH_RING))
-            break
+            rings += [Node(a_point + length * u, NodeKind.APPROACH_RING) for u in dirs]
+    approaches = tuple(range(2, len(nodes)))
+    nodes += rings
     for u in dirs:
         if angle_rad(u, start_dir) <= math.radians(start_cone_deg) + 1e-9:
             nodes.append(Node(start + max(approach_m, 2.0 * need) * u, NodeKind.OPEN))
@@ -264,16 +276,14 @@ def build_roadmap(
     points = np.array([n.position_m for n in nodes], dtype=float)
     clear, _ = index.clearance(points)
     keep = clear > need
-    keep[0] = keep[1] = True
-    if approach is not None:
-        keep[approach] = True
-    # renumber the kept nodes (start 0, destination 1, approach 2 stay where they are)
+    keep[: 2 + len(approaches)] = True
+    # renumber the kept nodes (start 0, destination 1, the approaches 2.. stay where they are)
     kept = np.nonzero(keep)[0]
     nodes = [nodes[k] for k in kept.tolist()]
     points = points[kept]
     rm = Roadmap(
         index=index, nodes=nodes, points=points, tree=cKDTree(points), start=0, destination=1,
-        approach=approach, start_dir=start_dir, dest_dir=dest_dir, need_m=need,
+        approaches=approaches, start_dir=start_dir, dest_dir=dest_dir, need_m=need,
         start_cone_rad=math.radians(start_cone_deg), entry_cone_rad=math.radians(entry_cone_deg),
         neighbours=neighbours, sectors=unit_directions(dim), approach_m=approach_m,
         direct_cone_rad=math.radians(direct_cone_deg),

@@ -150,7 +150,9 @@ def _rounds(
         leg = result.hit_leg if result.hit_leg is not None else len(pts) - 1
         leg = min(leg, len(pts) - 1)
         # the straight approach itself is never the culprit: block the way into it instead
-        while leg > 0 and pts[leg].segment == (rm.approach, rm.destination):
+        while leg > 0 and pts[leg].segment[0] in rm.approaches and (
+            pts[leg].segment[1] == rm.destination
+        ):
             leg -= 1
         a, b = pts[leg].segment
         if (a, b) in rm.blocked:

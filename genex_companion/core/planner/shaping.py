@@ -71,7 +71,7 @@ def route_points(rm: Roadmap, path: list[int], finder: GateFinder) -> list[Route
                 and angle_rad(rm.start_dir, gmp - p0) > rm.start_cone_rad
             ):
                 continue
-            if b in (rm.destination, rm.approach) and not rm.entry_ok(p1 - gmp, b):
+            if (b == rm.destination or b in rm.approaches) and not rm.entry_ok(p1 - gmp, b):
                 continue
             pts.append(RoutePoint(gmp, NodeKind.GMP, (a, b), gate, gate.i))
             prev = gmp
@@ -105,7 +105,7 @@ def simplify(rm: Roadmap, pts: list[RoutePoint], start: np.ndarray) -> list[Rout
         if ok and k == 0:
             ok = angle_rad(rm.start_dir, after.position_m - before) <= rm.start_cone_rad
         if ok and after.kind == NodeKind.APPROACH:
-            ok = rm.entry_ok(after.position_m - before, rm.approach)
+            ok = rm.entry_ok(after.position_m - before, after.segment[1])
         if ok and after.kind == NodeKind.DESTINATION:
             prior = out[k - 1].kind if k > 0 else None
             ok = prior != NodeKind.APPROACH and rm.entry_ok(
