@@ -9,7 +9,6 @@ into a left-out obstacle's zone it is flown again with all of them, so the answe
 
 from __future__ import annotations
 
-import itertools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -19,7 +18,7 @@ import numpy as np
 from genex_companion.core.geometry import Obstacle
 from genex_companion.core.guidance import GuidanceParams, Waypoint
 from genex_companion.core.planner.obstacle_index import ObstacleIndex
-from genex_companion.core.simulator import Flight, fly
+from genex_companion.core.simulator import fly
 
 # Obstacles farther than this plus their barrier zone from the route's polyline are left out
 # of the fly-out [m] (checked afterwards, see the module docstring).
@@ -32,7 +31,7 @@ class FlyOut:
 
     ok: passed. reached: the destination was reached. min_clearance_m [m]. hit_leg / hit_obstacle:
     where the clearance was first lost (0-based), or None. end_error_rad: max(|heading error|,
-    |pitch error|) at arrival [rad] (nan unless reached). flight: the Flight flown.
+    |pitch error|) at arrival [rad] (nan unless reached). path_m: the sampled positions flown.
     """
 
     ok: bool
@@ -41,7 +40,7 @@ class FlyOut:
     hit_leg: int | None
     hit_obstacle: int | None
     end_error_rad: float
-    flight: Flight
+    path_m: np.ndarray
 
 
 class FlyOutCheck:
@@ -78,19 +77,16 @@ class FlyOutCheck:
         )  # fmt: skip
         self.flights = 0
 
-    def near_route(self, wps: Sequence[Waypoint]) -> np.ndarray:
-        """Obstacles within the corridor of the polyline start -> waypoints."""
+    def near_leg(self, p0: np.ndarray, p1: np.ndarray) -> np.ndarray:
+        """Obstacles within the corridor of the segment p0 -> p1."""
         if not self.index.n:
             return np.zeros(0, dtype=int)
-        pts = [np.asarray(self.start), *(np.asarray(w.position_m) for w in wps)]
+        length = float(np.linalg.norm(p1 - p0))
+        m = max(1, math.ceil(length / CORRIDOR_M))
+        reach = 0.5 * length / m + CORRIDOR_M + float(self.zone_m.max())
         found: set[int] = set()
-        for a, b in itertools.pairwise(pts):
-            length = float(np.linalg.norm(b - a))
-            m = max(1, math.ceil(length / CORRIDOR_M))
-            for s in np.linspace(0.0, 1.0, m + 1):
-                p = a + s * (b - a)
-                reach = 0.5 * length / m + CORRIDOR_M + float(self.zone_m.max())
-                found.update(self.index.near(p, reach).tolist())
+        for s in np.linspace(0.0, 1.0, m + 1):
+            found.update(self.index.near(p0 + s * (p1 - p0), reach).tolist())
         return np.array(sorted(found), dtype=int)
 
     def fly(self, wps: Sequence[Waypoint]) -> FlyOut:
@@ -103,28 +99,42 @@ class FlyOutCheck:
         return self._fly(wps, self.verify_dt)
 
     def _fly(self, wps: Sequence[Waypoint], dt: float) -> FlyOut:
-        subset = self.near_route(wps)
-        while True:
-            self.flights += 1
-            near = [self.obstacles[i] for i in subset.tolist()]
-            flight = fly(self.start, self.velocity, tuple(wps), near, self.params, dt)
-            clear, which = self.index.clearance(flight.position_m)
-            left_out = np.ones(self.index.n, dtype=bool)
-            left_out[subset] = False
-            if self.index.n and left_out.any():
-                entered = left_out[which] & (clear <= self.zone_m[which])
-                if entered.any():
-                    subset = np.arange(self.index.n)
-                    continue
-            break
+        """One flight, a leg at a time (the same flight: the guidance's only state is the
+        waypoint index), each leg against the obstacles near it."""
+        self.flights += 1
+        pos, vel = self.start, self.velocity
+        positions, legs = [], []
+        flight = None
+        for k, wp in enumerate(wps):
+            subset = self.near_leg(np.asarray(pos), np.asarray(wp.position_m))
+            while True:
+                near = [self.obstacles[i] for i in subset.tolist()]
+                flight = fly(pos, vel, (wp,), near, self.params, dt)
+                clear_k, which_k = self.index.clearance(flight.position_m)
+                left_out = np.ones(self.index.n, dtype=bool)
+                left_out[subset] = False
+                if self.index.n and left_out.any() and subset.size < self.index.n:
+                    entered = left_out[which_k] & (clear_k <= self.zone_m[which_k])
+                    if entered.any():
+                        subset = np.arange(self.index.n)
+                        continue
+                break
+            positions.append(flight.position_m)
+            legs.append(np.full(len(flight.position_m), k))
+            bad = np.nonzero(clear_k <= self.margin)[0]
+            if bad.size or not flight.complete:
+                break
+            pos = tuple(float(x) for x in flight.position_m[-1])
+            vel = tuple(float(x) for x in flight.velocity_m_s[-1])
+        path = np.concatenate(positions)
+        leg_of = np.concatenate(legs)
+        clear, which = self.index.clearance(path)
         bad = np.nonzero(clear <= self.margin)[0]
         min_clear = float(clear.min()) if len(clear) else math.inf
         if bad.size:
             k = int(bad[0])
-            return FlyOut(False, False, min_clear, int(flight.waypoint_index[k]), int(which[k]),
-                          math.nan, flight)  # fmt: skip
-        if not flight.reached:
-            leg = int(flight.waypoint_index[-1])
-            return FlyOut(False, False, min_clear, min(leg, len(wps) - 1), None, math.nan, flight)
+            return FlyOut(False, False, min_clear, int(leg_of[k]), int(which[k]), math.nan, path)
+        if int(leg_of[-1]) < len(wps) - 1 or not flight.reached:
+            return FlyOut(False, False, min_clear, int(leg_of[-1]), None, math.nan, path)
         err = max(abs(flight.final_heading_error_rad), abs(flight.final_pitch_error_rad))
-        return FlyOut(err <= self.tolerance, True, min_clear, None, None, err, flight)
+        return FlyOut(err <= self.tolerance, True, min_clear, None, None, err, path)
