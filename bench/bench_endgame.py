@@ -54,6 +54,7 @@ def load_old_planner(commit: str):
     path.write_text(text)
     spec = importlib.util.spec_from_file_location("old_planner", path)
     module = importlib.util.module_from_spec(spec)
+    sys.modules["old_planner"] = module  # its dataclasses look their module up
     spec.loader.exec_module(module)
     return module
 

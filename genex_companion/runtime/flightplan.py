@@ -25,11 +25,6 @@ from genex_companion.core.simulator import fly, speed_for_accel_limit
 from genex_companion.mission import Mission
 from genex_companion.runtime.config import CompanionConfig
 
-# Distance per step of the speed-fit fly-outs [m]: the planner's fly-out step (the path does not
-# depend on the speed, and the final check below flies at 2 cm).
-SPEED_FIT_STEP_M = 0.2
-
-
 class FlightPlanError(ValueError):
     """The mission cannot be flown from here within the limits; the message says why."""
 
@@ -143,7 +138,6 @@ def prepare_flight(
             mission.obstacles,
             params,
             accel_limit_m_s2=budget,
-            dt_s=SPEED_FIT_STEP_M / speed,
         )
         if it and speed <= fitted * 1.001:
             break
