@@ -25,6 +25,7 @@ from genex_companion.core.simulator import fly, speed_for_accel_limit
 from genex_companion.mission import Mission
 from genex_companion.runtime.config import CompanionConfig
 
+
 class FlightPlanError(ValueError):
     """The mission cannot be flown from here within the limits; the message says why."""
 
