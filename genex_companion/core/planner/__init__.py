@@ -37,6 +37,7 @@ from genex_companion.core.planner.report import (
     inside_message,
     no_route_message,
 )
+from genex_companion.core.planner.roadmap import CANDIDATES
 from genex_companion.core.planner.search import MAX_ROUNDS, SearchSettings, search
 
 __all__ = [
@@ -119,7 +120,8 @@ def plan(
     on the speed, so a distance keeps the accuracy). verify_step_m: a route that passes is
     flown again at this step and must pass there too, else the search goes on [m] (None:
     no second flight; faster, and a route whose flight changes with the step may pass).
-    neighbours: roadmap nodes each expanded node is joined to (default 10 in 2D, 26 in 3D).
+    neighbours: nearest roadmap nodes looked at when the search expands a node (default 32 in
+    2D, 96 in 3D; the sector rule keeps at most one edge per direction sector among them).
     final_direction_tolerance_deg: the accepted fly-out's heading and pitch errors at arrival
     are within this [deg].
     Raises NoRouteError (with .report) when there is no route.
@@ -154,7 +156,7 @@ def plan(
         min_gap_m=min_gap, margin_m=margin, standoff_m=standoff, approach_m=approach,
         start_cone_deg=START_CONE_DEG, entry_cone_deg=ENTRY_CONE_DEG,
         direct_cone_deg=DIRECT_CONE_DEG,
-        neighbours=int(neighbours) if neighbours else (10 if dim == 2 else 26),
+        neighbours=int(neighbours) if neighbours else CANDIDATES * (1 if dim == 2 else 3),
         max_gap_m=max(4.0 * standoff, 2.0 * min_gap),
     )  # fmt: skip
     tolerance = math.radians(final_direction_tolerance_deg)

@@ -25,7 +25,7 @@ from scipy.spatial import cKDTree
 from genex_companion.core.gates import Gate
 from genex_companion.core.planner.obstacle_index import ObstacleIndex
 
-# Nodes looked at per expansion (nearest first), and edges kept per direction sector; the
+# Nodes looked at per expansion (nearest first; 3x in 3D), edges kept per direction sector; the
 # heuristic weight > 1 trades a little path length (the shortcut takes it back) for far fewer
 # expansions (docs/planner.md).
 HEURISTIC_WEIGHT = 1.5
@@ -162,7 +162,7 @@ class Roadmap:
         parent: dict[int, int] = {}
         heap = [(float(h[self.start]), 0.0, self.start)]
         done: set[int] = set()
-        k = min(CANDIDATES * (1 if self.points.shape[1] == 2 else 3), len(self.points))
+        k = min(self.neighbours, len(self.points))
         while heap:
             _, g, u = heapq.heappop(heap)
             if u in done:
