@@ -18,10 +18,10 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
+import genex_companion.core.planner.inputs as inputs
 from genex_companion.core.gates import Gate
 from genex_companion.core.geometry import Obstacle
 from genex_companion.core.guidance import GuidanceParams, Waypoint
-from genex_companion.core.planner import inputs
 from genex_companion.core.planner.enclosure import enclosure
 from genex_companion.core.planner.flyout import FlyOutCheck
 from genex_companion.core.planner.gategraph import candidate_gates as _candidate_gates

@@ -18,9 +18,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+import genex_companion.core.planner.shaping as shaping
 from genex_companion.core.geometry import Obstacle
 from genex_companion.core.guidance import GuidanceParams, Waypoint
-from genex_companion.core.planner import shaping
 from genex_companion.core.planner.flyout import FlyOut, FlyOutCheck
 from genex_companion.core.planner.gategraph import GateFinder
 from genex_companion.core.planner.obstacle_index import ObstacleIndex
