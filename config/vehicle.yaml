@@ -14,7 +14,7 @@ heading_deg: 0.0                 # initial heading, from north, clockwise
 
 physics_rate_hz: 200.0           # fixed integration step of the dynamics
 
-multirotor:
+multirotor:                      # the ArduPilot flavor's dynamics (GUIDED closes the loop)
   accel_lag_s: 0.05              # first-order lag of the thrust (ArduPilot adds PSC_JERK_XY
                                  #   shaping: together 0.17 s intercept as in the trace)
   drag_linear_per_s: 0.3         # drag accel = k1*v + k2*v*|v| on the air-relative velocity
@@ -25,6 +25,16 @@ multirotor:
   descent_accel_max_m_s2: 8.0
   yaw_accel_max_rad_s2: 10.0
   tilt_rate_max_rad_s: 2.0       # attitude rate limit when tilting
+
+feedforward:                     # the PX4 flavor's dynamics (PX4 + SIH, fitted to the 1.17
+                                 #   recording, docs/sitl-fidelity.md): accel setpoints only
+                                 #   set the thrust direction, nothing cancels the drag
+  drag_per_s: 1.2                # linear drag per m/s (SIH_KDV / SIH_MASS); --drag, 0: none
+  lag_s: 0.08                    # first-order lag of the thrust direction; --lag
+  delay_s: 0.14                  # dead time from setpoint to thrust
+  climb_accel_max_m_s2: 8.0
+  descent_accel_max_m_s2: 8.0
+  yaw_accel_max_rad_s2: 10.0
 
 wind_ned_m_s: [0.0, 0.0, 0.0]    # steady wind (north, east, down)
 

@@ -86,6 +86,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--signing-key", metavar="HEX", help="MAVLink 2 signing key, 64 hex digits (off by default)"
     )
+    p.add_argument(
+        "--drag",
+        type=float,
+        metavar="PER_S",
+        help="linear drag, m/s² per m/s (PX4 like SIH_KDV, default 1.2 as fitted; ArduPilot: "
+        "its model's linear term); 0: no drag",
+    )
+    p.add_argument(
+        "--lag",
+        type=float,
+        metavar="S",
+        help="first-order lag of the thrust response (PX4 default 0.08 s as fitted)",
+    )
     p.add_argument("--seed", type=int, help="seed of the sensor noise")
     p.add_argument(
         "--param",
@@ -138,6 +151,24 @@ def _config(args: argparse.Namespace, autopilot: Autopilot):
         cfg = replace(cfg, fence=load_fence(args.fence))
     if args.seed is not None:
         cfg = replace(cfg, noise=replace(cfg.noise, seed=args.seed))
+    for flag, value in (("--drag", args.drag), ("--lag", args.lag)):
+        if value is not None:
+            _num(flag, value, lo=0, hi=100)
+    px4 = autopilot is Autopilot.PX4
+    if args.drag is not None:
+        cfg = replace(
+            cfg,
+            feedforward=replace(cfg.feedforward, drag_per_s=args.drag) if px4 else cfg.feedforward,
+            multirotor=cfg.multirotor
+            if px4
+            else replace(cfg.multirotor, drag_linear_per_s=args.drag),
+        )
+    if args.lag is not None:
+        cfg = replace(
+            cfg,
+            feedforward=replace(cfg.feedforward, lag_s=args.lag) if px4 else cfg.feedforward,
+            multirotor=cfg.multirotor if px4 else replace(cfg.multirotor, accel_lag_s=args.lag),
+        )
     fcfg = cfg.flavor(autopilot)
     if args.ekf_ready is not None:
         if not 0 <= args.ekf_ready <= 600:

@@ -15,7 +15,7 @@ import yaml
 
 from genex_companion.mavlink.autopilot import Autopilot
 
-from .dynamics import MultirotorParams
+from .dynamics import FeedForwardParams, MultirotorParams
 from .params import ARDUPILOT_PARAMS, PX4_PARAMS
 
 MODELS = ("multirotor", "constant-speed-2d", "constant-speed-3d")
@@ -72,7 +72,8 @@ class VehicleConfig:
     constant_speed_m_s: float = 5.0
     home: Home = Home()
     heading_deg: float = 0.0
-    multirotor: MultirotorParams = field(default_factory=MultirotorParams)
+    multirotor: MultirotorParams = field(default_factory=MultirotorParams)  # ArduPilot
+    feedforward: FeedForwardParams = field(default_factory=FeedForwardParams)  # PX4 + SIH
     wind_ned_m_s: tuple[float, float, float] = (0.0, 0.0, 0.0)
     noise: Noise = Noise()
     physics_rate_hz: float = 200.0
@@ -194,6 +195,7 @@ def parse_config(raw: Any, where: str = "vehicle config") -> VehicleConfig:
             "home",
             "heading_deg",
             "multirotor",
+            "feedforward",
             "wind_ned_m_s",
             "noise",
             "physics_rate_hz",
@@ -225,6 +227,11 @@ def parse_config(raw: Any, where: str = "vehicle config") -> VehicleConfig:
         m = _mapping(f"{where}.multirotor", top["multirotor"], names)
         vals = {k: _num(f"{where}.multirotor.{k}", v, lo=0, hi=100) for k, v in m.items()}
         cfg = replace(cfg, multirotor=replace(cfg.multirotor, **vals))
+    if "feedforward" in top:
+        names = {f.name for f in fields(FeedForwardParams)}
+        m = _mapping(f"{where}.feedforward", top["feedforward"], names)
+        vals = {k: _num(f"{where}.feedforward.{k}", v, lo=0, hi=100) for k, v in m.items()}
+        cfg = replace(cfg, feedforward=replace(cfg.feedforward, **vals))
     if "wind_ned_m_s" in top:
         w = top["wind_ned_m_s"]
         if not isinstance(w, list | tuple) or len(w) != 3:

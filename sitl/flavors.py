@@ -118,7 +118,10 @@ class Flavor:
     mode_refused_result: int
     boot_status_s: float  # HEARTBEAT system_status BOOT for this long
     jerk_limits_accel_setpoints: bool  # ArduCopter shapes accel targets; PX4 passes them on
-    accel_setpoint_lag_s: float  # extra first-order lag on accel setpoints (PX4)
+    # PX4: an acceleration setpoint only sets the thrust direction (dynamics.FeedForwardMultirotor,
+    # nothing cancels drag) and the velocity loop is mc_pos_control's PID (control.Px4Control).
+    # ArduCopter: the closed-loop Multirotor and the P + jerk-limit loops.
+    feedforward_dynamics: bool
 
     def base_mode(self, mode: str, armed: bool, position_control: bool, booting: bool) -> int:
         """HEARTBEAT.base_mode, built the way the flavor builds it."""
@@ -204,7 +207,7 @@ ARDUPILOT = Flavor(
     mode_refused_result=M.MAV_RESULT_FAILED,
     boot_status_s=2.0,
     jerk_limits_accel_setpoints=True,
-    accel_setpoint_lag_s=0.0,
+    feedforward_dynamics=False,
 )
 
 PX4 = Flavor(
@@ -253,7 +256,7 @@ PX4 = Flavor(
     mode_refused_result=M.MAV_RESULT_TEMPORARILY_REJECTED,
     boot_status_s=0.0,
     jerk_limits_accel_setpoints=False,
-    accel_setpoint_lag_s=0.12,
+    feedforward_dynamics=True,
 )
 
 FLAVORS = {Autopilot.PX4: PX4, Autopilot.ARDUPILOT: ARDUPILOT}

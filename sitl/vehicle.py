@@ -36,7 +36,14 @@ from genex_companion.mavlink.autopilot import (
 
 from . import control, telemetry
 from .config import FenceCircle, VehicleConfig
-from .dynamics import G_M_S2, BodyState, ConstantSpeed, Multirotor, wrap_pi
+from .dynamics import (
+    G_M_S2,
+    BodyState,
+    ConstantSpeed,
+    FeedForwardMultirotor,
+    Multirotor,
+    wrap_pi,
+)
 from .fence import FenceItem, FenceServer
 from .flavors import (
     ATTITUDE,
@@ -121,7 +128,13 @@ class Vehicle:
         self.dt_s = 1.0 / config.physics_rate_hz
         heading = math.radians(config.heading_deg)
         self.body = BodyState(yaw_rad=wrap_pi(heading))
-        self.model = Multirotor(config.multirotor, self.body)
+        self.model: Multirotor | FeedForwardMultirotor
+        if self.flavor.feedforward_dynamics:
+            self.model = FeedForwardMultirotor(config.feedforward, self.body)
+            self.pid: control.Px4Control | None = control.Px4Control()
+        else:
+            self.model = Multirotor(config.multirotor, self.body)
+            self.pid = None
         self.cspeed: ConstantSpeed | None = None
         if config.model != "multirotor":
             dims = 2 if config.model.endswith("2d") else 3
@@ -463,6 +476,11 @@ class Vehicle:
     # ----------------------------------------------------------------- physics + controllers
     def _physics(self, now_s: float) -> None:
         lim = self.limits()
+        if self.pid is not None:
+            s = self.body
+            self.pid.measured_acc = (s.an_m_s2, s.ae_m_s2, s.ad_m_s2)
+            if s.on_ground or not self.armed:
+                self.pid.reset()  # PX4 resets its integrators while landed
         demand, yaw_rate, motors = self._demand(now_s, lim)
         if self.cspeed is not None and self.cspeed_active:
             self.cspeed.step(self.dt_s, demand)
@@ -500,7 +518,15 @@ class Vehicle:
             target = (c.takeoff_xy[0], c.takeoff_xy[1], -c.takeoff_alt_m)
             up = lim.speed_up_m_s if self._ap else self._p("MPC_TKO_SPEED")
             demand = control.position_demand(
-                target, None, pos, vel, lim, self.prev_demand, self.dt_s, speed_up_m_s=up
+                target,
+                None,
+                pos,
+                vel,
+                lim,
+                self.prev_demand,
+                self.dt_s,
+                speed_up_m_s=up,
+                pid=self.pid,
             )
             if -s.down_m >= c.takeoff_alt_m - 0.1:
                 self._takeoff_done(now_s)
@@ -511,13 +537,13 @@ class Vehicle:
         elif c.kind == "hold":
             if c.hold_pos is None:
                 demand = control.velocity_demand(
-                    (0.0, 0.0, 0.0), None, vel, lim, self.prev_demand, self.dt_s
+                    (0.0, 0.0, 0.0), None, vel, lim, self.prev_demand, self.dt_s, pid=self.pid
                 )
                 if math.hypot(vel[0], vel[1]) < 0.2 and abs(vel[2]) < 0.3:
                     c.hold_pos = pos
             else:
                 demand = control.position_demand(
-                    c.hold_pos, None, pos, vel, lim, self.prev_demand, self.dt_s
+                    c.hold_pos, None, pos, vel, lim, self.prev_demand, self.dt_s, pid=self.pid
                 )
             if self._throttle_low() and self.mode in ("LOITER", "POSHOLD"):
                 # SITL default RC: throttle stick low, LOITER descends at the pilot's rate.
@@ -570,6 +596,13 @@ class Vehicle:
     def _setpoint_demand(self, now_s, lim, pos, vel):
         sp = self.setpoint
         assert sp is not None
+        if self.pid is not None and (sp.pos_ned_m is not None or sp.vel_ned_m_s is not None):
+            # PX4: position P + velocity PID with the setpoint's velocity and accel fed forward.
+            if self.cspeed_active:
+                self._stop_cspeed()
+            return self.pid.demand(
+                sp.pos_ned_m, sp.vel_ned_m_s, sp.acc_ned_m_s2, pos, vel, None, lim, self.dt_s
+            )
         if sp.pos_ned_m is not None:
             if self.cspeed_active:
                 self._stop_cspeed()
@@ -593,11 +626,6 @@ class Vehicle:
         if self.cspeed is not None and not self.cspeed_active and self.airborne:
             self.cspeed.start()
             self.cspeed_active = True
-        lag = self.flavor.accel_setpoint_lag_s
-        if lag > 0:
-            # PX4: no shaping, but the attitude loop's response; same 0.17 s as ArduCopter's.
-            k = min(1.0, self.dt_s / lag)
-            acc = tuple(p + (a - p) * k for a, p in zip(acc, self.prev_demand, strict=True))
         if self.flavor.jerk_limits_accel_setpoints:
             # ArduCopter shapes accel targets with PSC_JERK_XY (trace: 27 deg of tilt in 0.96 s).
             acc = control.slew(acc, self.prev_demand, lim.jerk_m_s3 * self.dt_s)
@@ -621,8 +649,20 @@ class Vehicle:
                 speed = self._p("LAND_SPEED") / 100.0
         else:
             speed = self._p("MPC_LAND_SPEED")
+        if self.pid is not None:
+            # PX4: the descent speed is a velocity setpoint of its PID loop (drag is not
+            # compensated by the dynamics, the integrator does it).
+            g = self.pid.g
+            vn, ve = g.xy_p * (c.hold_pos[0] - pos[0]), g.xy_p * (c.hold_pos[1] - pos[1])
+            return self.pid.demand(None, (vn, ve, speed), None, pos, vel, None, lim, self.dt_s)
         h = control.position_demand(
-            (c.hold_pos[0], c.hold_pos[1], pos[2]), None, pos, vel, lim, self.prev_demand, self.dt_s
+            (c.hold_pos[0], c.hold_pos[1], pos[2]),
+            None,
+            pos,
+            vel,
+            lim,
+            self.prev_demand,
+            self.dt_s,
         )
         az = control.clamp(2.0 * (speed - vel[2]), -lim.accel_z_m_s2, lim.accel_z_m_s2)
         return (h[0], h[1], az)
@@ -647,7 +687,9 @@ class Vehicle:
             if math.hypot(pos[0] - hn, pos[1] - he) < 1.0 and math.hypot(vel[0], vel[1]) < 0.5:
                 c.phase, c.hold_pos = "land", (hn, he, pos[2])
                 self.landed_state = M.MAV_LANDED_STATE_LANDING
-        return control.position_demand(target, None, pos, vel, lim, self.prev_demand, self.dt_s)
+        return control.position_demand(
+            target, None, pos, vel, lim, self.prev_demand, self.dt_s, pid=self.pid
+        )
 
     def _takeoff_done(self, now_s: float) -> None:
         c = self.ctrl

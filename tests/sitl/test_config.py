@@ -31,6 +31,8 @@ def test_the_shipped_vehicle_yaml_states_exactly_the_built_in_defaults():
         ({"home": {"lat_deg": 123}}, "home.lat_deg"),
         ({"multirotor": {"accel_lag_s": "fast"}}, "multirotor.accel_lag_s"),
         ({"multirotor": {"mass_kg": 1}}, "multirotor"),
+        ({"feedforward": {"drag_per_s": -1}}, "feedforward.drag_per_s"),
+        ({"feedforward": {"kdv": 1}}, "feedforward"),
         ({"px4": {"params": {"COM_OF_LOSS_T": -5}}}, "px4.params.COM_OF_LOSS_T"),
         ({"ardupilot": {"params": {"COM_OF_LOSS_T": 1}}}, "ardupilot.params"),
         ({"ardupilot": {"rc_throttle": "high"}}, "ardupilot.rc_throttle"),
@@ -71,3 +73,30 @@ def test_home_parsing():
         parse_home("1,2")
     with pytest.raises(VehicleConfigError, match="LAT"):
         parse_home("91,2,3")
+
+
+@pytest.mark.parametrize(
+    ("argv", "autopilot", "want"),
+    [
+        (["--drag", "0"], "px4", ("feedforward", "drag_per_s", 0.0)),
+        (["--drag", "2.5", "--lag", "0.2"], "px4", ("feedforward", "lag_s", 0.2)),
+        (["--drag", "0"], "ardupilot", ("multirotor", "drag_linear_per_s", 0.0)),
+    ],
+)
+def test_drag_and_lag_from_the_command_line(argv, autopilot, want):
+    # GIVEN genex-sitl --drag/--lag  WHEN the config is built  THEN the flavor's model has them
+    from genex_companion.mavlink.autopilot import Autopilot
+    from genex_sitl.cli import _config, build_parser
+
+    args = build_parser().parse_args(
+        ["--autopilot", autopilot, "--config", str(ROOT / "config/vehicle.yaml"), *argv]
+    )
+    cfg = _config(args, Autopilot(autopilot))
+    section, name, value = want
+    assert getattr(getattr(cfg, section), name) == value
+
+
+def test_negative_drag_on_the_command_line_is_refused():
+    from genex_sitl.cli import main
+
+    assert main(["--drag", "-1", "--duration", "0"]) == 2

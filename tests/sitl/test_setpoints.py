@@ -14,6 +14,7 @@ from genex_companion.mavlink.autopilot import (
     Autopilot,
     custom_mode_for,
 )
+from genex_sitl.dynamics import FeedForwardParams
 from tests.sitl.harness import Pair
 
 M = mavlink2
@@ -38,9 +39,17 @@ def test_accel_only_setpoint_accelerates_the_commanded_way(ap):
     p = _offboard(ap)
     v0 = (p.body.vn_m_s, p.body.ve_m_s)
     p.stream(3.0, acc=(1.0, 0.5, 0.0))
-    # THEN v ≈ a (t - delay) with a delay of ~0.2 s; height held (accel 0 down hovers)
-    assert p.body.vn_m_s - v0[0] == pytest.approx(1.0 * 2.8, abs=0.25)
-    assert p.body.ve_m_s - v0[1] == pytest.approx(0.5 * 2.8, abs=0.15)
+    if ap is AP:
+        # THEN (ArduCopter closes the loop on acceleration) v ≈ a (t - delay), delay ~0.2 s
+        gain_s = 2.8
+    else:
+        # THEN (PX4: feed-forward, SIH drag k uncompensated) v ≈ a/k (1 - exp(-k (t - delay)))
+        ff = FeedForwardParams()
+        k, t = ff.drag_per_s, 3.0 - ff.delay_s - ff.lag_s
+        gain_s = (1.0 - math.exp(-k * t)) / k
+    assert p.body.vn_m_s - v0[0] == pytest.approx(1.0 * gain_s, abs=0.25 * gain_s / 2.8)
+    assert p.body.ve_m_s - v0[1] == pytest.approx(0.5 * gain_s, abs=0.15 * gain_s / 2.8)
+    # and the height is held (accel 0 down hovers)
     assert -p.body.down_m == pytest.approx(5.0, abs=0.2)
 
 
@@ -58,8 +67,18 @@ def test_accel_saturates_at_the_tilt_limit(ap):
 
 @pytest.mark.parametrize("ap", [PX4, AP])
 def test_velocity_only_setpoint_reaches_the_commanded_velocity(ap):
+    # GIVEN a hovering vehicle  WHEN 2 m/s west (velocity only)
     p = _offboard(ap)
-    p.stream(4.0, mask=TYPE_MASK_VELOCITY_ONLY, vel=(0.0, -2.0, 0.0))
+    p.stream(3.0, mask=TYPE_MASK_VELOCITY_ONLY, vel=(0.0, -2.0, 0.0))
+    if ap is PX4:
+        # THEN (PX4 1.17 SIH recording: 1.58 m/s after 3 s; the PID's integrator works
+        # against the drag) it is still short of 2 m/s after 3 s, and gets there slowly
+        # (the integrator's pole, I / (P + k), is ~0.13/s)
+        assert p.body.ve_m_s == pytest.approx(-1.58, abs=0.15)
+        p.stream(20.0, mask=TYPE_MASK_VELOCITY_ONLY, vel=(0.0, -2.0, 0.0))
+    else:
+        p.stream(1.0, mask=TYPE_MASK_VELOCITY_ONLY, vel=(0.0, -2.0, 0.0))
+    # THEN it flies the commanded velocity
     assert p.body.ve_m_s == pytest.approx(-2.0, abs=0.05)
     assert abs(p.body.vn_m_s) < 0.05
 
@@ -67,7 +86,8 @@ def test_velocity_only_setpoint_reaches_the_commanded_velocity(ap):
 @pytest.mark.parametrize("ap", [PX4, AP])
 def test_position_setpoint_flies_to_the_point_and_stops(ap):
     p = _offboard(ap)
-    p.stream(12.0, mask=TYPE_MASK_POSITION_ONLY, pos=(10.0, 5.0, -8.0))
+    # PX4's linear P position loop overshoots a little (0.7 m here) and settles slower
+    p.stream(12.0 if ap is AP else 16.0, mask=TYPE_MASK_POSITION_ONLY, pos=(10.0, 5.0, -8.0))
     assert (p.body.north_m, p.body.east_m, p.body.down_m) == pytest.approx((10, 5, -8), abs=0.1)
     assert math.hypot(p.body.vn_m_s, p.body.ve_m_s) < 0.1
 
@@ -80,8 +100,8 @@ def test_body_ned_accel_is_rotated_by_heading(ap):
     assert math.degrees(p.body.yaw_rad) == pytest.approx(90.0, abs=2.0)
     # WHEN body-frame accel (1, 0, 0)
     p.stream(1.5, frame=M.MAV_FRAME_BODY_NED, acc=(1.0, 0.0, 0.0))
-    # THEN it accelerates east, not north
-    assert p.body.ve_m_s > 1.0 and abs(p.body.vn_m_s) < 0.2
+    # THEN it accelerates east, not north (PX4: less, its drag is not compensated)
+    assert p.body.ve_m_s > (1.0 if ap is AP else 0.5) and abs(p.body.vn_m_s) < 0.2
 
 
 @pytest.mark.parametrize(
