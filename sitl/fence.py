@@ -17,6 +17,17 @@ from .outgoing import Out
 
 M = mavlink2
 FENCE = M.MAV_MISSION_TYPE_FENCE
+# The mission-protocol messages FenceServer.handle takes.
+FENCE_MESSAGES = (
+    "MISSION_REQUEST_LIST",
+    "MISSION_REQUEST_INT",
+    "MISSION_REQUEST",
+    "MISSION_COUNT",
+    "MISSION_ITEM_INT",
+    "MISSION_ITEM",
+    "MISSION_CLEAR_ALL",
+    "MISSION_ACK",
+)
 MAX_ITEMS = 100
 RETRY_S = 1.5
 RETRIES = 5

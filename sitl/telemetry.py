@@ -8,7 +8,7 @@ degE7, cdeg), or None when the real autopilot would send nothing yet.
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
+from typing import Protocol
 
 from pymavlink.dialects.v20 import common as mavlink2
 
@@ -21,6 +21,7 @@ from genex_companion.mavlink.autopilot import (
     Autopilot,
 )
 
+from .dynamics import BodyState
 from .flavors import (
     ATTITUDE,
     AUTOPILOT_VERSION,
@@ -33,13 +34,36 @@ from .flavors import (
     POSITION_TARGET_LOCAL_NED,
     SYS_STATUS,
     SYSTEM_TIME,
+    Flavor,
 )
-
-if TYPE_CHECKING:
-    from .vehicle import Vehicle
+from .setpoints import Setpoint
 
 M = mavlink2
 Msg = mavlink2.MAVLink_message
+
+
+class Source(Protocol):
+    """What telemetry reads of a vehicle (genex_sitl.vehicle.Vehicle is one; this module does
+    not import it, so the vehicle and its telemetry do not depend on each other)."""
+
+    autopilot: Autopilot
+    flavor: Flavor
+    body: BodyState
+    armed: bool
+    ekf_ready: bool
+    landed_state: int
+    home: tuple[float, float, float]  # lat deg, lon deg, alt m AMSL
+    home_local: tuple[float, float, float]  # NED m
+    origin: tuple[float, float, float]
+    setpoint: Setpoint | None
+    unix_offset_s: float
+
+    def time_boot_ms(self, now_s: float) -> int: ...
+    def time_usec(self, now_s: float) -> int: ...
+    def _noisy(self) -> tuple[tuple[float, ...], tuple[float, ...], tuple[float, ...]]: ...
+    def _latlon(self, north_m: float, east_m: float) -> tuple[float, float]: ...
+    def _armable_now(self, now_s: float, mode: str | None = None) -> bool: ...
+
 
 _SENSORS = (
     M.MAV_SYS_STATUS_SENSOR_3D_GYRO
@@ -60,7 +84,7 @@ _SENSORS = (
 _NEEDS_EKF = M.MAV_SYS_STATUS_SENSOR_GPS | M.MAV_SYS_STATUS_AHRS | M.MAV_SYS_STATUS_PREARM_CHECK
 
 
-def build(v: Vehicle, mid: int, now_s: float) -> Msg | None:
+def build(v: Source, mid: int, now_s: float) -> Msg | None:
     """The message `mid` as the vehicle would send it now; None when it has nothing to say
     (ArduPilot before its EKF is ready, HOME_POSITION before home is set, no setpoint yet)."""
     s = v.body
