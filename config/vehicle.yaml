@@ -48,8 +48,8 @@ px4:
   ekf_ready_s: 1.0               # position estimate valid this long after boot
   attitude_ready_s: 0.5          # health checks pass this long after boot
   takeoff_spool_s: 0.5           # NAV_TAKEOFF to lift-off
-  offboard_min_stream_s: 1.0     # OFFBOARD refused until setpoints streamed > 2 Hz this long
-                                 #   (the PX4 docs' rule; 0 = Commander's check: any fresh one)
+  offboard_min_stream_s: 0.0     # 0: OFFBOARD with one setpoint younger than COM_OF_LOSS_T, as
+                                 #   PX4 Commander; > 0: also setpoints at > 2 Hz this long
   params: {}                     # e.g. {COM_OF_LOSS_T: 1.0, MPC_TILTMAX_AIR: 45.0}
 
 ardupilot:

@@ -10,7 +10,6 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from genex_companion.mavlink.autopilot import (
     UnknownModeError,
-    mode_from_set_mode_params,
 )
 
 from . import telemetry
@@ -32,7 +31,6 @@ from .params import from_wire, wire_value
 M = mavlink2
 Msg = mavlink2.MAVLink_message
 
-MAX_STREAM_HZ = 100.0
 FORCE_MAGIC = 21196.0  # COMPONENT_ARM_DISARM param2: force arm/disarm
 
 
@@ -51,11 +49,12 @@ class Commands:
     def _for_us(self, msg: Msg) -> bool:
         ts = getattr(msg, "target_system", 0)
         tc = getattr(msg, "target_component", 0)
-        return ts in (0, 1) and tc in (0, 1)
+        return ts in (0, self.system_id) and tc in (0, 1)
 
     def _on_heartbeat(self, msg, now_s, link, out) -> None:
         # ArduPilot routes other systems' HEARTBEATs to its other links (the GCS's, per trace).
-        if self._ap and msg.get_srcSystem() != 1 and len(self.streams) > 1:
+        forward = self.flavor.forwards_heartbeats and msg.get_srcSystem() != self.system_id
+        if forward and len(self.streams) > 1:
             out.append(Out(None, None, raw=bytes(msg.get_msgbuf()), exclude_link=link))
 
     def _on_command_long(self, msg, now_s, link, out) -> None:
@@ -79,24 +78,23 @@ class Commands:
         self._command(msg, msg.command, params, now_s, link, out)
 
     def _command(self, msg, cmd: int, p: tuple[float, ...], now_s, link, out) -> None:
+        f, t = self.flavor, self.flavor.texts
         ack = lambda result: self._ack(out, msg, link, cmd, result)  # noqa: E731
-        accepted, ap = M.MAV_RESULT_ACCEPTED, self._ap
+        text_link = link if f.refusal_text_to_sender else None
+        accepted = M.MAV_RESULT_ACCEPTED
         if cmd == M.MAV_CMD_COMPONENT_ARM_DISARM:
             force = math.isclose(_f(p[1]), FORCE_MAGIC)
             if _f(p[0]) == 1.0:
                 result, text = self._arm(now_s, force)
                 ack(result)
                 if text:
-                    self._text(M.MAV_SEVERITY_CRITICAL, text, link if ap else None)
+                    self._text(M.MAV_SEVERITY_CRITICAL, text, text_link)
             elif _f(p[0]) == 0.0:
                 if not self.armed:
                     ack(accepted)
                 elif self.airborne and not force:
-                    ack(self.flavor.arm_refused_result)
-                    self._text(
-                        M.MAV_SEVERITY_CRITICAL,
-                        "Disarm: vehicle is flying" if ap else "Disarming denied: not landed",
-                    )
+                    ack(f.arm_refused_result)
+                    self._text(M.MAV_SEVERITY_CRITICAL, t.disarm_refused_flying)
                 else:
                     self._disarm(now_s, "command")
                     ack(accepted)
@@ -104,22 +102,21 @@ class Commands:
                 ack(M.MAV_RESULT_DENIED)
         elif cmd == M.MAV_CMD_DO_SET_MODE:
             try:
-                mode = mode_from_set_mode_params(self.autopilot, _f(p[0]), _f(p[1]), p[2])
+                mode = f.policy.mode_from_set_mode_params(_f(p[0]), _f(p[1]), p[2])
             except (UnknownModeError, ValueError, OverflowError):
-                ack(M.MAV_RESULT_DENIED if not ap else M.MAV_RESULT_FAILED)
+                ack(f.bad_mode_result)
                 return
-            refusal = self._request_mode(mode, now_s)
-            ack(accepted if refusal is None else self.flavor.mode_refused_result)
+            result, refusal = self._request_mode(mode, now_s)
+            for _ in range(f.set_mode_acks):  # PX4 1.17 answers twice (recording)
+                ack(result)
             if refusal:
-                self._text(M.MAV_SEVERITY_WARNING if ap else M.MAV_SEVERITY_CRITICAL, refusal, link)
+                self._text(f.mode_refusal_severity, refusal, link)
         elif cmd == M.MAV_CMD_NAV_TAKEOFF:
             self._cmd_takeoff(p, now_s, link, ack)
-        elif cmd == M.MAV_CMD_NAV_LAND:
-            refusal = self._request_mode(self.flavor.land_mode, now_s)
-            ack(accepted if refusal is None else M.MAV_RESULT_FAILED)
-        elif cmd == M.MAV_CMD_NAV_RETURN_TO_LAUNCH:
-            refusal = self._request_mode(self.flavor.rtl_mode, now_s)
-            ack(accepted if refusal is None else M.MAV_RESULT_FAILED)
+        elif cmd in (M.MAV_CMD_NAV_LAND, M.MAV_CMD_NAV_RETURN_TO_LAUNCH):
+            mode = f.land_mode if cmd == M.MAV_CMD_NAV_LAND else f.rtl_mode
+            result, _ = self._request_mode(mode, now_s)
+            ack(accepted if result == accepted else M.MAV_RESULT_FAILED)
         elif cmd == M.MAV_CMD_SET_MESSAGE_INTERVAL:
             self._cmd_interval(p, now_s, link, ack)
         elif cmd == M.MAV_CMD_REQUEST_MESSAGE:
@@ -136,11 +133,13 @@ class Commands:
             ack(M.MAV_RESULT_UNSUPPORTED)
 
     def _cmd_takeoff(self, p, now_s, link, ack) -> None:
-        if self._ap:
-            # Copter do_user_takeoff: GUIDED (or a takeoff-capable mode), armed, still landed.
+        f = self.flavor
+        if f.takeoff_needs_offboard_mode:
+            # Copter do_user_takeoff: GUIDED (or a takeoff-capable mode), armed, still landed;
+            # param7 is the altitude above home.
             alt = _f(p[6])
             # inf would be a climb that never ends: refused like a negative altitude.
-            ok = self.mode == "GUIDED" and self.armed and not self.airborne
+            ok = self.mode == f.offboard_mode and self.armed and not self.airborne
             ok = ok and math.isfinite(alt) and alt > 0
             if not ok:
                 ack(M.MAV_RESULT_FAILED)
@@ -153,21 +152,20 @@ class Commands:
         if alt_amsl is None or not math.isfinite(alt_amsl):
             rel = self._p("MIS_TAKEOFF_ALT")
         else:
-            rel = alt_amsl - self.home[2]
+            rel = alt_amsl - self.home[2] if f.takeoff_alt_amsl else alt_amsl
         if not self.ekf_ready:
             ack(M.MAV_RESULT_TEMPORARILY_REJECTED)
             return
-        self.failsafe = False
-        self._enter_mode("AUTO.TAKEOFF", now_s)
+        assert f.takeoff_mode is not None
+        self._user_mode_change(f.takeoff_mode)
+        self._enter_mode(f.takeoff_mode, now_s)
         self._start_takeoff(now_s, max(rel, 1.0))
         ack(M.MAV_RESULT_ACCEPTED)
 
     def _cmd_interval(self, p, now_s, link, ack) -> None:
         mid, interval_us = _msg_id(p[0]), _f(p[1])
         if mid not in STREAMABLE or mid in self.flavor.denied_streams:
-            ack(M.MAV_RESULT_DENIED)
-            if self._ap:
-                self._text(M.MAV_SEVERITY_INFO, f"No ap_message for mavlink id ({mid})", link)
+            self._unknown_stream(mid, link, ack, self.flavor.unknown_interval_result)
             return
         table = self.streams.setdefault(link, {})
         if interval_us < 0:
@@ -181,7 +179,7 @@ class Commands:
                     return
                 interval_s = 1.0 / hz
             else:
-                interval_s = max(interval_us / 1e6, 1.0 / MAX_STREAM_HZ)
+                interval_s = max(interval_us / 1e6, 1.0 / self.flavor.max_stream_hz)
             table[mid] = [interval_s, now_s]
         ack(M.MAV_RESULT_ACCEPTED)
 
@@ -198,9 +196,13 @@ class Commands:
             ack(M.MAV_RESULT_ACCEPTED)
             out.append(Out(self._heartbeat(now_s), link))
             return
-        ack(M.MAV_RESULT_DENIED)
-        if self._ap:
-            self._text(M.MAV_SEVERITY_INFO, f"No ap_message for mavlink id ({mid})", link)
+        self._unknown_stream(mid, link, ack, M.MAV_RESULT_DENIED)
+
+    def _unknown_stream(self, mid: int, link: int, ack, result: int) -> None:
+        ack(result)
+        text = self.flavor.texts.unknown_stream
+        if text:
+            self._text(M.MAV_SEVERITY_INFO, text.format(mid=mid), link)
 
     def _on_request_data_stream(self, msg, now_s, link, out) -> None:
         if not self._for_us(msg) or msg.req_stream_id not in _DATA_STREAMS:
@@ -210,7 +212,7 @@ class Commands:
             if msg.start_stop == 0 or msg.req_message_rate == 0:
                 table.pop(mid, None)
             else:
-                table[mid] = [1.0 / min(msg.req_message_rate, MAX_STREAM_HZ), now_s]
+                table[mid] = [1.0 / min(msg.req_message_rate, self.flavor.max_stream_hz), now_s]
 
     def _param_value(self, name: str, index: int) -> Msg:
         spec = self.params.specs[name]
@@ -229,7 +231,12 @@ class Commands:
             name = self.params.names[msg.param_index]
         if name not in self.params:
             return  # no reply at all (ArduCopter 4.7, per trace)
-        index = 65535 if self._ap and msg.param_index < 0 else self.params.names.index(name)
+        by_name = msg.param_index < 0
+        index = (
+            65535
+            if by_name and self.flavor.param_read_index_unknown
+            else self.params.names.index(name)
+        )
         out.append(Out(self._param_value(name, index), link))
 
     def _on_param_request_list(self, msg, now_s, link, out) -> None:

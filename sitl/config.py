@@ -62,7 +62,9 @@ class FlavorConfig:
     attitude_ready_s: float  # arming in a non-position mode possible this long after boot
     takeoff_spool_s: float  # from NAV_TAKEOFF to lift-off
     rc_throttle: str = "center"  # ArduPilot manual-throttle modes: "center" holds, "low" sinks
-    offboard_min_stream_s: float = 1.0  # PX4: setpoints at > 2 Hz this long before OFFBOARD
+    # PX4: 0 = Commander's rule (one setpoint younger than COM_OF_LOSS_T); > 0 also wants
+    # setpoints at > 2 Hz for this long, the stricter rule of the PX4 docs
+    offboard_min_stream_s: float = 0.0
     params: dict[str, float] = field(default_factory=dict)
 
 

@@ -9,10 +9,6 @@ from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-from genex_companion.mavlink.autopilot import (
-    Autopilot,
-)
-
 from . import control
 from .dynamics import (
     G_M_S2,
@@ -48,26 +44,21 @@ class Modes:
 
     def _arm_refusal(self, now_s: float, mode: str) -> str | None:
         """The STATUSTEXT of the first failing arming check, or None when arming is allowed."""
-        f, up_s = self.flavor, now_s - self.boot_s
-        ap = self.autopilot is Autopilot.ARDUPILOT
-        if ap and self._p("ARMING_CHECK") == 0:
+        f, t, up_s = self.flavor, self.flavor.texts, now_s - self.boot_s
+        if f.arming_check_param is not None and self._p(f.arming_check_param) == 0:
             return None
         if up_s < self.fcfg.attitude_ready_s:
-            return (
-                "Arm: AHRS: EKF3 still initialising"
-                if ap
-                else ("Arming denied: Resolve system health failures first")
-            )
+            return t.arm_not_ready
         if not f.mode_allows_arming(mode):
-            return "Arm: Mode not armable" if ap else "Arming denied: mode not armable"
+            return t.arm_mode_not_armable
         if f.needs_position(mode) and not self.ekf_ready:
-            return (
-                "Arm: Need Position Estimate"
-                if ap
-                else ("Preflight Fail: No valid global position")
-            )
-        if not ap and mode == "OFFBOARD" and not self._offboard_available(now_s):
-            return "Arming denied: offboard signal lost"
+            return t.arm_no_position
+        if (
+            mode == f.offboard_mode
+            and f.offboard_entry == "fresh_setpoint_when_armed"
+            and not self._offboard_available(now_s)
+        ):
+            return t.arm_no_offboard  # PX4 recording 3: the health text, TEMPORARILY_REJECTED
         return None
 
     def _physics(self, now_s: float) -> None:
@@ -112,7 +103,7 @@ class Modes:
             if now_s < c.takeoff_cmd_s + self.fcfg.takeoff_spool_s:
                 return (0.0, 0.0, 0.0), 0.0, True
             target = (c.takeoff_xy[0], c.takeoff_xy[1], -c.takeoff_alt_m)
-            up = lim.speed_up_m_s if self._ap else self._p("MPC_TKO_SPEED")
+            up = self._named(self.flavor.names.takeoff_speed)
             demand = control.position_demand(
                 target,
                 None,
@@ -141,13 +132,21 @@ class Modes:
                 demand = control.position_demand(
                     c.hold_pos, None, pos, vel, lim, self.prev_demand, self.dt_s, pid=self.pid
                 )
-            if self._throttle_low() and self.mode in ("LOITER", "POSHOLD"):
+            if self._throttle_low() and self.mode in self.flavor.sticks_low_modes:
                 # SITL default RC: throttle stick low, LOITER descends at the pilot's rate.
                 demand = (demand[0], demand[1], self._pilot_vertical(vel, s.on_ground))
                 if c.hold_pos is not None:
                     c.hold_pos = (c.hold_pos[0], c.hold_pos[1], pos[2])
         elif c.kind == "manual":
             demand = (0.0, 0.0, self._pilot_vertical(vel, s.on_ground))
+        elif c.kind == "descend":
+            # PX4's offboard-loss POSCTL with no RC: the flight task cannot run, mc_pos_control's
+            # failsafe setpoint is velocity (0, 0, MPC_LAND_SPEED): no position hold, it drifts
+            # down and lands (recording 1: 0.53-0.67 m/s, landed 19 s after the last setpoint).
+            speed = self.flavor.land_speed(self.params, -pos[2])
+            demand = control.velocity_demand(
+                (0.0, 0.0, speed), None, vel, lim, self.prev_demand, self.dt_s, pid=self.pid
+            )
         else:
             demand = (0.0, 0.0, 0.0)
         return demand, self._yaw_rate(lim, vel), True
@@ -164,25 +163,20 @@ class Modes:
         return self._auto_yaw(lim, vel)
 
     def _throttle_low(self) -> bool:
-        return self._ap and self.fcfg.rc_throttle == "low"
+        return self.flavor.models_rc_throttle and self.fcfg.rc_throttle == "low"
 
     def _pilot_vertical(self, vel: tuple[float, float, float], on_ground: bool) -> float:
         """Vertical accel demand of a manual-throttle mode: hold, or sink with the stick low."""
         if on_ground and self._throttle_low():
             return 0.0
-        vz = self._pilot_dn() if self._throttle_low() else 0.0
-        a_max = self._p("PILOT_ACCEL_Z") / 100.0 if self._ap else self._p("MPC_ACC_DOWN_MAX")
+        vz = self.flavor.pilot_speed_dn(self.params) if self._throttle_low() else 0.0
+        a_max = self._named(self.flavor.names.pilot_accel_z)
         return control.clamp(control.VEL_GAIN_Z_PER_S * (vz - vel[2]), -a_max, a_max)
-
-    def _pilot_dn(self) -> float:
-        if not self._ap:
-            return self._p("MPC_Z_VEL_MAX_DN")
-        dn = self._p("PILOT_SPEED_DN") or self._p("PILOT_SPEED_UP")
-        return dn / 100.0
 
     def _auto_yaw(self, lim: control.Limits, vel: tuple[float, float, float]) -> float:
         """ArduPilot WP_YAW_BEHAVIOR 2: face the direction of travel; PX4 holds its heading."""
-        if not self._ap or self._p("WP_YAW_BEHAVIOR") == 0 or self.body.on_ground:
+        param = self.flavor.auto_yaw_param
+        if param is None or self._p(param) == 0 or self.body.on_ground:
             return 0.0
         if math.hypot(vel[0], vel[1]) < 1.0:
             return 0.0
@@ -193,14 +187,7 @@ class Modes:
         c = self.ctrl
         if c.hold_pos is None:
             c.hold_pos = pos
-        alt = -pos[2]
-        if self._ap:
-            if alt > self._p("LAND_ALT_LOW") / 100.0:
-                speed = (self._p("LAND_SPEED_HIGH") or self._p("WPNAV_SPEED_DN")) / 100.0
-            else:
-                speed = self._p("LAND_SPEED") / 100.0
-        else:
-            speed = self._p("MPC_LAND_SPEED")
+        speed = self.flavor.land_speed(self.params, -pos[2])
         if self.pid is not None:
             # PX4: the descent speed is a velocity setpoint of its PID loop (drag is not
             # compensated by the dynamics, the integrator does it).
@@ -221,7 +208,7 @@ class Modes:
 
     def _rtl_demand(self, now_s, lim, pos, vel):
         c = self.ctrl
-        rtl_alt = (self._p("RTL_ALT") / 100.0) if self._ap else self._p("RTL_RETURN_ALT")
+        rtl_alt = self._named(self.flavor.names.rtl_alt)
         alt = max(rtl_alt, c.takeoff_alt_m)
         hn, he, _ = self.home_local
         if c.phase == "climb":
@@ -269,7 +256,7 @@ class Modes:
             self.last_pos_ctrl_s = now_s
         kind = f.controller(mode)
         if kind == "offboard":  # ArduPilot holds until a setpoint; PX4 flies the last one
-            if not self._ap:
+            if f.keeps_setpoint_outside_offboard:
                 self._set_ctrl("setpoint")
             elif self.airborne:
                 self._start_hold()
@@ -303,24 +290,39 @@ class Modes:
         if self.airborne:
             self.ctrl.takeoff_cmd_s = now_s - self.fcfg.takeoff_spool_s
 
-    def _request_mode(self, mode: str, now_s: float) -> str | None:
-        """Validate and enter a mode; returns the refusal text or None when done."""
-        ap = self._ap
-        if self.armed and self.flavor.needs_position(mode) and not self.ekf_ready:
-            return (
-                f"Mode change to {mode} failed: requires position"
-                if ap
-                else (f"Switching to {mode} is currently not available")
-            )
-        if not ap and mode == "OFFBOARD" and not self._offboard_available(now_s):
-            return "Switching to Offboard is currently not available"
-        if not ap and mode in ("AUTO.MISSION",):
-            return "Switching to Mission is currently not available"
-        if ap and mode in ("AUTO", "SMART_RTL") and self.armed:
-            return f"Mode change to {mode} failed: no mission"
-        self.failsafe = False
+    def _request_mode(self, mode: str, now_s: float) -> tuple[int, str | None]:
+        """Validate and enter a mode a user (GCS, companion) asked for.
+
+        Returns the COMMAND_ACK result and the refusal STATUSTEXT (None when the mode changed).
+        PX4 lets any mode be chosen while disarmed (UserModeIntention); armed, OFFBOARD needs a
+        setpoint younger than COM_OF_LOSS_T, and a refusal is ACKed ACCEPTED (recording 3).
+        """
+        f, t = self.flavor, self.flavor.texts
+        if self.armed and f.needs_position(mode) and not self.ekf_ready:
+            return f.mode_refused_result, t.mode_needs_position.format(mode=mode)
+        if (
+            mode == f.offboard_mode
+            and self.armed
+            and f.offboard_entry == "fresh_setpoint_when_armed"
+            and not self._offboard_available(now_s)
+        ):
+            return f.offboard_refused_result, t.mode_unavailable.format(mode="Offboard")
+        if mode in f.mission_modes and self.armed:
+            return f.mode_refused_result, t.mode_no_mission.format(mode=mode)
+        self._user_mode_change(mode)
         self._enter_mode(mode, now_s)
-        return None
+        return M.MAV_RESULT_ACCEPTED, None
+
+    def _user_mode_change(self, mode: str) -> None:
+        """Remember what the user wants (PX4 shows it again after a failsafe or a landing)."""
+        f = self.flavor
+        self.failsafe = False
+        if mode in f.revert_after_disarm:
+            if self.user_mode not in f.revert_after_disarm:
+                self.mode_after_disarm = self.user_mode
+        else:
+            self.mode_after_disarm = None
+        self.user_mode = mode
 
     def _arm(self, now_s: float, force: bool) -> tuple[int, str | None]:
         if self.armed:
@@ -333,9 +335,7 @@ class Modes:
         self.ground_since_s = now_s
         self.touchdown_s = None
         self.events.append("armed")
-        self._text(
-            M.MAV_SEVERITY_INFO, "Arming motors" if self._ap else "Armed by external command"
-        )
+        self._text(M.MAV_SEVERITY_INFO, self.flavor.texts.armed)
         if self.ekf_ready:  # home is reset at arming (both autopilots)
             s = self.body
             lat, lon = self._latlon(s.north_m, s.east_m)
@@ -346,19 +346,22 @@ class Modes:
         return M.MAV_RESULT_ACCEPTED, None
 
     def _disarm(self, now_s: float, reason: str) -> None:
+        """Disarm; `reason` is "command", "land" (the land detector) or "preflight"."""
+        t = self.flavor.texts
         self.armed = False
+        if self.failsafe or self.mode_after_disarm is not None:
+            # PX4: the failsafe ends with the disarm and the HEARTBEAT shows the user's mode
+            # again (recording 1: OFFBOARD after the offboard-loss landing)
+            self.mode = self.mode_after_disarm or self.user_mode
+            self.user_mode, self.mode_after_disarm = self.mode, None
         self.failsafe = False
         self.ctrl = Ctrl()
         if self.cspeed_active:
             self._stop_cspeed()
         self.events.append(f"disarmed ({reason})")
-        self._text(
-            M.MAV_SEVERITY_INFO,
-            "Disarming motors"
-            if self._ap
-            else (
-                "Disarmed by auto-disarm on land"
-                if reason == "auto"
-                else "Disarmed by external command"
-            ),
-        )
+        text = {
+            "command": t.disarmed_by_command,
+            "land": t.disarmed_on_land,
+            "preflight": t.disarmed_preflight,
+        }[reason]
+        self._text(M.MAV_SEVERITY_INFO, text)

@@ -94,7 +94,10 @@ class SitlServer:
         self.crashes = 0
 
     def _codec(self) -> MavCodec:
-        return MavCodec(1, 1, signing_key=self.signing_key, unsigned_allowed_ids=UNSIGNED_ALLOWED)
+        sysid = self.vehicle.system_id if self.vehicle is not None else 1
+        return MavCodec(
+            sysid, 1, signing_key=self.signing_key, unsigned_allowed_ids=UNSIGNED_ALLOWED
+        )
 
     def counters(self) -> CodecCounters:
         total = CodecCounters()

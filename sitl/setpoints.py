@@ -40,11 +40,18 @@ class Setpoint:
 class Setpoints:
     """Setpoint parsing and the setpoint controller (mixed into Vehicle)."""
 
+    def _offboard_signal(self, now_s: float) -> bool:
+        """A setpoint younger than the flavor's loss timeout (PX4 COM_OF_LOSS_T) arrived."""
+        loss_s = self._p(self.flavor.policy.setpoint_loss_param)
+        return now_s - self.last_setpoint_s < loss_s
+
     def _offboard_available(self, now_s: float) -> bool:
-        """PX4: setpoints have streamed at > 2 Hz for offboard_min_stream_s (1 s, the PX4 docs'
-        rule) and are still coming (0: PX4 Commander's own check, any fresh setpoint)."""
-        fresh = now_s - self.last_setpoint_s <= 0.5
-        return fresh and now_s - self.stream_start_s >= self.fcfg.offboard_min_stream_s
+        """PX4 Commander's offboard check: one fresh setpoint is enough (recording 3; PX4
+        offboardCheck.cpp). `offboard_min_stream_s` > 0 adds the stricter rule of the PX4 docs
+        (setpoints at > 2 Hz for that long)."""
+        if not self._offboard_signal(now_s):
+            return False
+        return now_s - self.stream_start_s >= self.fcfg.offboard_min_stream_s
 
     def _setpoint_demand(self, now_s, lim, pos, vel):
         sp = self.setpoint
@@ -91,12 +98,14 @@ class Setpoints:
         s.on_ground = s.down_m >= 0.0
 
     def _on_set_position_target_local_ned(self, msg, now_s, link, out) -> None:
-        if msg.target_system not in (0, 1):
-            return
-        sp = self._parse_setpoint(msg, now_s)
+        if msg.target_system not in (0, self.system_id):
+            return  # another vehicle's: ignored, and it does not keep offboard alive
         f = self.flavor
+        sp, refusal = self._parse_setpoint(msg, now_s)
         if sp is None:
             self.setpoints_dropped += 1
+            if refusal is not None:  # PX4: one STATUSTEXT per rejected message
+                self._text(M.MAV_SEVERITY_CRITICAL, refusal)
             if (
                 f.bad_setpoint_stops
                 and self.mode == f.offboard_mode
@@ -105,11 +114,11 @@ class Setpoints:
             ):
                 self._start_hold()  # ArduPilot: GUIDED re-inits to a stop; no ACK (trace)
             return
-        if not self._ap and now_s - self.last_setpoint_s > 0.5:
+        if now_s - self.last_setpoint_s > 0.5:
             self.stream_start_s = now_s
         self.last_setpoint_s = now_s
         if self.mode != f.offboard_mode or not self.armed:
-            if not self._ap:
+            if f.keeps_setpoint_outside_offboard:
                 self.setpoint = sp  # PX4 keeps the latest for when OFFBOARD engages
             return
         if f.setpoints_need_airborne and not self.airborne:
@@ -120,12 +129,18 @@ class Setpoints:
         if prev is None or _kind(prev) != _kind(sp):
             self.prev_demand = (0.0, 0.0, 0.0)  # a new sub-mode starts its shaping afresh
 
-    def _parse_setpoint(self, msg, now_s: float) -> Setpoint | None:
-        """Apply the flavor's frame and type_mask rules; None means rejected."""
+    def _parse_setpoint(self, msg, now_s: float) -> tuple[Setpoint | None, str | None]:
+        """Apply the flavor's frame and type_mask rules: the setpoint, or None and the
+        flavor's STATUSTEXT for the rejection (None: rejected silently)."""
         f, mask, frame = self.flavor, msg.type_mask, msg.coordinate_frame
-        if frame not in f.accepted_frames or mask & FORCE_SET_BIT:
-            return None
+        t = f.texts
+        if frame not in f.accepted_frames:
+            text = t.setpoint_frame_rejected
+            return None, None if text is None else text.format(frame=frame)
+        if mask & FORCE_SET_BIT:
+            return None, t.setpoint_force_rejected
         groups = []
+        partial = False
         for bits, vals in (
             (POS_IGNORE_BITS, (msg.x, msg.y, msg.z)),
             (VEL_IGNORE_BITS, (msg.vx, msg.vy, msg.vz)),
@@ -136,16 +151,18 @@ class Setpoints:
                 groups.append(None)
             elif used == 0:
                 if not all(math.isfinite(v) for v in vals):
-                    return None  # NaN in a used field: never a wrong setpoint
+                    return None, None  # NaN in a used field: never a wrong setpoint
                 groups.append(tuple(float(v) for v in vals))
             else:
-                # Partial group: ArduPilot drops the whole group; PX4 drops the message.
-                if not self._ap:
-                    return None
+                partial = True  # ArduPilot drops the group; PX4 holds (below)
                 groups.append(None)
         pos, vel, acc = groups
+        if partial and f.partial_group == "hold":
+            # PX4 (recording 1, mask 3391): the setpoint is not followed, but it still counts
+            # as one; the controller holds velocity zero (echo type_mask 7), no STATUSTEXT.
+            pos, vel, acc = None, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
         if pos is None and vel is None and acc is None:
-            return None
+            return None, None
         s = self.body
         if frame in (M.MAV_FRAME_BODY_NED, M.MAV_FRAME_BODY_OFFSET_NED):
             cy, sy = math.cos(s.yaw_rad), math.sin(s.yaw_rad)
@@ -163,7 +180,7 @@ class Setpoints:
             if mask & YAW_RATE_IGNORE_BIT or not math.isfinite(msg.yaw_rate)
             else float(msg.yaw_rate)
         )
-        return Setpoint(pos, vel, acc, yaw, yaw_rate, now_s)
+        return Setpoint(pos, vel, acc, yaw, yaw_rate, now_s), None
 
 
 def _kind(sp: Setpoint) -> str:

@@ -90,7 +90,7 @@ def build(v: Source, mid: int, now_s: float) -> Msg | None:
     s = v.body
     ms = v.time_boot_ms(now_s)
     if mid == LOCAL_POSITION_NED:
-        if not v.ekf_ready and v.autopilot is Autopilot.ARDUPILOT:
+        if not v.ekf_ready and not v.flavor.position_before_estimate:
             return None  # ArduCopter sends it only once the EKF uses GPS (trace)
         pos, vel, _ = v._noisy()
         return M.MAVLink_local_position_ned_message(ms, *pos, *vel)

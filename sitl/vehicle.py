@@ -24,7 +24,6 @@ from pymavlink.dialects.v20 import common as mavlink2
 from genex_companion.geodesy import GeodeticPoint, LocalFrame, model_for_autopilot
 from genex_companion.mavlink.autopilot import (
     Autopilot,
-    custom_mode_for,
 )
 
 from . import control, telemetry
@@ -61,12 +60,19 @@ class Vehicle(Commands, Setpoints, Modes, GroundAndFailsafes):
         *,
         now_s: float,
         unix_time_offset_s: float = 0.0,
+        system_id: int = 1,
     ) -> None:
+        if not 1 <= system_id <= 250:
+            raise ValueError(f"system id {system_id}: expected 1..250")
         self.autopilot = autopilot
+        self.system_id = system_id
         self.flavor = FLAVORS[autopilot]
         self.cfg = config
         self.fcfg = config.flavor(autopilot)
         self.params = ParamStore(self.flavor.params, self.fcfg.params)
+        for name in ("MAV_SYS_ID", "MAV_SYSID"):  # read only: the id the vehicle sends with
+            if name in self.params:
+                self.params.values[name] = float(system_id)
         self.boot_s = now_s
         self.unix_offset_s = unix_time_offset_s
         self.sim_s = now_s
@@ -86,7 +92,11 @@ class Vehicle(Commands, Setpoints, Modes, GroundAndFailsafes):
             self.cspeed = ConstantSpeed(self.body, config.constant_speed_m_s, dims)
         self.cspeed_active = False
         self.rng = random.Random(config.noise.seed)
-        self.mode = self.flavor.boot_mode
+        self.mode = self.flavor.boot_mode  # what the HEARTBEAT shows (PX4 nav_state)
+        self.user_mode = self.mode  # what a user last chose (PX4 nav_state_user_intention)
+        self.mode_after_disarm: str | None = None
+        self.land_detected = False
+        self.text_id = 0  # STATUSTEXT.id of the last chunked text
         self.armed = False
         self.failsafe = False
         self.ctrl = Ctrl()
@@ -108,7 +118,7 @@ class Vehicle(Commands, Setpoints, Modes, GroundAndFailsafes):
         self.last_pos_ctrl_s = -math.inf
         self.prev_demand = (0.0, 0.0, 0.0)
         self.streams: dict[int, dict[int, list[float]]] = {}
-        self.next_heartbeat_s = now_s + (1.0 if autopilot is Autopilot.ARDUPILOT else 0.0)
+        self.next_heartbeat_s = now_s + self.flavor.first_heartbeat_s
         self.next_timesync_s = now_s + 10.0
         self.fence_server = FenceServer(config.fence)
         self.pending: list[Out] = []
@@ -162,9 +172,10 @@ class Vehicle(Commands, Setpoints, Modes, GroundAndFailsafes):
             self.next_heartbeat_s += 1.0
             if self.next_heartbeat_s < now_s:
                 self.next_heartbeat_s = now_s + 1.0
-        if self.autopilot is Autopilot.ARDUPILOT and now_s >= self.next_timesync_s:
+        period = self.flavor.timesync_period_s
+        if period is not None and now_s >= self.next_timesync_s:
             out.append(Out(M.MAVLink_timesync_message(0, int((now_s - self.boot_s) * 1e9))))
-            self.next_timesync_s += 10.0
+            self.next_timesync_s += period
         for link, table in self.streams.items():
             for mid, entry in table.items():
                 interval, due = entry
@@ -197,7 +208,15 @@ class Vehicle(Commands, Setpoints, Modes, GroundAndFailsafes):
         return not self.body.on_ground
 
     def _text(self, severity: int, text: str, link: int | None = None) -> None:
-        self.pending.append(Out(M.MAVLink_statustext_message(severity, text.encode()[:50]), link))
+        """A STATUSTEXT; longer than 50 bytes: MAVLink 2 chunks with one id, as PX4 sends."""
+        data = text.encode()
+        if len(data) <= 50:
+            self.pending.append(Out(M.MAVLink_statustext_message(severity, data), link))
+            return
+        self.text_id = self.text_id % 65535 + 1
+        for seq, i in enumerate(range(0, len(data), 50)):
+            chunk = M.MAVLink_statustext_message(severity, data[i : i + 50], self.text_id, seq)
+            self.pending.append(Out(chunk, link))
 
     def _ack(self, out: list[Out], msg: Msg, link: int, command: int, result: int) -> None:
         ack = M.MAVLink_command_ack_message(
@@ -208,30 +227,24 @@ class Vehicle(Commands, Setpoints, Modes, GroundAndFailsafes):
     def _p(self, name: str) -> float:
         return self.params[name]
 
+    def _named(self, entry: tuple[str | None, float]) -> float:
+        """A limit from the flavor's ParamNames: parameter × scale (no parameter: the scale)."""
+        name, scale = entry
+        return scale if name is None else self._p(name) * scale
+
     def limits(self) -> control.Limits:
         """The autopilot's controller limits from its live parameters."""
-        if self.autopilot is Autopilot.ARDUPILOT:
-            return control.Limits(
-                accel_h_m_s2=self._p("WPNAV_ACCEL") / 100.0,
-                accel_z_m_s2=self._p("PILOT_ACCEL_Z") / 100.0,
-                decel_z_m_s2=0.6 * self._p("WPNAV_ACCEL_Z") / 100.0,
-                speed_h_m_s=self._p("WPNAV_SPEED") / 100.0,
-                speed_up_m_s=self._p("WPNAV_SPEED_UP") / 100.0,
-                speed_dn_m_s=self._p("WPNAV_SPEED_DN") / 100.0,
-                jerk_m_s3=self._p("PSC_JERK_XY"),
-                tilt_max_rad=math.radians(self._p("ANGLE_MAX") / 100.0),
-                yaw_rate_max_rad_s=math.radians(70.0),
-            )
+        n = self.flavor.names
         return control.Limits(
-            accel_h_m_s2=self._p("MPC_ACC_HOR_MAX"),
-            accel_z_m_s2=self._p("MPC_ACC_UP_MAX"),
-            decel_z_m_s2=0.5 * self._p("MPC_ACC_DOWN_MAX"),
-            speed_h_m_s=self._p("MPC_XY_VEL_MAX"),
-            speed_up_m_s=self._p("MPC_Z_VEL_MAX_UP"),
-            speed_dn_m_s=self._p("MPC_Z_VEL_MAX_DN"),
-            jerk_m_s3=self._p("MPC_JERK_MAX"),
-            tilt_max_rad=math.radians(self._p("MPC_TILTMAX_AIR")),
-            yaw_rate_max_rad_s=math.radians(self._p("MPC_YAWRAUTO_MAX")),
+            accel_h_m_s2=self._named(n.accel_h),
+            accel_z_m_s2=self._named(n.accel_z),
+            decel_z_m_s2=self._named(n.decel_z),
+            speed_h_m_s=self._named(n.speed_h),
+            speed_up_m_s=self._named(n.speed_up),
+            speed_dn_m_s=self._named(n.speed_dn),
+            jerk_m_s3=self._named(n.jerk),
+            tilt_max_rad=math.radians(self._named(n.tilt_max_deg)),
+            yaw_rate_max_rad_s=math.radians(self._named(n.yaw_rate_deg_s)),
         )
 
     # ----------------------------------------------------------------- HEARTBEAT, streams
@@ -239,25 +252,33 @@ class Vehicle(Commands, Setpoints, Modes, GroundAndFailsafes):
         return now_s - self.boot_s < self.flavor.boot_status_s
 
     def _heartbeat(self, now_s: float) -> Msg:
+        f = self.flavor
         booting = self._booting(now_s)
         pos_ctrl = now_s - self.last_pos_ctrl_s < 0.2
-        base = self.flavor.base_mode(self.mode, self.armed, pos_ctrl, booting)
+        seen = self.last_setpoint_s > -math.inf
+        base = f.base_mode(self.mode, self.armed, pos_ctrl, booting, seen)
         if booting:
-            status = M.MAV_STATE_BOOT
-        elif self.autopilot is Autopilot.PX4:
-            if self.armed:
-                status = M.MAV_STATE_CRITICAL if self.failsafe else M.MAV_STATE_ACTIVE
-            else:
-                status = M.MAV_STATE_STANDBY
+            status = f.boot_status
+        elif self.armed and self.failsafe and f.failsafe_status is not None:
+            status = f.failsafe_status
+        elif self.armed and not (
+            f.active_only_when_flying and self.landed_state == M.MAV_LANDED_STATE_ON_GROUND
+        ):
+            status = M.MAV_STATE_ACTIVE
+        elif (
+            not self.armed
+            and f.offboard_lost_status is not None
+            and self.mode == f.offboard_mode
+            and not self._offboard_signal(now_s)
+        ):
+            status = f.offboard_lost_status  # PX4: disarmed in OFFBOARD with no setpoint
         else:
-            # STANDBY whenever the land detector says landed (trace), ACTIVE otherwise.
-            flying = self.armed and self.landed_state != M.MAV_LANDED_STATE_ON_GROUND
-            status = M.MAV_STATE_ACTIVE if flying else M.MAV_STATE_STANDBY
+            status = M.MAV_STATE_STANDBY
         return M.MAVLink_heartbeat_message(
             M.MAV_TYPE_QUADROTOR,
             self.autopilot.mav_autopilot,
             base,
-            custom_mode_for(self.autopilot, self.mode),
+            f.policy.custom_mode(self.mode),
             status,
             3,
         )
@@ -284,10 +305,6 @@ class Vehicle(Commands, Setpoints, Modes, GroundAndFailsafes):
         return tuple(pos), tuple(vel), tuple(att)
 
     # ----------------------------------------------------------------- rules (per physics step)
-
-    @property
-    def _ap(self) -> bool:
-        return self.autopilot is Autopilot.ARDUPILOT
 
     # ----------------------------------------------------------------- physics + controllers
 

@@ -144,9 +144,9 @@ def test_constant_speed_model_is_selectable_and_flies_at_v():
     assert -p.body.down_m == pytest.approx(5.0, abs=0.05)
     heading = math.atan2(p.body.ve_m_s, p.body.vn_m_s)
     assert heading == pytest.approx(1.0 * 1.85 / 4.0, abs=0.06)
-    # WHEN the stream stops  THEN the failsafe hold brakes it like a multirotor
+    # WHEN the stream stops  THEN the failsafe (POSCTL, as real PX4) brakes it like a multirotor
     p.run(6.0)
-    assert p.mode == "AUTO.LOITER"
+    assert p.mode == "POSCTL"
     assert math.hypot(p.body.vn_m_s, p.body.ve_m_s) < 0.2
 
 

@@ -97,7 +97,11 @@ def test_px4_refuses_arming_before_its_health_checks_pass():
     p = Pair(PX4)
     p.run(0.2)
     assert p.arm().result == M.MAV_RESULT_TEMPORARILY_REJECTED
-    assert p.last("STATUSTEXT").text.startswith("Arming denied")
+    # with PX4's text, 51 bytes: two STATUSTEXT chunks of one id (recording 1: "...firs", "t")
+    first, second = p.received("STATUSTEXT")[-2:]
+    assert (first.text, second.text) == ("Arming denied: Resolve system health failures firs", "t")
+    assert first.id == second.id != 0 and (first.chunk_seq, second.chunk_seq) == (0, 1)
+    assert first.severity == M.MAV_SEVERITY_CRITICAL
     p.run(1.5)
     assert p.arm().result == M.MAV_RESULT_ACCEPTED
 
@@ -138,7 +142,6 @@ def test_unknown_commands_are_unsupported_and_interval_and_capabilities_answered
     assert 19 <= n <= 21
 
 
-
 @pytest.mark.parametrize("ap", [PX4, AP])
 @pytest.mark.parametrize("command", [511, 512])
 @pytest.mark.parametrize("msg_id", [math.inf, -math.inf, 1e38, -5.0, 2.0**24, 60001.0])
@@ -149,10 +152,13 @@ def test_message_id_commands_with_absurd_ids_are_denied_not_left_unanswered(ap, 
     before = {mid: list(e) for mid, e in p.vehicle.streams[0].items()}
     # WHEN SET_MESSAGE_INTERVAL / REQUEST_MESSAGE names no possible message
     ack = p.command(command, msg_id, 100000.0)
-    # THEN it is DENIED (an unanswered command makes MAVSDK retry, then time out)
-    assert ack is not None and ack.result == M.MAV_RESULT_DENIED
+    # THEN it is refused, not left unanswered (that makes MAVSDK retry, then time out): DENIED,
+    # or FAILED for PX4's SET_MESSAGE_INTERVAL (recording 1: id 9999 -> FAILED)
+    refused = M.MAV_RESULT_FAILED if (ap, command) == (PX4, 511) else M.MAV_RESULT_DENIED
+    assert ack is not None and ack.result == refused
     # AND no stream was added or changed
     assert p.vehicle.streams[0] == before
+
 
 def test_ardupilot_denies_odometry_streaming_with_the_real_text():
     p = Pair(AP)
@@ -384,10 +390,10 @@ def test_with_signing_unsigned_setpoints_are_refused_and_do_not_keep_offboard_al
         p.send_bytes(intruder.encode(msg))
 
     p.run(1.5, every=unsigned_setpoint)
-    # THEN each was refused, none moved the vehicle, and the loss failsafe fired
+    # THEN each was refused, none moved the vehicle, and the loss failsafe fired (POSCTL)
     assert p.rx[0].counters.rx_unsigned_refused - refused >= 100
     assert abs(p.body.ve_m_s) < 0.05
-    assert p.mode == "AUTO.LOITER"
+    assert p.mode == "POSCTL" and p.vehicle.failsafe
 
 
 def test_ping_and_timesync_are_answered():

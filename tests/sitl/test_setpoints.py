@@ -127,66 +127,167 @@ def test_ardupilot_brakes_to_a_stop_on_a_bad_frame_force_set_or_partial_mask(fra
 
 
 @pytest.mark.parametrize(
-    ("frame", "mask"),
+    ("frame", "mask", "text"),
     [
-        (M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, TYPE_MASK_ACCEL_ONLY),
-        (1, TYPE_MASK_ACCEL_ONLY | FORCE_SET_BIT),
-        (1, 3199),
+        (7, TYPE_MASK_ACCEL_ONLY, "SET_POSITION_TARGET_LOCAL_NED coordinate frame 7 unsupported"),
+        (6, TYPE_MASK_ACCEL_ONLY, "SET_POSITION_TARGET_LOCAL_NED coordinate frame 6 unsupported"),
+        (
+            1,
+            TYPE_MASK_ACCEL_ONLY | FORCE_SET_BIT,
+            "SET_POSITION_TARGET_LOCAL_NED force not supported",
+        ),
     ],
 )
-def test_px4_drops_bad_setpoints_and_they_do_not_keep_offboard_alive(frame, mask):
+def test_px4_rejects_force_set_and_odd_frames_with_a_text_each_and_the_loss_failsafe_fires(
+    frame, mask, text
+):
     # GIVEN PX4 in OFFBOARD accelerating north
     p = _offboard(PX4)
     p.stream(1.0, acc=(1.0, 0.0, 0.0))
-    v = p.body.vn_m_s
-    dropped = p.vehicle.setpoints_dropped
-    # WHEN only bad setpoints arrive for 1.5 s
-    p.stream(1.5, frame=frame, mask=mask, acc=(0.0, 5.0, 0.0))
-    # THEN they were dropped (no east motion), and the loss failsafe fired: AUTO.LOITER
-    assert p.vehicle.setpoints_dropped > dropped
+    dropped, t0 = p.vehicle.setpoints_dropped, p.t
+    # WHEN only such setpoints arrive (20 Hz) for 2 s
+    p.stream(2.0, frame=frame, mask=mask, acc=(0.0, 5.0, 0.0))
+    # THEN each was rejected with PX4's STATUSTEXT (recording 1: ~20/s, severity 2), none was
+    # flown, and the offboard-loss failsafe fired: POSCTL
+    texts, chunked = [], {}
+    for m in p.received("STATUSTEXT", since=t0):
+        if m.id == 0:
+            texts.append(m.text)
+        else:  # a long text in chunks (MAVLink 2 STATUSTEXT id / chunk_seq)
+            chunked[m.id] = chunked.get(m.id, "") + m.text
+    texts = [t for t in texts + list(chunked.values()) if t == text]
+    assert len(texts) >= 38
+    assert p.received("STATUSTEXT", since=t0)[0].severity == M.MAV_SEVERITY_CRITICAL
+    assert p.vehicle.setpoints_dropped - dropped >= 38
     assert abs(p.body.ve_m_s) < 0.05
-    assert p.mode == "AUTO.LOITER"
-    assert p.body.vn_m_s < v + 1.0
+    assert p.mode == "POSCTL" and p.vehicle.failsafe
 
 
-def test_px4_refuses_offboard_until_setpoints_streamed_more_than_1s():
-    # GIVEN a hovering PX4 vehicle
+def test_px4_replaces_a_partial_group_by_a_velocity_zero_hold_silently():
+    # GIVEN PX4 in OFFBOARD flying north at ~1 m/s
+    p = _offboard(PX4)
+    p.stream(3.0, mask=TYPE_MASK_VELOCITY_ONLY, vel=(1.0, 0.0, 0.0))
+    t0 = p.t
+    # WHEN a partial acceleration group (3391: az ignored) streams for 3 s
+    p.stream(3.0, mask=3391, acc=(1.5, 0.0, 0.0))
+    # THEN (recording 1) it is not followed: the vehicle brakes to a velocity-zero hold, stays in
+    # OFFBOARD (the setpoints still count), and no STATUSTEXT is sent
+    assert abs(p.body.vn_m_s) < 0.15
+    assert p.mode == "OFFBOARD" and not p.vehicle.failsafe
+    assert not p.received("STATUSTEXT", since=t0)
+    echo = p.vehicle.setpoint
+    assert (echo.pos_ned_m, echo.vel_ned_m_s) == (None, (0.0, 0.0, 0.0))
+
+
+def test_px4_offboard_entry_while_armed_needs_one_setpoint_younger_than_com_of_loss_t():
+    # GIVEN a hovering PX4 vehicle in AUTO.LOITER, no setpoint ever sent
     p = Pair(PX4)
     p.airborne(3.0)
-    # WHEN OFFBOARD is asked with no stream  THEN TEMPORARILY_REJECTED + STATUSTEXT
-    assert p.set_mode("OFFBOARD").result == M.MAV_RESULT_TEMPORARILY_REJECTED
-    assert "Offboard" in p.last("STATUSTEXT").text
-    # WHEN asked after 0.5 s of 20 Hz setpoints  THEN still rejected
-    p.stream(0.5)
-    assert p.set_mode("OFFBOARD").result == M.MAV_RESULT_TEMPORARILY_REJECTED
-    # WHEN setpoints at only 1.5 Hz for 2 s  THEN rejected (the stream must be > 2 Hz)
-    q = Pair(PX4)
-    q.airborne(3.0)
-    q.stream(2.0, rate_hz=1.5)
-    assert q.set_mode("OFFBOARD").result == M.MAV_RESULT_TEMPORARILY_REJECTED
-    # WHEN after 1.1 s of 20 Hz  THEN accepted, and the heartbeat shows OFFBOARD
-    p.stream(0.7)
+    hb = p.last("HEARTBEAT").custom_mode
+    # WHEN OFFBOARD is asked  THEN (recording 3) the ACK says ACCEPTED, but a STATUSTEXT says no
+    # and the mode does not change
+    t0 = p.t
     assert p.set_mode("OFFBOARD").result == M.MAV_RESULT_ACCEPTED
-    p.stream(1.0)
-    assert p.last("HEARTBEAT").custom_mode == custom_mode_for(PX4, "OFFBOARD")
+    assert p.last("STATUSTEXT").text == "Switching to Offboard is currently not available"
+    p.run(1.5)
+    assert p.mode == "AUTO.LOITER"
+    assert {m.custom_mode for m in p.received("HEARTBEAT", since=t0)} == {hb}
+    # WHEN ONE setpoint has arrived  THEN it switches (no minimum count or duration)
+    p.setpoint()
+    assert p.set_mode("OFFBOARD").result == M.MAV_RESULT_ACCEPTED
+    assert p.mode == "OFFBOARD"
+    p.run(1.2)
+    assert p.vehicle.failsafe  # that one setpoint went stale: the loss failsafe
+
+
+@pytest.mark.parametrize(
+    ("age_s", "switches"), [(0.5, True), (0.9, True), (1.2, False), (2.0, False)]
+)
+def test_px4_offboard_entry_depends_on_the_age_of_the_last_setpoint(age_s, switches):
+    # GIVEN a hovering PX4 vehicle whose last setpoint is age_s old
+    p = Pair(PX4)
+    p.airborne(3.0)
+    p.stream(0.5)
+    p.run(age_s)
+    # WHEN OFFBOARD is asked  THEN (recording 3) it switches only with a setpoint younger than
+    # COM_OF_LOSS_T (1 s); the ACK is ACCEPTED either way
+    assert p.set_mode("OFFBOARD").result == M.MAV_RESULT_ACCEPTED
+    assert (p.mode == "OFFBOARD") is switches
+    if switches:
+        # and the failsafe follows once that setpoint is ~1.1 s old
+        p.run(1.2 - age_s)
+        assert p.mode == "POSCTL"
+
+
+def test_px4_offboard_entry_while_disarmed_needs_no_setpoint():
+    # GIVEN a disarmed PX4 vehicle that never got a setpoint
+    p = Pair(PX4)
+    p.run(5.0)
+    # WHEN OFFBOARD is asked  THEN it switches (recording 2), with the HEARTBEAT of that state
+    assert p.set_mode("OFFBOARD").result == M.MAV_RESULT_ACCEPTED
+    assert p.mode == "OFFBOARD"
+    p.run(1.1)
+    hb = p.last("HEARTBEAT")
+    assert (hb.custom_mode, hb.base_mode, hb.system_status) == (0x60000, 1, 0)
+    # WHEN setpoints stream  THEN CUSTOM|STABILIZE and STANDBY (recording 2: 17, 3)
+    p.stream(1.1)
+    hb = p.last("HEARTBEAT")
+    assert (hb.base_mode, hb.system_status) == (17, 3)
+
+
+def test_px4_docs_rule_option_wants_a_second_of_setpoints_first():
+    # GIVEN the stricter rule of the PX4 docs (offboard_min_stream_s 1)
+    from dataclasses import replace
+
+    from tests.sitl.harness import config
+
+    cfg = config()
+    p = Pair(PX4, replace(cfg, px4=replace(cfg.px4, offboard_min_stream_s=1.0)))
+    p.airborne(3.0)
+    # WHEN asked after 0.5 s of 20 Hz setpoints  THEN refused (ACK ACCEPTED, mode unchanged)
+    p.stream(0.5)
+    assert p.set_mode("OFFBOARD").result == M.MAV_RESULT_ACCEPTED
+    assert p.mode == "AUTO.LOITER"
+    # WHEN after 1.2 s of 20 Hz  THEN it switches
+    p.stream(0.7)
+    p.set_mode("OFFBOARD")
+    assert p.mode == "OFFBOARD"
 
 
 @pytest.mark.parametrize("loss_s", [1.0, 0.5])
-def test_px4_offboard_loss_falls_back_to_hold_after_com_of_loss_t(loss_s):
-    # GIVEN PX4 in OFFBOARD with COM_OF_LOSS_T = loss_s
+def test_px4_offboard_loss_goes_to_posctl_descends_lands_and_shows_offboard_again(loss_s):
+    # GIVEN PX4 in OFFBOARD at 5 m with COM_OF_LOSS_T = loss_s, flying north at ~1 m/s
     p = _offboard(PX4)
     p.vehicle.params.set("COM_OF_LOSS_T", loss_s)
-    p.stream(1.0, acc=(1.0, 0.0, 0.0))
-    t_last = p.t
+    p.stream(2.0, mask=TYPE_MASK_VELOCITY_ONLY, vel=(1.0, 0.0, 0.0))
+    t_last, north = p.t, p.body.north_m
     # WHEN the stream stops
     p.run(loss_s + 1.0)
-    # THEN exactly after COM_OF_LOSS_T the mode is AUTO.LOITER, with a STATUSTEXT
-    fs = [m for m in p.received("STATUSTEXT", since=t_last) if "Failsafe" in m.text]
-    t_fs = next(t for t, m in p.inbox[0] if m.get_type() == "STATUSTEXT" and "Failsafe" in m.text)
-    assert fs and t_fs - t_last == pytest.approx(loss_s, abs=0.03)
-    assert p.mode == "AUTO.LOITER"
-    p.run(5.0)
-    assert math.hypot(p.body.vn_m_s, p.body.ve_m_s) < 0.1  # holding
+    # THEN ~0.1 s after COM_OF_LOSS_T (recording: 1.08-1.11 s for 1 s) "Failsafe activated"
+    # and POSCTL (HEARTBEAT base_mode 209: armed, MANUAL_INPUT, STABILIZE; CRITICAL)
+    t_fs = next(
+        t
+        for t, m in p.inbox[0]
+        if t >= t_last and m.get_type() == "STATUSTEXT" and m.text == "Failsafe activated"
+    )
+    assert t_fs - t_last == pytest.approx(loss_s + 0.09, abs=0.03)
+    assert p.mode == "POSCTL"
+    p.run(1.0)
+    hb = p.last("HEARTBEAT")
+    assert (hb.custom_mode, hb.base_mode, hb.system_status) == (0x30000, 209, 5)
+    # AND with no RC it does not hold: it descends at 0.5-1.1 m/s without returning north
+    p.run(2.0)
+    assert 0.5 <= p.body.vd_m_s <= 1.1
+    assert p.body.north_m > north
+    # AND it lands (5 m: ~8 s), "Landing detected", disarms 2 s later (COM_DISARM_LAND)
+    p.run(15.0)
+    texts = [m.text for m in p.received("STATUSTEXT", since=t_last)]
+    assert "Landing detected" in texts and "Disarmed by landing" in texts
+    assert p.body.on_ground and not p.vehicle.armed
+    # AND the HEARTBEAT then shows OFFBOARD again, disarmed (recording 1, the user's intention)
+    p.run(1.1)
+    hb = p.last("HEARTBEAT")
+    assert hb.custom_mode == custom_mode_for(PX4, "OFFBOARD") and not hb.base_mode & 128
 
 
 def test_ardupilot_guid_timeout_stops_the_vehicle_and_stays_guided():
@@ -251,10 +352,11 @@ def test_land_touches_down_and_auto_disarms(ap):
     speed = 0.5 if ap is AP else 0.7
     p.run(2.5)
     assert p.body.vd_m_s == pytest.approx(speed, abs=0.05)
-    # THEN it reaches the ground, disarms ~2 s later, and stays in the land mode
+    # THEN it reaches the ground, disarms ~2 s later; ArduPilot stays in LAND, PX4 shows the
+    # mode chosen before AUTO.LAND again (recording 2: OFFBOARD after AUTO.LAND)
     p.run(3.0 / speed + 3.0)
     assert p.body.on_ground and not p.vehicle.armed
-    assert p.mode == ("AUTO.LAND" if ap is PX4 else "LAND")
+    assert p.mode == ("AUTO.LOITER" if ap is PX4 else "LAND")
     assert p.last("EXTENDED_SYS_STATE") is None or True  # not streamed by default on AP
     assert p.vehicle.landed_state == M.MAV_LANDED_STATE_ON_GROUND
 
@@ -317,17 +419,3 @@ def test_ardupilot_touchdown_in_guided_lands_then_disarms_after_disarm_delay():
     # AND DISARM_DELAY (10 s) later it disarms, still in GUIDED
     p.run(10.0)
     assert not p.vehicle.armed and p.mode == "GUIDED"
-
-
-def test_px4_offboard_min_stream_zero_accepts_the_first_fresh_setpoint():
-    # GIVEN the Commander-like setting (offboard_min_stream_s 0)
-    from dataclasses import replace
-
-    from tests.sitl.harness import config
-
-    cfg = config()
-    p = Pair(PX4, replace(cfg, px4=replace(cfg.px4, offboard_min_stream_s=0.0)))
-    p.airborne(3.0)
-    # WHEN one setpoint has arrived  THEN OFFBOARD is accepted at once
-    p.setpoint()
-    assert p.set_mode("OFFBOARD").result == M.MAV_RESULT_ACCEPTED

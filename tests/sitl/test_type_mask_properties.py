@@ -40,22 +40,25 @@ def test_px4_and_ardupilot_type_mask_rules(frame, mask, vals):
     for ap, frames in ((Autopilot.PX4, {1, 8}), (Autopilot.ARDUPILOT, {1, 7, 8, 9})):
         v = Vehicle(ap, VehicleConfig(), now_s=0.0)
         # WHEN parsed by the flavor
-        sp = v._parse_setpoint(_msg(frame, mask, vals), 0.0)
+        sp, _ = v._parse_setpoint(_msg(frame, mask, vals), 0.0)
         # THEN a bad frame or FORCE_SET is always rejected
         if frame not in frames or mask & FORCE_SET_BIT:
             assert sp is None
             continue
         if sp is None:
-            # THEN a rejection has a reason: nothing used, a non-finite used value, or (PX4)
-            # a partial group
+            # THEN a rejection has a reason: nothing used or a non-finite used value
             enabled = [raw for bits, raw in groups if mask & bits == 0]
             partial = any(mask & bits not in (0, bits) for bits, _ in groups)
+            px4 = ap is Autopilot.PX4
             assert (
                 not enabled
                 or any(not math.isfinite(x) for g in enabled for x in g)
-                or (ap is Autopilot.PX4 and partial)
-                or all(mask & bits for bits, _ in groups)
+                or (all(mask & bits for bits, _ in groups) and not (px4 and partial))
             )
+            continue
+        if ap is Autopilot.PX4 and any(mask & bits not in (0, bits) for bits, _ in groups):
+            # THEN PX4 replaces a setpoint with a partial group by a velocity-zero hold
+            assert (sp.pos_ned_m, sp.vel_ned_m_s, sp.acc_ned_m_s2) == (None, (0, 0, 0), (0, 0, 0))
             continue
         # AND an accepted setpoint uses exactly the fully-enabled groups, all finite
         used = [
@@ -73,5 +76,3 @@ def test_px4_and_ardupilot_type_mask_rules(frame, mask, vals):
                 assert got is not None and all(math.isfinite(x) for x in got)
             else:
                 assert got is None  # partial or fully ignored: not used
-        if ap is Autopilot.PX4:  # PX4 drops partial groups entirely
-            assert all(mask & bits in (0, bits) for bits, _ in groups)
