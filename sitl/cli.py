@@ -1,8 +1,9 @@
 """genex-sitl: the built-in MAVLink vehicle, a PX4 or ArduPilot Copter stand-in.
 
-PX4 flavor: like PX4 SITL, sends to UDP 127.0.0.1:14540 from local port 14580 (a companion
-listens with udpin:0.0.0.0:14540). ArduPilot flavor: like ArduPilot SITL, serves TCP
-127.0.0.1:5760. Runs in real time until SIGINT/SIGTERM (or --duration). See docs/sitl.md.
+PX4 flavor: like PX4 SITL instance N (--instance, default 0), sends to UDP 127.0.0.1:14540+N
+from local port 14580+N as system id N+1 (a companion listens with udpin:0.0.0.0:14540).
+ArduPilot flavor: like ArduPilot SITL, serves TCP 127.0.0.1:5760+10N as system id 1. Runs in
+real time until SIGINT/SIGTERM (or --duration). See docs/sitl.md.
 """
 
 from __future__ import annotations
@@ -17,13 +18,20 @@ from genex_companion.mavlink.autopilot import Autopilot
 from genex_companion.mavlink.transport import LinkUrlError, parse_url
 
 from .config import MODELS, VehicleConfigError, _num, load_config, load_fence, parse_home
+from .flavors import FLAVORS
 from .server import LinkSpec, SitlServer, TruthWriter
 from .vehicle import Vehicle
 
 DEFAULT_CONFIG = Path("config/vehicle.yaml")
-PX4_DEFAULT = "udpout:127.0.0.1:14540"
-PX4_LOCAL_PORT = 14580
-ARDUPILOT_DEFAULT = "tcpin:127.0.0.1:5760"
+
+
+def default_link(autopilot: Autopilot, instance: int) -> LinkSpec:
+    """The link the real autopilot's SITL instance opens (ports from POLICIES)."""
+    policy = autopilot.policy
+    port = policy.sitl_port(instance)
+    if policy.sitl_transport == "udp":
+        return LinkSpec(f"udpout:127.0.0.1:{port}", policy.sitl_source_port(instance))
+    return LinkSpec(f"tcpin:127.0.0.1:{port}", None)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -40,6 +48,19 @@ def build_parser() -> argparse.ArgumentParser:
         "--config",
         metavar="FILE",
         help="vehicle model and parameters (default config/vehicle.yaml if present)",
+    )
+    p.add_argument(
+        "--instance",
+        type=int,
+        default=0,
+        metavar="N",
+        help="behave like SITL instance N: its default ports and system id (default 0)",
+    )
+    p.add_argument(
+        "--system-id",
+        type=int,
+        metavar="ID",
+        help="MAVLink system id (default: the stock start-up's for the instance)",
     )
     p.add_argument("--home", metavar="LAT,LON,ALT", help="home: degrees, degrees, metres AMSL")
     p.add_argument("--heading", type=float, metavar="DEG", help="initial heading (deg from north)")
@@ -120,8 +141,9 @@ def _links(args: argparse.Namespace, autopilot: Autopilot) -> list[LinkSpec]:
     for url in args.listen:
         if parse_url(url).kind not in ("udpin", "tcpin"):
             raise LinkUrlError(f"--listen {url!r}: expected udpin: or tcpin:")
+    default = default_link(autopilot, args.instance)
     if not urls:
-        urls = [PX4_DEFAULT if autopilot is Autopilot.PX4 else ARDUPILOT_DEFAULT]
+        urls = [default.url]
     specs = []
     first_udpout = True
     for url in urls:
@@ -130,10 +152,18 @@ def _links(args: argparse.Namespace, autopilot: Autopilot) -> list[LinkSpec]:
             first_udpout = False
             if args.local_port is not None:
                 local = args.local_port or None
-            elif autopilot is Autopilot.PX4 and url == PX4_DEFAULT:
-                local = PX4_LOCAL_PORT
+            elif url == default.url:
+                local = default.local_port
         specs.append(LinkSpec(url, local))
     return specs
+
+
+def _system_id(args: argparse.Namespace, autopilot: Autopilot) -> int:
+    if args.system_id is not None:
+        if not 1 <= args.system_id <= 250:
+            raise VehicleConfigError("--system-id: expected 1..250")
+        return args.system_id
+    return autopilot.policy.sitl_system_id(args.instance)
 
 
 def _config(args: argparse.Namespace, autopilot: Autopilot):
@@ -154,7 +184,7 @@ def _config(args: argparse.Namespace, autopilot: Autopilot):
     for flag, value in (("--drag", args.drag), ("--lag", args.lag)):
         if value is not None:
             _num(flag, value, lo=0, hi=100)
-    px4 = autopilot is Autopilot.PX4
+    px4 = FLAVORS[autopilot].feedforward_dynamics
     if args.drag is not None:
         cfg = replace(
             cfg,
@@ -179,9 +209,7 @@ def _config(args: argparse.Namespace, autopilot: Autopilot):
             attitude_ready_s=min(fcfg.attitude_ready_s, args.ekf_ready),
         )
     params = dict(fcfg.params)
-    from .params import ARDUPILOT_PARAMS, PX4_PARAMS
-
-    specs = {s.name: s for s in (PX4_PARAMS if autopilot is Autopilot.PX4 else ARDUPILOT_PARAMS)}
+    specs = {s.name: s for s in FLAVORS[autopilot].params}
     for item in args.param:
         name, _, value = item.partition("=")
         if name not in specs:
@@ -203,8 +231,11 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     autopilot = Autopilot(args.autopilot)
     try:
+        if not 0 <= args.instance <= 99:
+            raise VehicleConfigError("--instance: expected 0..99")
         cfg = _config(args, autopilot)
         links = _links(args, autopilot)
+        system_id = _system_id(args, autopilot)
         key = None
         if args.signing_key is not None:
             try:
@@ -227,7 +258,9 @@ def main(argv: list[str] | None = None) -> int:
         return 2
 
     def make_vehicle(now_s: float, unix_offset_s: float) -> Vehicle:
-        return Vehicle(autopilot, cfg, now_s=now_s, unix_time_offset_s=unix_offset_s)
+        return Vehicle(
+            autopilot, cfg, now_s=now_s, unix_time_offset_s=unix_offset_s, system_id=system_id
+        )
 
     server = SitlServer(
         make_vehicle, links, truth=truth, signing_key=key, log=None if args.quiet else sys.stderr
@@ -238,7 +271,8 @@ def main(argv: list[str] | None = None) -> int:
         if not args.quiet:
             h = cfg.home
             print(
-                f"genex-sitl: {autopilot.value} vehicle, model {cfg.model}, home "
+                f"genex-sitl: {autopilot.value} vehicle (system id {system_id}), model "
+                f"{cfg.model}, home "
                 f"{h.lat_deg:.7f},{h.lon_deg:.7f},{h.alt_m:.1f}"
                 f"{', signing on' if key else ''}",
                 file=sys.stderr,

@@ -10,6 +10,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import itertools
+import json
 import os
 import re
 import signal
@@ -176,8 +177,60 @@ async def _mavsdk_fly(url: str, *, ardupilot: bool) -> tuple[float, dict]:
     return closed, found
 
 
-def test_px4_flavor_with_mavsdk_offboard_accel_and_offboard_loss_failsafe(sitl):
+async def _px4_canonical(url: str) -> tuple[float, dict]:
+    """MAVSDK's canonical offboard sequence, as every MAVSDK example does it: set a setpoint,
+    start() at once, fly acceleration setpoints, stop(); then start again and close MAVSDK
+    without stop() (the setpoint stream ends: offboard loss). Returns when it closed and what
+    it saw."""
+    from mavsdk.asyncio import Autopilot, ComponentType, Configuration, Mavsdk
+    from mavsdk.asyncio.plugins.action import ActionAsync
+    from mavsdk.asyncio.plugins.offboard import AccelerationNed, OffboardAsync
+    from mavsdk.asyncio.plugins.telemetry import FlightMode, TelemetryAsync
+
+    found: dict = {}
+    cfg = Configuration.create_with_component_type(ComponentType.COMPANION_COMPUTER)
+    async with Mavsdk(cfg) as mavsdk:
+        await mavsdk.add_any_connection(url)
+        system = await mavsdk.first_autopilot(timeout_s=10.0)
+        assert system is not None and await system.autopilot_type() == Autopilot.PX4
+        action, offboard, tel = ActionAsync(system), OffboardAsync(system), TelemetryAsync(system)
+        await asyncio.sleep(1.5)  # position estimate ready (--ekf-ready 1)
+        await action.arm()
+        await action.set_takeoff_altitude(3.0)
+        await action.takeoff()
+        for _ in range(200):
+            if -(await tel.position_velocity_ned()).position.down_m > 2.85:
+                break
+            await asyncio.sleep(0.1)
+        await asyncio.sleep(1.0)
+        found["before"] = await tel.flight_mode()
+        await offboard.set_acceleration_ned(AccelerationNed(0.0, 0.0, 0.0))
+        await offboard.start()  # at once: no waiting for a stream
+        await asyncio.sleep(1.2)  # the next 1 Hz HEARTBEAT shows the mode
+        found["after_start"] = await tel.flight_mode()
+        start = await tel.position_velocity_ned()
+        await offboard.set_acceleration_ned(AccelerationNed(1.0, 0.0, 0.0))
+        await asyncio.sleep(2.0)
+        end = await tel.position_velocity_ned()
+        found["dv_north"] = end.velocity.north_m_s - start.velocity.north_m_s
+        found["dv_east"] = end.velocity.east_m_s - start.velocity.east_m_s
+        found["in_offboard"] = await tel.flight_mode()
+        await offboard.stop()  # MAVSDK: to Hold
+        await asyncio.sleep(1.5)
+        found["after_stop"] = await tel.flight_mode()
+        await offboard.set_acceleration_ned(AccelerationNed(0.0, 0.0, 0.0))
+        await offboard.start()
+        await asyncio.sleep(1.0)
+        found["restarted"] = await tel.flight_mode()
+        found["offboard_mode"] = FlightMode.OFFBOARD
+        closed = time.monotonic()
+    return closed, found
+
+
+def test_px4_flavor_flies_mavsdk_canonical_offboard_sequence_and_its_loss_failsafe(sitl):
     # GIVEN MAVSDK listening like a companion and the PX4-flavored vehicle sending to it
+    from mavsdk.asyncio.plugins.telemetry import FlightMode
+
     port = free_udp_port()
     v = sitl(
         "--autopilot",
@@ -195,33 +248,128 @@ def test_px4_flavor_with_mavsdk_offboard_accel_and_offboard_loss_failsafe(sitl):
 
     async def scenario():
         try:
-            task = asyncio.create_task(_mavsdk_fly(f"udpin://127.0.0.1:{port}", ardupilot=False))
+            task = asyncio.create_task(_px4_canonical(f"udpin://127.0.0.1:{port}"))
             await monitor.open(f"udpout:127.0.0.1:{v.port(1)}")
             closed, found = await task
             await _wait_for_log(v, "offboard loss")  # on the vehicle's clock, however slow we are
-            await asyncio.sleep(0.3)  # for its STATUSTEXT to reach the monitor
+            await asyncio.sleep(1.5)  # for the next HEARTBEAT to reach the monitor
             return closed, found
         finally:
             monitor.close()
 
     closed, found = asyncio.run(scenario())
-    # THEN MAVSDK saw a PX4, and offboard accel 1 m/s^2 north for 2 s moved it north
-    assert 1.4 < found["dv_north"] < 2.2 and abs(found["dv_east"]) < 0.1
-    assert found["dx_north"] > 1.0
-    # AND when the stream stopped, the failsafe fired COM_OF_LOSS_T (1 s) later: AUTO.LOITER
+    # THEN start() right after the first setpoint switched to OFFBOARD (as on real PX4)
+    assert found["before"] == FlightMode.HOLD
+    assert found["after_start"] == FlightMode.OFFBOARD == found["in_offboard"]
+    # AND 1 m/s^2 north for 2 s gained what the fitted feed-forward model gives (drag 1.2/s,
+    # ~0.22 s of delay and lag: 1/1.2 (1 - exp(-1.2 * 1.8)) = 0.74 m/s), not 2 m/s
+    assert 0.5 < found["dv_north"] < 1.0 and abs(found["dv_east"]) < 0.1
+    # AND stop() went to Hold, and start() again to OFFBOARD
+    assert found["after_stop"] == FlightMode.HOLD
+    assert found["restarted"] == FlightMode.OFFBOARD
+    # AND when MAVSDK went away the loss failsafe fired: POSCTL, "Failsafe activated"
     fs = [t for t, m in monitor.of("STATUSTEXT", since=closed - 1.0) if "Failsafe" in m.text]
     assert fs, v.log()
-    # Not before the stream stopped (MAVSDK streams until it is torn down, after `closed`);
-    # the upper bound is checked on the vehicle's clock below, where load cannot stretch it.
-    assert fs[0] - closed >= 0.85
-    last_hb = monitor.of("HEARTBEAT")[-1][1]
-    assert last_hb.custom_mode == 50593792  # AUTO.LOITER
-    # AND on the vehicle's own clock the failsafe came COM_OF_LOSS_T after the last setpoint
+    assert fs[0] - closed >= 0.85  # MAVSDK streams until it is torn down, after `closed`
+    assert monitor.of("HEARTBEAT")[-1][1].custom_mode == 0x30000  # POSCTL
+    # AND on the vehicle's own clock it came COM_OF_LOSS_T + ~0.09 s after the last setpoint
+    # (recording: 1.08-1.11 s)
     at, last = map(
         float,
         re.search(r"offboard loss.* t=([\d.]+)s, last setpoint t=([\d.]+)s", v.log()).groups(),
     )
-    assert at - last == pytest.approx(1.0, abs=0.03)
+    assert at - last == pytest.approx(1.09, abs=0.03)
+
+
+async def _px4_refusal(url: str) -> dict:
+    """Armed and hovering, no setpoint ever sent: DO_SET_MODE OFFBOARD through MAVSDK's
+    MavlinkDirect (offboard.start() itself refuses client-side without a setpoint)."""
+    from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
+    from mavsdk.asyncio.plugins.action import ActionAsync
+    from mavsdk.asyncio.plugins.mavlink_direct import MavlinkDirectAsync
+    from mavsdk.asyncio.plugins.offboard import OffboardAsync, OffboardError
+    from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
+    from mavsdk.plugins.mavlink_direct import MavlinkMessage
+
+    found: dict = {"texts": []}
+    cfg = Configuration.create_with_component_type(ComponentType.COMPANION_COMPUTER)
+    async with Mavsdk(cfg) as mavsdk:
+        await mavsdk.add_any_connection(url)
+        system = await mavsdk.first_autopilot(timeout_s=10.0)
+        assert system is not None
+        action, tel = ActionAsync(system), TelemetryAsync(system)
+        direct = MavlinkDirectAsync(system)
+
+        async def texts() -> None:
+            async for st in tel.subscribe_status_text():
+                found["texts"].append(st.text)
+
+        reader = asyncio.create_task(texts())
+        await asyncio.sleep(1.5)
+        await action.arm()
+        await action.set_takeoff_altitude(3.0)
+        await action.takeoff()
+        await asyncio.sleep(5.0)
+        found["before"] = await tel.flight_mode()
+        try:
+            await OffboardAsync(system).start()
+            found["mavsdk_start"] = "started"
+        except OffboardError as exc:
+            found["mavsdk_start"] = str(exc)
+        command = MavlinkMessage(
+            message_name="COMMAND_LONG",
+            system_id=245,
+            component_id=191,
+            target_system_id=1,
+            target_component_id=1,
+            fields_json=json.dumps(
+                {
+                    "target_system": 1,
+                    "target_component": 1,
+                    "command": 176,
+                    "confirmation": 0,
+                    "param1": 129.0,  # CUSTOM_MODE_ENABLED | SAFETY_ARMED
+                    "param2": 6.0,  # OFFBOARD
+                    "param3": 0.0,
+                    "param4": 0.0,
+                    "param5": 0.0,
+                    "param6": 0.0,
+                    "param7": 0.0,
+                }
+            ),
+        )
+        ack = await direct.send_command(command)
+        found["ack_result"] = json.loads(ack.fields_json)["result"]
+        await asyncio.sleep(2.5)  # two HEARTBEATs
+        found["after"] = await tel.flight_mode()
+        reader.cancel()
+    return found
+
+
+def test_px4_flavor_refuses_offboard_with_no_setpoint_like_px4_accepted_text_mode_kept(sitl):
+    # GIVEN the PX4-flavored vehicle hovering in Hold after a MAVSDK take-off, no setpoint sent
+    from mavsdk.asyncio.plugins.telemetry import FlightMode
+
+    port = free_udp_port()
+    sitl(
+        "--autopilot",
+        "px4",
+        "--connect",
+        f"udpout:127.0.0.1:{port}",
+        "--local-port",
+        "0",
+        "--ekf-ready",
+        "1",
+    )
+    # WHEN MAVSDK asks for OFFBOARD
+    found = asyncio.run(_px4_refusal(f"udpin://127.0.0.1:{port}"))
+    # THEN (recording 3) the ACK says ACCEPTED, the STATUSTEXT says no, the mode stays Hold;
+    # MAVSDK's own start() refuses before sending anything
+    assert found["before"] == FlightMode.HOLD
+    assert "NO_SETPOINT_SET" in found["mavsdk_start"].upper().replace(" ", "_")
+    assert found["ack_result"] == 0
+    assert "Switching to Offboard is currently not available" in found["texts"]
+    assert found["after"] == FlightMode.HOLD
 
 
 def test_ardupilot_flavor_with_mavsdk_guided_accel_and_guid_timeout_stop(sitl):
