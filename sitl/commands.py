@@ -107,8 +107,9 @@ class Commands:
                 ack(f.bad_mode_result)
                 return
             result, refusal = self._request_mode(mode, now_s)
-            for _ in range(f.set_mode_acks):  # PX4 1.17 answers twice (recording)
-                ack(result)
+            if f.set_mode_early_ack is not None:
+                ack(f.set_mode_early_ack)  # PX4: first ACCEPTED, then the real result
+            ack(result)
             if refusal:
                 self._text(f.mode_refusal_severity, refusal, link)
         elif cmd == M.MAV_CMD_NAV_TAKEOFF:

@@ -172,7 +172,9 @@ class Flavor:
     unknown_interval_result: int
     max_stream_hz: float  # the fastest SET_MESSAGE_INTERVAL delivers (PX4 recording: 121 Hz)
     extra_heartbeat_on_mode_change: bool
-    set_mode_acks: int  # PX4 1.17 answers DO_SET_MODE twice (recording)
+    # PX4 1.17 answers DO_SET_MODE twice (recordings): ACCEPTED at once, then Commander's own
+    # result, ACCEPTED or TEMPORARILY_REJECTED; a client reading the first sees ACCEPTED
+    set_mode_early_ack: int | None
     forwards_heartbeats: bool  # ArduPilot routes other systems' HEARTBEATs to its other links
     home_messages: tuple[int, ...]  # sent when the estimate becomes ready
     params_bytewise: bool  # PARAM_VALUE int encoding
@@ -182,7 +184,6 @@ class Flavor:
     flight_custom_version: bytes
     arm_refused_result: int
     mode_refused_result: int
-    offboard_refused_result: int  # PX4: ACCEPTED, with the STATUSTEXT and no mode change
     bad_mode_result: int  # DO_SET_MODE with a mode the flavor does not have
     refusal_text_to_sender: bool  # ArduPilot answers on the asking link only
     mode_refusal_severity: int
@@ -351,7 +352,7 @@ ARDUPILOT = Flavor(
     unknown_interval_result=M.MAV_RESULT_DENIED,
     max_stream_hz=100.0,
     extra_heartbeat_on_mode_change=True,
-    set_mode_acks=1,
+    set_mode_early_ack=None,
     forwards_heartbeats=True,
     home_messages=(HOME_POSITION, GPS_GLOBAL_ORIGIN),
     params_bytewise=False,
@@ -361,7 +362,6 @@ ARDUPILOT = Flavor(
     flight_custom_version=b"90700977",
     arm_refused_result=M.MAV_RESULT_FAILED,
     mode_refused_result=M.MAV_RESULT_FAILED,
-    offboard_refused_result=M.MAV_RESULT_FAILED,
     bad_mode_result=M.MAV_RESULT_FAILED,
     refusal_text_to_sender=True,
     mode_refusal_severity=M.MAV_SEVERITY_WARNING,
@@ -492,7 +492,7 @@ PX4 = Flavor(
     unknown_interval_result=M.MAV_RESULT_FAILED,  # recording 1: id 9999 -> FAILED
     max_stream_hz=121.0,  # recording 1: 5000 µs asked, 121 Hz delivered
     extra_heartbeat_on_mode_change=False,
-    set_mode_acks=2,
+    set_mode_early_ack=M.MAV_RESULT_ACCEPTED,
     forwards_heartbeats=False,
     home_messages=(HOME_POSITION,),
     params_bytewise=True,
@@ -503,7 +503,6 @@ PX4 = Flavor(
     # PX4 Commander answers a refused arm or mode switch with TEMPORARILY_REJECTED.
     arm_refused_result=M.MAV_RESULT_TEMPORARILY_REJECTED,
     mode_refused_result=M.MAV_RESULT_TEMPORARILY_REJECTED,
-    offboard_refused_result=M.MAV_RESULT_ACCEPTED,  # recording 3
     bad_mode_result=M.MAV_RESULT_DENIED,
     refusal_text_to_sender=False,
     mode_refusal_severity=M.MAV_SEVERITY_CRITICAL,

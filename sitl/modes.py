@@ -295,7 +295,7 @@ class Modes:
 
         Returns the COMMAND_ACK result and the refusal STATUSTEXT (None when the mode changed).
         PX4 lets any mode be chosen while disarmed (UserModeIntention); armed, OFFBOARD needs a
-        setpoint younger than COM_OF_LOSS_T, and a refusal is ACKed ACCEPTED (recording 3).
+        setpoint younger than COM_OF_LOSS_T (recording 3).
         """
         f, t = self.flavor, self.flavor.texts
         if self.armed and f.needs_position(mode) and not self.ekf_ready:
@@ -306,7 +306,7 @@ class Modes:
             and f.offboard_entry == "fresh_setpoint_when_armed"
             and not self._offboard_available(now_s)
         ):
-            return f.offboard_refused_result, t.mode_unavailable.format(mode="Offboard")
+            return f.mode_refused_result, t.mode_unavailable.format(mode="Offboard")
         if mode in f.mission_modes and self.armed:
             return f.mode_refused_result, t.mode_no_mission.format(mode=mode)
         self._user_mode_change(mode)

@@ -184,10 +184,12 @@ def test_px4_offboard_entry_while_armed_needs_one_setpoint_younger_than_com_of_l
     p = Pair(PX4)
     p.airborne(3.0)
     hb = p.last("HEARTBEAT").custom_mode
-    # WHEN OFFBOARD is asked  THEN (recording 3) the ACK says ACCEPTED, but a STATUSTEXT says no
-    # and the mode does not change
+    # WHEN OFFBOARD is asked  THEN (recording 3) the first ACK says ACCEPTED, Commander's second
+    # one TEMPORARILY_REJECTED, a STATUSTEXT says no and the mode does not change
     t0 = p.t
     assert p.set_mode("OFFBOARD").result == M.MAV_RESULT_ACCEPTED
+    acks = [m.result for m in p.received("COMMAND_ACK", since=t0) if m.command == 176]
+    assert acks == [M.MAV_RESULT_ACCEPTED, M.MAV_RESULT_TEMPORARILY_REJECTED]
     assert p.last("STATUSTEXT").text == "Switching to Offboard is currently not available"
     p.run(1.5)
     assert p.mode == "AUTO.LOITER"
