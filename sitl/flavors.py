@@ -202,9 +202,11 @@ class Flavor:
     mission_modes: frozenset[str]  # refused while armed: no mission is ever uploaded here
     takeoff_alt_amsl: bool  # NAV_TAKEOFF param7: AMSL (PX4) or above home (ArduPilot)
     position_before_estimate: bool  # LOCAL_POSITION_NED before the EKF has GPS (PX4 yes)
+    target_without_setpoint: bool  # PX4 streams POSITION_TARGET_LOCAL_NED (mask 63) anyway
     land_mode_disarms_at_once: bool  # ArduPilot LAND disarms on landing; else the land delay
     land_delay_zero_never: bool  # ArduPilot DISARM_DELAY 0 never disarms; PX4 negative does
     land_speed: Callable[[ParamStore, float], float]  # (params, altitude m) -> m/s
+    descend_speed_param: str | None  # PX4's no-RC failsafe descent (MPC_LAND_SPEED)
     pilot_speed_dn: Callable[[ParamStore], float]  # stick-low sink rate, m/s
 
     # the companion-shared part
@@ -261,6 +263,16 @@ def _ap_land_speed(p: ParamStore, alt_m: float) -> float:
     if alt_m > p["LAND_ALT_LOW"] / 100.0:
         return (p["LAND_SPEED_HIGH"] or p["WPNAV_SPEED_DN"]) / 100.0
     return p["LAND_SPEED"] / 100.0
+
+
+def _px4_land_speed(p: ParamStore, alt_m: float) -> float:
+    """PX4 AUTO.LAND: MPC_Z_VEL_MAX_DN above MPC_LAND_ALT1, MPC_LAND_SPEED below ALT2."""
+    hi, lo = p["MPC_LAND_ALT1"], p["MPC_LAND_ALT2"]
+    fast, slow = p["MPC_Z_VEL_MAX_DN"], p["MPC_LAND_SPEED"]
+    if alt_m <= lo or hi <= lo:
+        return slow
+    k = min(1.0, (alt_m - lo) / (hi - lo))
+    return slow + k * (fast - slow)
 
 
 _AP_POLICY = POLICIES[Autopilot.ARDUPILOT]
@@ -377,9 +389,11 @@ ARDUPILOT = Flavor(
     mission_modes=frozenset({"AUTO", "SMART_RTL"}),
     takeoff_alt_amsl=False,
     position_before_estimate=False,
+    target_without_setpoint=False,
     land_mode_disarms_at_once=True,
     land_delay_zero_never=True,
     land_speed=_ap_land_speed,
+    descend_speed_param=None,
     pilot_speed_dn=lambda p: (p["PILOT_SPEED_DN"] or p["PILOT_SPEED_UP"]) / 100.0,
 )
 
@@ -456,7 +470,7 @@ PX4 = Flavor(
     offboard_lost_status=M.MAV_STATE_UNINIT,
     first_heartbeat_s=0.0,
     timesync_period_s=None,
-    land_detect_s=1.0,
+    land_detect_s=2.8,  # recording 1: touchdown at 188.7 s, "Landing detected" at 191.6 s
     accepted_frames=frozenset({1, 8}),
     partial_group="hold",
     bad_setpoint_stops=False,
@@ -518,9 +532,11 @@ PX4 = Flavor(
     mission_modes=frozenset({"AUTO.MISSION"}),
     takeoff_alt_amsl=True,
     position_before_estimate=True,
+    target_without_setpoint=True,
     land_mode_disarms_at_once=False,
     land_delay_zero_never=False,
-    land_speed=lambda p, alt_m: p["MPC_LAND_SPEED"],
+    land_speed=_px4_land_speed,
+    descend_speed_param="MPC_LAND_SPEED",
     pilot_speed_dn=lambda p: p["MPC_Z_VEL_MAX_DN"],
 )
 

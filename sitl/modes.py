@@ -143,7 +143,8 @@ class Modes:
             # PX4's offboard-loss POSCTL with no RC: the flight task cannot run, mc_pos_control's
             # failsafe setpoint is velocity (0, 0, MPC_LAND_SPEED): no position hold, it drifts
             # down and lands (recording 1: 0.53-0.67 m/s, landed 19 s after the last setpoint).
-            speed = self.flavor.land_speed(self.params, -pos[2])
+            param = self.flavor.descend_speed_param
+            speed = self._p(param) if param else self.flavor.land_speed(self.params, -pos[2])
             demand = control.velocity_demand(
                 (0.0, 0.0, speed), None, vel, lim, self.prev_demand, self.dt_s, pid=self.pid
             )

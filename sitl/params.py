@@ -88,6 +88,8 @@ PX4_PARAMS: tuple[ParamSpec, ...] = (
     _p("MPC_Z_VEL_MAX_DN", 1.5, REAL32, 0.5, 4, "m/s", "Descent speed limit"),
     _p("MPC_TKO_SPEED", 1.5, REAL32, 1, 5, "m/s", "Takeoff climb speed"),
     _p("MPC_LAND_SPEED", 0.7, REAL32, 0.6, 4, "m/s", "Landing descent speed"),
+    _p("MPC_LAND_ALT1", 10.0, REAL32, 0, 122, "m", "Landing: slow down below this altitude"),
+    _p("MPC_LAND_ALT2", 5.0, REAL32, 0, 122, "m", "Landing: MPC_LAND_SPEED below this altitude"),
     _p("MPC_YAWRAUTO_MAX", 45.0, REAL32, 5, 360, "deg/s", "Yaw rate limit"),
     _p("MIS_TAKEOFF_ALT", 2.5, REAL32, 0, 80, "m", "Takeoff altitude above home"),
     _p("RTL_RETURN_ALT", 60.0, REAL32, 0, 150, "m", "RTL return altitude"),

@@ -208,7 +208,14 @@ def build(v: Source, mid: int, now_s: float) -> Msg | None:
     if mid == POSITION_TARGET_LOCAL_NED:
         sp = v.setpoint
         if sp is None:
-            return None
+            if not v.flavor.target_without_setpoint:
+                return None
+            # PX4 (recording 1, disarmed in AUTO.LOITER): type_mask 63, position and velocity
+            # NaN, acceleration 0
+            nan = math.nan
+            return M.MAVLink_position_target_local_ned_message(
+                v.time_boot_ms(now_s), 1, 63, nan, nan, nan, nan, nan, nan, 0, 0, 0, 0, 0
+            )
         p = sp.pos_ned_m or (0.0, 0.0, 0.0)
         v = sp.vel_ned_m_s or (0.0, 0.0, 0.0)
         a = sp.acc_ned_m_s2 or (0.0, 0.0, 0.0)

@@ -1,6 +1,7 @@
 """Replay the companion side of a real ArduCopter recording against the built-in vehicle.
 
     python -m tools.fidelity [TLOG]     # prints the fact table: trace value, built-in value
+                                        # (no TLOG: then the PX4 recordings, tools.fidelity_px4)
 
 The companion's (link 1) and the GCS's (link 3) messages are fed to an in-memory ArduPilot
 `Vehicle` at their recorded times (an injected clock: 226 s of recording replay in seconds).
@@ -533,6 +534,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"| {f.name} | {f.trace} | {f.builtin} | {f.tolerance} | {'yes' if f.ok else 'NO'} |")
     bad = [f for f in facts if not f.ok]
     print(f"\n{len(facts) - len(bad)}/{len(facts)} facts within tolerance")
+    if not args:
+        from tools import fidelity_px4
+
+        return max(1 if bad else 0, fidelity_px4.main([]))
     return 1 if bad else 0
 
 

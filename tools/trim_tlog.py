@@ -3,7 +3,8 @@
     python -m tools.trim_tlog SRC DST [--full-s 9] [--lpn-every 1]
 
 Kept verbatim (same timestamps, same packet bytes): every record of the first `--full-s`
-seconds (the default-stream rates are counted there) and, after that, every message the
+seconds (the default-stream rates are counted there) and of the 8 s after each
+SET_MESSAGE_INTERVAL (the delivered rates), and, elsewhere, every message the
 companion or the GCS sent, every HEARTBEAT, COMMAND_ACK, STATUSTEXT, PARAM_VALUE,
 AUTOPILOT_VERSION, HOME_POSITION, EXTENDED_SYS_STATE and LOCAL_POSITION_NED of the vehicle,
 every 4th ATTITUDE and every 5th POSITION_TARGET_LOCAL_NED (and every `--lpn-every`th
@@ -44,6 +45,10 @@ def trim(src: Path, dst: Path, full_s: float, lpn_every: int = 1) -> tuple[int, 
     records = read_tlog(src)
     t0 = records[0].t_s
     decimate = {**DECIMATE, "LOCAL_POSITION_NED": lpn_every}
+    # everything for 8 s after a SET_MESSAGE_INTERVAL: the delivered rates are measured there
+    intervals = [
+        r.t_s for r in records if r.msg.get_type() == "COMMAND_LONG" and r.msg.command == 511
+    ]
     seen: dict[str, int] = {}
     out = bytearray()
     kept = 0
@@ -51,6 +56,7 @@ def trim(src: Path, dst: Path, full_s: float, lpn_every: int = 1) -> tuple[int, 
         kind = r.msg.get_type()
         ids = (r.msg.get_srcSystem(), r.msg.get_srcComponent())
         keep = r.t_s - t0 < full_s or ids in INPUT_IDS or kind in KEEP - decimate.keys()
+        keep = keep or any(0.0 <= r.t_s - t <= 8.0 for t in intervals)
         if not keep and kind in decimate:
             seen[kind] = seen.get(kind, -1) + 1
             keep = seen[kind] % decimate[kind] == 0
