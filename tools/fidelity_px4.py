@@ -25,8 +25,7 @@ from genex_sitl.vehicle import Vehicle
 from tools.px4_response import accel_response
 
 DATA = Path(__file__).resolve().parents[1] / "tests/data"
-PX4_IDS = (1, 1)
-INPUT_IDS = frozenset({(1, 191), (255, 190)})
+INPUT_IDS = frozenset({(1, 191), (255, 190)})  # the companion and the GCS of the recordings
 STEP_S = 0.005
 OFFBOARD = POLICIES[Autopilot.PX4].custom_mode("OFFBOARD")
 POSCTL = POLICIES[Autopilot.PX4].custom_mode("POSCTL")
@@ -51,9 +50,19 @@ def inputs(records: list[Record]) -> list[Event]:
     return [Event(r.t_s - t0, r.msg) for r in records if _ids(r.msg) in INPUT_IDS]
 
 
+def px4_ids(records: list[Record]) -> tuple[int, int]:
+    """PX4's (system, component): the sender of the first PX4 HEARTBEAT (1/1 in the recordings,
+    N+1/1 for a stock instance N)."""
+    return next(
+        _ids(r.msg)
+        for r in records
+        if r.msg.get_type() == "HEARTBEAT" and r.msg.autopilot == 12 and _ids(r.msg)[1] == 1
+    )
+
+
 def real_outputs(records: list[Record]) -> list[Event]:
-    t0 = records[0].t_s
-    return [Event(r.t_s - t0, r.msg) for r in records if _ids(r.msg) == PX4_IDS]
+    t0, ids = records[0].t_s, px4_ids(records)
+    return [Event(r.t_s - t0, r.msg) for r in records if _ids(r.msg) == ids]
 
 
 def replay_config(records: list[Record]) -> VehicleConfig:
@@ -76,7 +85,8 @@ def replay_config(records: list[Record]) -> VehicleConfig:
 
 def replay(records: list[Record], cfg: VehicleConfig | None = None) -> list[Event]:
     """Feed the recording's inputs to a built-in PX4 vehicle booted at the recording's start."""
-    vehicle = Vehicle(Autopilot.PX4, cfg or replay_config(records), now_s=0.0)
+    sysid = px4_ids(records)[0]
+    vehicle = Vehicle(Autopilot.PX4, cfg or replay_config(records), now_s=0.0, system_id=sysid)
     vehicle.add_link(0)
     out: list[Event] = []
     # The HEARTBEATs go out at the recorded PX4's times: its 1 Hz phase (PX4's lockstep clock
@@ -211,11 +221,12 @@ def _rate(events: list[Event], kind: str, a: float, b: float) -> float:
 
 def _failsafe_delays(ins: list[Event], events: list[Event]) -> list[float]:
     """Seconds from the last setpoint (to us) before each "Failsafe activated"."""
+    sysids = {e.msg.get_srcSystem() for e in events if e.msg.get_type() == "HEARTBEAT"}
     sps = [
         e.t_s
         for e in ins
         if e.msg.get_type() == "SET_POSITION_TARGET_LOCAL_NED"
-        and e.msg.target_system in (0, 1)
+        and e.msg.target_system in (0, *sysids)
         and not e.msg.type_mask & (1 << 9)
         and e.msg.coordinate_frame in (1, 8)
     ]
