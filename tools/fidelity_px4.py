@@ -221,7 +221,9 @@ def _rate(events: list[Event], kind: str, a: float, b: float) -> float:
 
 def _failsafe_delays(ins: list[Event], events: list[Event]) -> list[float]:
     """Seconds from the last setpoint (to us) before each "Failsafe activated"."""
-    sysids = {e.msg.get_srcSystem() for e in events if e.msg.get_type() == "HEARTBEAT"}
+    # the vehicle's id: what most setpoints are addressed to (a few go to a stranger, 7)
+    targets = [e.msg.target_system for e in ins if e.msg.get_type() == "COMMAND_LONG"]
+    sysids = {max(set(targets), key=targets.count)} if targets else {1}
     sps = [
         e.t_s
         for e in ins
