@@ -7,10 +7,15 @@ Messages and the time go in, messages come out:
     outs += vehicle.tick(now_s)                 # advance physics, failsafes, streams
 
 Each `Out` carries a pymavlink message and the link it goes to (None: every link). No sockets,
-no clocks, no logging here: `genex_sitl.server` owns those. Per-flavor differences are looked up in
-`genex_sitl.flavors`; the autopilot-side controllers are in `genex_sitl.control`, the physics in
-`genex_sitl.dynamics`, the telemetry messages in `genex_sitl.telemetry`, the fence in
-`genex_sitl.fence`.
+no clocks, no logging here: `genex_sitl.server` owns those. This module holds the state, the
+entry points and `HANDLERS` (message type -> handler); the handlers and rules live in
+`genex_sitl.commands` (COMMAND_LONG/INT, parameters, fence, PING/TIMESYNC),
+`genex_sitl.setpoints` (SET_POSITION_TARGET_LOCAL_NED), `genex_sitl.modes` (modes, arming, the
+per-mode controllers) and `genex_sitl.ground` (per-step rules and failsafes). Per-flavor
+differences are fields of `genex_sitl.flavors.Flavor` (its `policy` is the row of
+`genex_companion.mavlink.autopilot.POLICIES` the companion uses too); the autopilot-side
+controllers are in `genex_sitl.control`, the physics in `genex_sitl.dynamics`, the telemetry
+messages in `genex_sitl.telemetry`, the fence in `genex_sitl.fence`.
 """
 
 from __future__ import annotations
