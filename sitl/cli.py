@@ -271,8 +271,8 @@ def main(argv: list[str] | None = None) -> int:
         if not args.quiet:
             h = cfg.home
             print(
-                f"genex-sitl: {autopilot.value} vehicle (system id {system_id}), model "
-                f"{cfg.model}, home "
+                f"genex-sitl: {autopilot.value} vehicle, model {cfg.model}, system id "
+                f"{system_id}, home "
                 f"{h.lat_deg:.7f},{h.lon_deg:.7f},{h.alt_m:.1f}"
                 f"{', signing on' if key else ''}",
                 file=sys.stderr,
