@@ -30,7 +30,9 @@ DEFAULT_MISSION = "config/missions/paper-2d-two.yaml"
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m tools.demo", description=__doc__.split("\n")[0])
+    ap = argparse.ArgumentParser(
+        prog="python -m tools.demo", description=__doc__.split("\n")[0]
+    )
     ap.add_argument("--autopilot", choices=("px4", "ardupilot"), default="px4")
     ap.add_argument("--mission", default=DEFAULT_MISSION)
     ap.add_argument("--out", default="out", help="output directory")
