@@ -1,7 +1,7 @@
 """genex-sitl: the built-in MAVLink vehicle, a PX4 or ArduPilot Copter stand-in.
 
 PX4 flavor: like PX4 SITL instance N (--instance, default 0), sends to UDP 127.0.0.1:14540+N
-from local port 14580+N as system id N+1 (a companion listens with udpin:0.0.0.0:14540).
+from local port 14580+N as system id N+1 (a companion listens with udpin:127.0.0.1:14540).
 ArduPilot flavor: like ArduPilot SITL, serves TCP 127.0.0.1:5760+10N as system id 1. Runs in
 real time until SIGINT/SIGTERM (or --duration). See docs/sitl.md.
 """

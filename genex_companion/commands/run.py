@@ -8,7 +8,7 @@ once when someone else changes the mode, on a disarm or a landing, holds on stal
 a guidance error, keeps reconnecting after a link loss (never resuming by itself), and on
 SIGTERM/SIGINT holds and exits 0. Logs are JSON lines unless stdout is a terminal.
 
-Connection URLs: udpin:0.0.0.0:14540 (PX4 SITL), tcp:127.0.0.1:5760 (ArduPilot SITL),
+Connection URLs: udpin:127.0.0.1:14540 (PX4 SITL), tcp:127.0.0.1:5760 (ArduPilot SITL),
 udpout:HOST:PORT, tcpin:HOST:PORT, serial:/dev/ttyACM0:921600. Defaults and every tunable:
 config/companion.yaml (docs/daemon.md, docs/safety.md).
 
@@ -63,7 +63,14 @@ def run(args: argparse.Namespace) -> int:
     from genex_companion.runtime import logs
     from genex_companion.runtime.config import ConfigError, load_config
     from genex_companion.runtime.daemon import Daemon
+    from genex_companion.runtime.flightplan import FlightPlanError, check_altitudes
 
+    if not Path(args.mission).exists():
+        return _error(
+            f"{args.mission}: cannot read the file (no such file): mount or install your mission "
+            "there (examples: config/missions/, in the container image /etc/genex-companion/"
+            "missions/)"
+        )
     try:
         mission = load_mission(args.mission)
         cfg = load_config(args.config).with_overrides(
@@ -72,6 +79,11 @@ def run(args: argparse.Namespace) -> int:
         parse_url(cfg.connection.url)
     except (MissionError, ConfigError, LinkUrlError) as exc:
         return _error(str(exc))
+    if mission.geodetic is None:  # a geodetic mission is checked once placed on the vehicle
+        try:
+            check_altitudes(mission, cfg)
+        except FlightPlanError as exc:
+            return _error(f"{mission.source}: {exc}")
     if args.tlog:
         try:
             Path(args.tlog).parent.mkdir(parents=True, exist_ok=True)
