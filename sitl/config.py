@@ -18,7 +18,7 @@ from genex_companion.files.jsonfile import load_json
 from genex_companion.files.yaml12 import load_yaml
 from genex_companion.mavlink.autopilot import Autopilot
 
-from .dynamics import MultirotorParams
+from .dynamics import FeedForwardParams, MultirotorParams
 from .params import ARDUPILOT_PARAMS, PX4_PARAMS
 
 MODELS = ("multirotor", "constant-speed-2d", "constant-speed-3d")
@@ -67,7 +67,9 @@ class FlavorConfig:
     attitude_ready_s: float  # arming in a non-position mode possible this long after boot
     takeoff_spool_s: float  # from NAV_TAKEOFF to lift-off
     rc_throttle: str = "center"  # ArduPilot manual-throttle modes: "center" holds, "low" sinks
-    offboard_min_stream_s: float = 1.0  # PX4: setpoints at > 2 Hz this long before OFFBOARD
+    # PX4: 0 = Commander's rule (one setpoint younger than COM_OF_LOSS_T); > 0 also wants
+    # setpoints at > 2 Hz for this long, the stricter rule of the PX4 docs
+    offboard_min_stream_s: float = 0.0
     params: dict[str, float] = field(default_factory=dict)
 
 
@@ -77,7 +79,8 @@ class VehicleConfig:
     constant_speed_m_s: float = 5.0
     home: Home = Home()
     heading_deg: float = 0.0
-    multirotor: MultirotorParams = field(default_factory=MultirotorParams)
+    multirotor: MultirotorParams = field(default_factory=MultirotorParams)  # ArduPilot
+    feedforward: FeedForwardParams = field(default_factory=FeedForwardParams)  # PX4 + SIH
     wind_ned_m_s: tuple[float, float, float] = (0.0, 0.0, 0.0)
     noise: Noise = Noise()
     physics_rate_hz: float = 200.0
@@ -184,8 +187,9 @@ def _flavor(F: Fields, fld: str, raw: Any, default: FlavorConfig,
     return replace(out, params=checked)
 
 
-_TOP_KEYS = {"model", "constant_speed_m_s", "home", "heading_deg", "multirotor", "wind_ned_m_s",
-             "noise", "physics_rate_hz", "px4", "ardupilot", "fence"}  # fmt: skip
+_TOP_KEYS = {"model", "constant_speed_m_s", "home", "heading_deg", "multirotor", "feedforward",
+             "wind_ned_m_s", "noise", "physics_rate_hz", "px4", "ardupilot",
+             "fence"}  # fmt: skip
 
 
 def parse_config(raw: Any, source: str = "vehicle config") -> VehicleConfig:
@@ -213,6 +217,11 @@ def parse_config(raw: Any, source: str = "vehicle config") -> VehicleConfig:
         m = _mapping(F, "multirotor", top["multirotor"], names)
         vals = {k: _number(F, f"multirotor.{k}", v, 0, 100) for k, v in m.items()}
         cfg = replace(cfg, multirotor=replace(cfg.multirotor, **vals))
+    if "feedforward" in top:
+        names = {f.name for f in fields(FeedForwardParams)}
+        m = _mapping(F, "feedforward", top["feedforward"], names)
+        vals = {k: _number(F, f"feedforward.{k}", v, 0, 100) for k, v in m.items()}
+        cfg = replace(cfg, feedforward=replace(cfg.feedforward, **vals))
     if "wind_ned_m_s" in top:
         w = top["wind_ned_m_s"]
         if not isinstance(w, list | tuple) or len(w) != 3:

@@ -100,8 +100,9 @@ class SitlServer:
         self.crashes = 0
 
     def _codec(self, link_id: int, datagrams: bool) -> MavCodec:
+        sysid = self.vehicle.system_id if self.vehicle is not None else 1
         return MavCodec(
-            1, 1, signing=self.signing, link_id=link_id, datagrams=datagrams,
+            sysid, 1, signing=self.signing, link_id=link_id, datagrams=datagrams,
             unsigned_allowed_ids=UNSIGNED_ALLOWED,
         )  # fmt: skip
 
