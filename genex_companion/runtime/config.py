@@ -3,7 +3,7 @@
 Every tunable of the runtime lives here with its unit in its name; the YAML file documents each
 one. A bad file gives one ConfigError naming the file, the field and what was expected.
 Sections: connection, engage, tick, telemetry, vehicle, speed, control, takeoff, brake, keepout,
-logging.
+tracking, monitor.
 """
 
 from __future__ import annotations
@@ -21,6 +21,7 @@ DEFAULT_CONFIG_PATH = Path(__file__).resolve().parents[2] / "config" / "companio
 ENGAGE_MODES = ("auto", "operator")
 SPEED_POLICIES = ("fit", "refuse")
 OBSTACLES_FROM = ("mission", "fence", "both")
+SETPOINT_MODES = ("reference", "accel")
 
 
 class ConfigError(ValueError):
@@ -197,6 +198,63 @@ class KeepoutConfig:
 
 
 @dataclass(frozen=True)
+class TrackingConfig:
+    """How the planned path is flown (docs/guidance.md#setpoints).
+
+    setpoint_mode: reference (position + velocity + acceleration setpoints along the planned
+    path: the autopilot's loops close the tracking, GENEX's acceleration is the feed-forward)
+    or accel (acceleration-only setpoints, GENEX closed on the measured state: the paper's
+    loop; needs an autopilot that delivers the acceleration it is asked for).
+    speedup_settle_s: reference mode: the speed-up line is V²/(2 accelerate) + V · this long.
+    speed_lead_m_s: the reference speed never runs more than this ahead of the vehicle's.
+    speed_integral_1_s: along-path speed correction (drag the autopilot leaves uncorrected),
+    at most speed_integral_max_fraction of the cruise speed.
+    feedforward_lead_s: the velocity direction and the curvature are taken this far ahead on the
+    path (the autopilot's loops lag).
+    min_handover_speed_fraction: at the end of the speed-up line the vehicle must be this fast
+    (fraction of the cruise speed), or it holds: it cannot reach the cruise speed.
+    runout_s: the path goes on this long past the destination along its final direction.
+    """
+
+    setpoint_mode: str = "reference"
+    speedup_settle_s: float = 1.0
+    speed_lead_m_s: float = 1.0
+    speed_integral_1_s: float = 0.5
+    speed_integral_max_fraction: float = 0.5
+    feedforward_lead_s: float = 0.15
+    min_handover_speed_fraction: float = 0.5
+    runout_s: float = 1.0
+
+
+@dataclass(frozen=True)
+class MonitorConfig:
+    """Bounds of every phase and of the flight (core/monitor.py; docs/safety.md).
+
+    max_path_distance_m: the vehicle may be this far from the planned path (speed-up and
+    GENEX phases). min_clearance_m: the flight's margin to every obstacle surface: a flight
+    that comes closer is stopped and never "complete" (the route is planned with
+    control.clearance_margin_m, larger). min_predicted_clearance_m / horizon_s: the
+    clearance predicted this far ahead from the measured state and the command.
+    phase_time_factor / phase_time_margin_s: a phase may last factor × its planned time +
+    margin. phase_distance_margin_m: the speed-up may run this far past its planned length,
+    the GENEX phase this far past the destination. takeoff_max_drift_m: horizontal drift
+    allowed while climbing; takeoff_max_overshoot_m: above the take-off altitude.
+    accel_window_s: the achieved acceleration is a velocity difference over >= this.
+    """
+
+    max_path_distance_m: float = 1.0
+    min_clearance_m: float = 0.1
+    min_predicted_clearance_m: float = 0.0
+    horizon_s: float = 0.5
+    phase_time_factor: float = 2.0
+    phase_time_margin_s: float = 10.0
+    phase_distance_margin_m: float = 2.0
+    takeoff_max_drift_m: float = 2.0
+    takeoff_max_overshoot_m: float = 1.5
+    accel_window_s: float = 0.2
+
+
+@dataclass(frozen=True)
 class CompanionConfig:
     connection: ConnectionConfig = field(default_factory=ConnectionConfig)
     engage: EngageConfig = field(default_factory=EngageConfig)
@@ -208,6 +266,8 @@ class CompanionConfig:
     takeoff: TakeoffConfig = field(default_factory=TakeoffConfig)
     brake: BrakeConfig = field(default_factory=BrakeConfig)
     keepout: KeepoutConfig = field(default_factory=KeepoutConfig)
+    tracking: TrackingConfig = field(default_factory=TrackingConfig)
+    monitor: MonitorConfig = field(default_factory=MonitorConfig)
     source: str = field(default="<defaults>", compare=False)
 
     def with_overrides(
@@ -239,6 +299,8 @@ _SECTIONS: dict[str, type] = {
     "takeoff": TakeoffConfig,
     "brake": BrakeConfig,
     "keepout": KeepoutConfig,
+    "tracking": TrackingConfig,
+    "monitor": MonitorConfig,
 }
 
 # (section.field) -> (test, what was expected). Numbers are also checked finite.
@@ -270,6 +332,20 @@ _RULES: dict[str, tuple[Any, str]] = {
         f"one of {', '.join(OBSTACLES_FROM)}",
     ),
     "keepout.fence_retries": (lambda v: v >= 0, "an integer >= 0"),
+    "tracking.setpoint_mode": (
+        lambda v: v in SETPOINT_MODES,
+        f"one of {', '.join(SETPOINT_MODES)}",
+    ),
+    "tracking.speedup_settle_s": (lambda v: v >= 0.0, _NONNEG),
+    "tracking.speed_integral_1_s": (lambda v: v >= 0.0, _NONNEG),
+    "tracking.speed_integral_max_fraction": (lambda v: 0.0 <= v <= 1.0, "a fraction in [0, 1]"),
+    "tracking.feedforward_lead_s": (lambda v: 0.0 <= v <= 2.0, "a number between 0 and 2"),
+    "tracking.min_handover_speed_fraction": (lambda v: 0.0 <= v <= 1.0, "a fraction in [0, 1]"),
+    "monitor.min_clearance_m": (lambda v: v >= 0.0, _NONNEG),
+    "monitor.min_predicted_clearance_m": (lambda v: math.isfinite(v), "a number"),
+    "monitor.phase_time_factor": (lambda v: v >= 1.0, "a number >= 1"),
+    "monitor.phase_time_margin_s": (lambda v: v >= 0.0, _NONNEG),
+    "monitor.phase_distance_margin_m": (lambda v: v >= 0.0, _NONNEG),
 }
 
 

@@ -1,9 +1,24 @@
 """The per-tick flight logic: (phase, time, trusted state) in, setpoint and event out (pure).
 
 Math frame inside (x east, y north, z up); setpoints leave in NED through genex_companion.frames.
+Every phase has a time and a distance limit (PHASE_LIMIT), and every state goes through the
+flight monitor (core/monitor.py: TRACKING_LOST, CLEARANCE_BREACH); each ends the flight in a
+hold.
 
+tracking.setpoint_mode `reference` (default, docs/guidance.md#setpoints):
+- ACCELERATING and GUIDING fly the plan's reference path (core/reference.py): position = the
+  path's point nearest the vehicle, velocity = v_ref · tangent, acceleration = v² · curvature
+  + the speed ramp (tangent and curvature taken feedforward_lead_s ahead), in one
+  SET_POSITION_TARGET_LOCAL_NED with position, velocity and acceleration (type_mask 3072).
+  v_ref ramps at accelerate_m_s2 to the cruise speed and never runs more than speed_lead_m_s ahead of the vehicle's own speed along
+  the path; a slow integral adds what the autopilot's speed loop leaves (drag). AT_SPEED at the
+  end of the speed-up line when faster than min_handover_speed_fraction · V (else PHASE_LIMIT);
+  ARRIVED when the vehicle's foot point passes the destination.
+
+tracking.setpoint_mode `accel` (acceleration-only setpoints, GENEX closed on the measured state):
 - TAKING_OFF: climb at takeoff.climb_speed_m_s with velocity setpoints (PX4; ArduPilot climbs on
   its own NAV_TAKEOFF and the runtime sends nothing); AIRBORNE within the altitude tolerance.
+  The same in both modes.
 - ACCELERATING: from hover along the start direction: a = min(accelerate, k (V - v·d)) along d,
   a PD term toward the line, the altitude hold. From `handover_speed_fraction` of V the command
   is blended linearly into the GUIDING command over `handover_blend_s`: no jump at the handover.
@@ -23,7 +38,13 @@ import numpy as np
 from genex_companion import frames
 from genex_companion.core.geometry import clearance_m, heading_pitch_rad, wrap_angle_rad
 from genex_companion.core.guidance import Guidance, GuidanceCommand
-from genex_companion.mavlink.autopilot import TYPE_MASK_ACCEL_ONLY, TYPE_MASK_VELOCITY_ONLY
+from genex_companion.core.monitor import TRACKING, FlightMonitor, MonitorLimits, Trip
+from genex_companion.mavlink.autopilot import (
+    TYPE_MASK_ACCEL_ONLY,
+    TYPE_MASK_VELOCITY_ONLY,
+    YAW_IGNORE_BIT,
+    YAW_RATE_IGNORE_BIT,
+)
 from genex_companion.mission import Mission
 from genex_companion.runtime.config import CompanionConfig
 from genex_companion.runtime.flightplan import FlightPlan
@@ -31,25 +52,53 @@ from genex_companion.runtime.statemachine import Event, State
 from genex_companion.runtime.telemetry import VehicleState
 
 Vec3 = tuple[float, float, float]
+# Position, velocity and acceleration all used, yaw and yaw rate ignored: PX4 runs its position
+# and velocity loops with the acceleration as feed-forward (trace: mask 0-style combinations),
+# ArduPilot GUIDED takes it as a position/velocity/acceleration target.
+TYPE_MASK_POS_VEL_ACCEL = YAW_IGNORE_BIT | YAW_RATE_IGNORE_BIT
+assert TYPE_MASK_POS_VEL_ACCEL == 3072
 
 
 @dataclass(frozen=True, slots=True)
 class Setpoint:
-    """One SET_POSITION_TARGET_LOCAL_NED: accel_only (m/s², type_mask 3135) or velocity_only
-    (m/s, 3527); value_ned in NED (x north, y east, z down), all three axes always set."""
+    """One SET_POSITION_TARGET_LOCAL_NED in NED (x north, y east, z down), all three axes set.
+
+    kind "accel": value_ned m/s², type_mask 3135. "velocity": value_ned m/s, 3527.
+    "pva": value_ned = position m, velocity_ned m/s, accel_ned m/s², type_mask 3072.
+    """
 
     kind: str
     value_ned: Vec3
+    velocity_ned: Vec3 | None = None
+    accel_ned: Vec3 | None = None
 
     def __post_init__(self) -> None:
         # The last gate before the wire: a NaN/inf (a guidance singularity, a bad state) raises
         # here, inside the per-tick step, so the runtime holds instead of sending it.
-        if not all(math.isfinite(x) for x in self.value_ned):
-            raise ValueError(f"non-finite {self.kind} setpoint {self.value_ned} (NED)")
+        parts = [self.value_ned, self.velocity_ned or (), self.accel_ned or ()]
+        if not all(math.isfinite(x) for part in parts for x in part):
+            raise ValueError(
+                f"non-finite {self.kind} setpoint {self.value_ned} {self.velocity_ned or ''} "
+                f"{self.accel_ned or ''} (NED)"
+            )
+        if self.kind == "pva" and (self.velocity_ned is None or self.accel_ned is None):
+            raise ValueError("a pva setpoint needs position, velocity and acceleration")
 
     @property
     def type_mask(self) -> int:
+        if self.kind == "pva":
+            return TYPE_MASK_POS_VEL_ACCEL
         return TYPE_MASK_ACCEL_ONLY if self.kind == "accel" else TYPE_MASK_VELOCITY_ONLY
+
+    @classmethod
+    def pva_enu(cls, p_enu: Vec3, v_enu: Vec3, a_enu: Vec3) -> Setpoint:
+        n = frames.enu_to_ned(np.asarray((p_enu, v_enu, a_enu), dtype=float))
+        return cls(
+            "pva",
+            (float(n[0, 0]), float(n[0, 1]), float(n[0, 2])),
+            (float(n[1, 0]), float(n[1, 1]), float(n[1, 2])),
+            (float(n[2, 0]), float(n[2, 1]), float(n[2, 2])),
+        )
 
     @classmethod
     def accel_enu(cls, a_enu: Vec3) -> Setpoint:
@@ -96,6 +145,7 @@ class FlightRecord:
     range_m: float = math.nan
     last_position_m: Vec3 | None = None
     reached_at_s: list[float | None] = field(default_factory=list)
+    stop_reason: str | None = None  # the bound that stopped the flight (PHASE_LIMIT, monitor)
 
 
 def saturate(normal: Vec3, extra: Vec3, max_h: float, max_v: float) -> tuple[Vec3, bool]:
@@ -139,8 +189,22 @@ class FlightController:
         self.mission = mission
         self.plan = plan
         self.cfg = cfg
+        self.mode = cfg.tracking.setpoint_mode
         self.guidance = Guidance(plan.waypoints, mission.obstacles, plan.guidance)
         self.record = FlightRecord(reached_at_s=[None] * len(plan.waypoints))
+        m = cfg.monitor
+        self.monitor = FlightMonitor(
+            plan.reference,
+            mission.obstacles,
+            plan.dim,
+            MonitorLimits(
+                max_path_distance_m=m.max_path_distance_m,
+                min_clearance_m=m.min_clearance_m,
+                min_predicted_clearance_m=m.min_predicted_clearance_m,
+                horizon_s=m.horizon_s,
+                accel_window_s=m.accel_window_s,
+            ),
+        )
         d = plan.direction
         self._dir3: Vec3 = (d[0], d[1], 0.0) if plan.dim == 2 else (d[0], d[1], d[2])
         self._line_origin: Vec3 | None = None
@@ -148,22 +212,239 @@ class FlightController:
         self._rest_since_s: float | None = None
         self._phase_start: dict[State, float] = {}
         self._prev_pos: Vec3 | None = None
+        self._takeoff_origin: Vec3 | None = None
+        self._last_accel: Vec3 = (0.0, 0.0, 0.0)  # the last acceleration sent (monitor)
+        self._v_ref_m_s: float | None = None  # reference mode: the speed along the path
+        self._v_int_m_s = 0.0  # reference mode: the along-path speed integral
+        self._last_now_s: float | None = None
 
     # --- per phase -------------------------------------------------------------------------
 
     def step(self, phase: State, now_s: float, state: VehicleState) -> TickResult:
         """The setpoint for `phase` at now_s [s] from a trusted state (math frame)."""
         self._phase_start.setdefault(phase, now_s)
+        flying = phase in (State.ACCELERATING, State.GUIDING)
+        trip = self.monitor.update(
+            now_s,
+            state.position_m,
+            state.velocity_m_s,
+            self._last_accel,
+            sample_time_s=state.time_boot_ms / 1000.0,
+            check_path=flying,
+        )
         self._track(state)
+        if trip is None and flying and self.plan.dim == 2:
+            trip = self._altitude_bound(now_s, state)
+        if trip is not None:
+            event = Event.TRACKING_LOST if trip.kind == TRACKING else Event.CLEARANCE_BREACH
+            return self._hold(event, trip.reason + "; braking and holding")
+        limit = self._phase_limit(phase, now_s, state)
+        if limit is not None:
+            return self._hold(Event.PHASE_LIMIT, limit)
+        result = self._phase_step(phase, now_s, state)
+        self._last_now_s = now_s
+        return result
+
+    def _phase_step(self, phase: State, now_s: float, state: VehicleState) -> TickResult:
         if phase is State.TAKING_OFF:
             return self._takeoff(state)
         if phase is State.ACCELERATING:
+            if self.mode == "reference":
+                return self._ref_accelerate(now_s, state)
             return self._accelerate(now_s, state)
         if phase is State.GUIDING:
+            if self.mode == "reference":
+                return self._ref_guide(now_s, state)
             return self._guide(now_s, state)
         if phase is State.BRAKING:
             return self._brake(now_s, state)
         return TickResult(HOLD_SETPOINT)
+
+    def _hold(self, event: Event, reason: str) -> TickResult:
+        self._last_accel = (0.0, 0.0, 0.0)
+        self.record.stop_reason = reason
+        return TickResult(HOLD_SETPOINT, event, reason)
+
+    # --- limits ----------------------------------------------------------------------------
+
+    def phase_time_limit_s(self, phase: State) -> float:
+        """How long `phase` may last [s]: factor × its planned time + margin (inf: unbounded
+        here; the take-off's time limit is takeoff.timeout_s, kept by the runtime)."""
+        m = self.cfg.monitor
+        planned = {
+            State.ACCELERATING: self.plan.speedup_time_s,
+            State.GUIDING: self.plan.guided_time_s,
+        }.get(phase)
+        if planned is None:
+            return math.inf
+        return m.phase_time_factor * planned + m.phase_time_margin_s
+
+    def _phase_limit(self, phase: State, now_s: float, state: VehicleState) -> str | None:
+        """Why the phase is beyond its time or distance limit, or None."""
+        m = self.cfg.monitor
+        p = state.position_m
+        if phase is State.TAKING_OFF:
+            if self._takeoff_origin is None:
+                self._takeoff_origin = p
+            o = self._takeoff_origin
+            drift = math.hypot(p[0] - o[0], p[1] - o[1])
+            if drift > m.takeoff_max_drift_m:
+                return (
+                    f"take-off: drifted {drift:.2f} m horizontally while climbing (limit "
+                    f"{m.takeoff_max_drift_m:g} m); holding"
+                )
+            over = p[2] - self.plan.takeoff_altitude_m
+            if over > m.takeoff_max_overshoot_m:
+                return (
+                    f"take-off: {over:.2f} m above the take-off altitude "
+                    f"{self.plan.takeoff_altitude_m:.1f} m (limit {m.takeoff_max_overshoot_m:g} m)"
+                    "; holding"
+                )
+            return None
+        if phase not in (State.ACCELERATING, State.GUIDING):
+            return None
+        elapsed = now_s - self._phase_start[phase]
+        limit_s = self.phase_time_limit_s(phase)
+        name = "speed-up" if phase is State.ACCELERATING else "GENEX phase"
+        ref = self.plan.reference
+        s = self.monitor.s_m
+        if elapsed > limit_s:
+            return (
+                f"{name}: {elapsed:.1f} s, beyond its limit of {limit_s:.1f} s (planned "
+                f"{self._planned_s(phase):.1f} s) at {state.speed_m_s:.2f} m/s, "
+                f"{s:.1f} m along the path; holding"
+            )
+        end = ref.s_handover_m if phase is State.ACCELERATING else ref.s_destination_m
+        if s > end + m.phase_distance_margin_m:
+            where = "the handover point" if phase is State.ACCELERATING else "the destination"
+            return (
+                f"{name}: {s - end:.2f} m past {where} along the path (limit "
+                f"{m.phase_distance_margin_m:g} m) at {state.speed_m_s:.2f} m/s, the cruise "
+                f"speed is {self.plan.cruise_speed_m_s:.2f} m/s; holding"
+            )
+        return None
+
+    def _planned_s(self, phase: State) -> float:
+        if phase is State.ACCELERATING:
+            return self.plan.speedup_time_s
+        return self.plan.guided_time_s
+
+    def _altitude_bound(self, now_s: float, state: VehicleState) -> Trip | None:
+        """2D missions: the path is horizontal, the altitude is held to the same bound."""
+        alt = self.plan.altitude_m
+        bound = self.cfg.monitor.max_path_distance_m
+        z = state.position_m[2]
+        if alt is not None and abs(z - alt) > bound:
+            return Trip(
+                TRACKING,
+                f"the vehicle is at {z:.2f} m, {abs(z - alt):.2f} m off the mission altitude "
+                f"{alt:g} m (bound {bound:g} m)",
+                now_s,
+            )
+        return None
+
+    # --- reference mode --------------------------------------------------------------------
+
+    def _ref_accelerate(self, now_s: float, state: VehicleState) -> TickResult:
+        if self.record.accelerating_started_s is None:
+            self.record.accelerating_started_s = now_s
+        ref = self.plan.reference
+        s = self.monitor.s_m
+        if s >= ref.s_handover_m:
+            v_along = self._along(state, s)
+            need = self.cfg.tracking.min_handover_speed_fraction * self.plan.cruise_speed_m_s
+            if v_along < need:
+                return self._hold(
+                    Event.PHASE_LIMIT,
+                    f"speed-up: {v_along:.2f} m/s at the handover point, below "
+                    f"{self.cfg.tracking.min_handover_speed_fraction:g} x the cruise speed "
+                    f"{self.plan.cruise_speed_m_s:.2f} m/s: the vehicle cannot reach the cruise "
+                    "speed (drag, tilt limit?); holding",
+                )
+            self.record.guiding_started_s = now_s
+            res = self._ref_setpoint(now_s, state, s)
+            return TickResult(
+                res.setpoint,
+                Event.AT_SPEED,
+                f"{v_along:.2f} m/s at the handover point, on the GENEX path",
+                accel_enu_m_s2=res.accel_enu_m_s2,
+            )
+        return self._ref_setpoint(now_s, state, s)
+
+    def _ref_guide(self, now_s: float, state: VehicleState) -> TickResult:
+        ref = self.plan.reference
+        s = self.monitor.s_m
+        if s >= ref.s_destination_m:
+            self._arrive(now_s, state)
+            return TickResult(
+                HOLD_SETPOINT,
+                Event.ARRIVED,
+                f"destination passed {self.record.miss_distance_m:.2f} m away",
+            )
+        return self._ref_setpoint(now_s, state, s)
+
+    def _along(self, state: VehicleState, s_m: float) -> float:
+        t = self.plan.reference.at(s_m).tangent
+        return sum(v * u for v, u in zip(state.velocity_m_s, t, strict=False))
+
+    def _ref_setpoint(self, now_s: float, state: VehicleState, s_m: float) -> TickResult:
+        """Position + velocity + acceleration at the vehicle's foot point on the path."""
+        tr, lim, c = self.cfg.tracking, self.cfg.vehicle, self.cfg.control
+        ref = self.plan.reference
+        speed = self.plan.cruise_speed_m_s
+        pt = ref.at(s_m)
+        t = pt.tangent
+        v_along = sum(v * u for v, u in zip(state.velocity_m_s, t, strict=False))
+        dt = 0.0 if self._last_now_s is None else min(max(now_s - self._last_now_s, 0.0), 0.1)
+        if self._v_ref_m_s is None:
+            self._v_ref_m_s = min(max(v_along, 0.0), speed)
+        # the reference speed ramps to the cruise speed and waits for the vehicle
+        ramp = min(speed, self._v_ref_m_s + c.accelerate_m_s2 * dt)
+        v_ref = max(0.0, min(ramp, max(v_along, 0.0) + tr.speed_lead_m_s))
+        a_along = (v_ref - self._v_ref_m_s) / dt if dt > 0.0 else 0.0
+        a_along = min(max(a_along, 0.0), c.accelerate_m_s2)
+        self._v_ref_m_s = v_ref
+        if v_ref >= speed and dt > 0.0:
+            # at cruise: what the autopilot's speed loop leaves (drag) is added slowly
+            i_max = tr.speed_integral_max_fraction * speed
+            self._v_int_m_s = min(
+                i_max, max(0.0, self._v_int_m_s + tr.speed_integral_1_s * (speed - v_along) * dt)
+            )
+        v_cmd = v_ref + self._v_int_m_s
+        # velocity direction and curvature taken lead_s ahead: the autopilot's loops lag
+        ahead = ref.at(s_m + max(v_along, 0.0) * tr.feedforward_lead_s)
+        tv = ahead.tangent
+        v_n = min(max(v_along, 0.0), 1.2 * speed)
+        normal = tuple(v_n * v_n * k for k in ahead.curvature_1_m)
+        along = tuple(a_along * u for u in t)
+        dim = self.plan.dim
+        if dim == 2:
+            alt = self.plan.altitude_m if self.plan.altitude_m is not None else state.position_m[2]
+            pos: Vec3 = (pt.position_m[0], pt.position_m[1], alt)
+            vel: Vec3 = (v_cmd * tv[0], v_cmd * tv[1], 0.0)
+            n3: Vec3 = (normal[0], normal[1], 0.0)
+            e3: Vec3 = (along[0], along[1], 0.0)
+        else:
+            pos = (pt.position_m[0], pt.position_m[1], pt.position_m[2])
+            vel = (v_cmd * tv[0], v_cmd * tv[1], v_cmd * tv[2])
+            n3 = (normal[0], normal[1], normal[2])
+            e3 = (along[0], along[1], along[2])
+        a, clipped = saturate(n3, e3, lim.max_accel_horizontal_m_s2, lim.max_accel_vertical_m_s2)
+        rec = self.record
+        if pt.waypoint_index > rec.waypoint_index:
+            for i in range(rec.waypoint_index, min(pt.waypoint_index, len(rec.reached_at_s))):
+                rec.reached_at_s[i] = now_s
+        rec.waypoint_index = pt.waypoint_index
+        wps = self.plan.waypoints
+        if pt.waypoint_index < len(wps):
+            rec.range_m = math.dist(state.position_m[:dim], wps[pt.waypoint_index].position_m)
+        rec.ticks += 1
+        rec.saturated_ticks += int(clipped)
+        rec.peak_accel_m_s2 = max(rec.peak_accel_m_s2, math.hypot(*a))
+        self._last_accel = a
+        return TickResult(Setpoint.pva_enu(pos, vel, a), accel_enu_m_s2=a)
+
+    # --- accel mode ------------------------------------------------------------------------
 
     def _takeoff(self, state: VehicleState) -> TickResult:
         c = self.cfg.takeoff
@@ -213,6 +494,7 @@ class FlightController:
         a_gen, gclipped, cmd = self._guided_accel(now_s, state)
         if w >= 1.0 or cmd.complete:
             self.record.guiding_started_s = now_s
+            self._last_accel = a_gen
             return TickResult(
                 Setpoint.accel_enu(a_gen),
                 Event.AT_SPEED,
@@ -313,6 +595,7 @@ class FlightController:
         rec.ticks += 1
         rec.saturated_ticks += int(clipped)
         rec.peak_accel_m_s2 = max(rec.peak_accel_m_s2, math.hypot(*a))
+        self._last_accel = a
         return TickResult(Setpoint.accel_enu(a), command=cmd, accel_enu_m_s2=a)
 
     def _track(self, state: VehicleState) -> None:
@@ -323,7 +606,13 @@ class FlightController:
         rec = self.record
         rec.min_clearance_m = min(rec.min_clearance_m, clearance_m(pd, self.mission.obstacles))
         rec.last_position_m = p
-        if self.guidance.waypoint_index >= len(self.plan.waypoints) - 1 and rec.arrived_s is None:
+        if self.mode == "reference":
+            last_leg = self.plan.reference.at(self.monitor.s_m).waypoint_index >= len(
+                self.plan.waypoints
+            ) - 1 and self.monitor.s_m > self.plan.reference.s_handover_m
+        else:
+            last_leg = self.guidance.waypoint_index >= len(self.plan.waypoints) - 1
+        if last_leg and rec.arrived_s is None:
             dest = self.plan.waypoints[-1].position_m
             prev = self._prev_pos[:dim] if self._prev_pos is not None else pd
             rec.miss_distance_m = min(rec.miss_distance_m, _segment_distance(dest, prev, pd))
@@ -339,6 +628,29 @@ class FlightController:
         rec.final_heading_error_deg = math.degrees(wrap_angle_rad(h - fh))
         if self.plan.dim == 3:
             rec.final_pitch_error_deg = math.degrees(pch - fp)
+
+    def summary_fields(self) -> dict:
+        """The monitor's part of the end summary: commanded and achieved peak acceleration,
+        path tracking, the closest obstacle (1-based) and what stopped the flight."""
+        mon, rec = self.monitor, self.record
+        c = mon.closest
+
+        def r(x: float) -> float | None:
+            return round(x, 3) if math.isfinite(x) else None
+
+        return {
+            "setpoint_mode": self.mode,
+            "commanded_peak_accel_m_s2": r(rec.peak_accel_m_s2),
+            "achieved_peak_accel_m_s2": r(mon.peak_achieved_accel_m_s2),
+            "max_path_distance_m": r(mon.max_path_distance_m),
+            "min_predicted_clearance_m": r(mon.min_predicted_clearance_m),
+            "closest_obstacle": c.obstacle,
+            "closest_obstacle_clearance_m": r(c.clearance_m),
+            "closest_obstacle_at_m": [round(x, 2) for x in c.position_m] if c.position_m else None,
+            "clearance_breached": mon.breached,
+            "clearance": mon.clearance_line(),
+            "stop_reason": rec.stop_reason,
+        }
 
     @property
     def distance_to_go_m(self) -> float:

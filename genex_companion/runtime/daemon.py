@@ -707,6 +707,8 @@ class Daemon:
         t_ms = int((self.clock() - self.t_boot) * 1000) & 0xFFFFFFFF
         if sp.kind == "accel":
             vals = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, x[0], x[1], x[2])
+        elif sp.kind == "pva":
+            vals = (*x, *sp.velocity_ned, *sp.accel_ned)
         else:
             vals = (0.0, 0.0, 0.0, x[0], x[1], x[2], 0.0, 0.0, 0.0)
         self._send(
@@ -985,6 +987,7 @@ class Daemon:
             ctrl
             and ctrl.record.arrived_s is not None
             and ctrl.record.miss_distance_m <= self.cfg.control.reach_tolerance_m
+            and not ctrl.monitor.breached  # never "complete" inside an obstacle's margin
         )
 
     def _exit_reason(self) -> str:
@@ -1024,6 +1027,7 @@ class Daemon:
             out["peak_accel_m_s2"] = _r(rec.peak_accel_m_s2)
             out["saturated_ticks"] = rec.saturated_ticks
             out["cruise_speed_m_s"] = _r(ctrl.plan.cruise_speed_m_s)
+            out.update(ctrl.summary_fields())
         plan = ctrl.plan if ctrl is not None else self.plan
         if plan is not None:
             out["route"] = [

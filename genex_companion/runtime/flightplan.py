@@ -7,7 +7,8 @@ with t_go = R/V the GENEX path does not depend on the speed and the command scal
 the speed at which the fly-out's peak command equals `guidance_accel_budget_m_s2` is the fastest
 speed that never saturates through a gate (core/simulator.speed_for_accel_limit). Policy `fit`
 flies at min(mission speed, that speed, max speed); policy `refuse` stops with that number when
-the mission's own speed is faster.
+the mission's own speed is faster. The checked fly-out, with the speed-up line before it and a
+run-out after it, is the reference path the vehicle is held to (core/reference.py).
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ from genex_companion.core.gates import gate_final_direction
 from genex_companion.core.geometry import clearance_m
 from genex_companion.core.guidance import GuidanceParams, Waypoint
 from genex_companion.core.planner import NoRouteError, plan_route
+from genex_companion.core.reference import ReferencePath, build_reference
 from genex_companion.core.simulator import fly, speed_for_accel_limit
 from genex_companion.mission import Mission
 from genex_companion.runtime.config import CompanionConfig
@@ -58,6 +60,9 @@ class FlightPlan:
     gates: tuple[tuple[int, int], ...]
     guidance: GuidanceParams
     speed_limited: bool
+    reference: ReferencePath
+    speedup_time_s: float
+    guided_time_s: float
 
 
 def takeoff_altitude_m(mission: Mission, cfg: CompanionConfig) -> float:
@@ -69,10 +74,25 @@ def takeoff_altitude_m(mission: Mission, cfg: CompanionConfig) -> float:
 
 
 def handover_distance_m(speed_m_s: float, cfg: CompanionConfig) -> float:
-    """Distance flown from hover to the end of the handover blend at `speed_m_s` [m]."""
+    """Length of the speed-up line from hover to the handover at `speed_m_s` [m].
+
+    reference mode: the ramp to V at control.accelerate_m_s2, then tracking.speedup_settle_s at
+    V (the autopilot's speed loop settles). accel mode: to the handover speed, then the blend.
+    """
     c = cfg.control
+    if cfg.tracking.setpoint_mode == "reference":
+        v = speed_m_s
+        return v * v / (2.0 * c.accelerate_m_s2) + v * cfg.tracking.speedup_settle_s
     v_h = c.handover_speed_fraction * speed_m_s
     return v_h * v_h / (2.0 * c.accelerate_m_s2) + v_h * c.handover_blend_s
+
+
+def speedup_time_s(speed_m_s: float, cfg: CompanionConfig) -> float:
+    """Planned duration of the speed-up from hover to the handover [s]."""
+    c = cfg.control
+    if cfg.tracking.setpoint_mode == "reference":
+        return speed_m_s / c.accelerate_m_s2 + cfg.tracking.speedup_settle_s
+    return c.handover_speed_fraction * speed_m_s / c.accelerate_m_s2 + c.handover_blend_s
 
 
 def _forced_waypoints(mission: Mission, start: Sequence[float]) -> tuple[Waypoint, ...]:
@@ -186,6 +206,16 @@ def prepare_flight(
             f"the start"
         )
     gates = tuple((w.gate.i + 1, w.gate.j + 1) for w in waypoints if w.gate is not None)
+    reference = build_reference(
+        p0[:dim],
+        handover,
+        check.position_m,
+        check.velocity_m_s,
+        check.accel_m_s2,
+        check.waypoint_index,
+        mission.destination.position_m,
+        runout_m=max(1.0, speed * cfg.tracking.runout_s),
+    )
     return FlightPlan(
         dim=dim,
         start_position_m=p0,
@@ -202,6 +232,9 @@ def prepare_flight(
         gates=gates,
         guidance=params,
         speed_limited=speed < mission_speed,
+        reference=reference,
+        speedup_time_s=speedup_time_s(speed, cfg),
+        guided_time_s=check.flight_time_s,
     )
 
 

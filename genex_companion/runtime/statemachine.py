@@ -52,6 +52,9 @@ class Event(enum.Enum):
     COMMAND_REJECTED = "command_rejected"  # a COMMAND_ACK refused, or no ACK after retries
     ENGAGE_TIMEOUT = "engage_timeout"
     GUIDANCE_ERROR = "guidance_error"  # an exception in the per-tick computation
+    PHASE_LIMIT = "phase_limit"  # take-off, speed-up or GENEX phase beyond its time/distance
+    TRACKING_LOST = "tracking_lost"  # the vehicle left the planned path's bound
+    CLEARANCE_BREACH = "clearance_breach"  # inside the margin of an obstacle, now or predicted
     LINK_LOST = "link_lost"
     LINK_UP = "link_up"
     SHUTDOWN = "shutdown"  # SIGTERM / SIGINT
@@ -90,6 +93,10 @@ TRANSITIONS: tuple[tuple[frozenset[State], Event, State, Action], ...] = (
     (ENGAGED, E.DISARMED, S.ABORTED, A.RELEASE),
     (ENGAGED, E.LANDED, S.ABORTED, A.RELEASE),
     (ENGAGED, E.COMMAND_REJECTED, S.ABORTED, A.HOLD),
+    # the flight's own bounds (control.py, core/monitor.py): brake and hold
+    (ENGAGED, E.PHASE_LIMIT, S.ABORTED, A.HOLD),
+    (ENGAGED, E.TRACKING_LOST, S.ABORTED, A.HOLD),
+    (ENGAGED, E.CLEARANCE_BREACH, S.ABORTED, A.HOLD),
     # the link
     (ENGAGED | {S.CONNECTING, S.WAITING_ENGAGE}, E.LINK_LOST, S.LINK_LOST, A.RELEASE),
     (frozenset({S.LINK_LOST}), E.LINK_UP, S.CONNECTING, A.NONE),

@@ -1,0 +1,185 @@
+"""The flight monitor: is the vehicle where the plan said, and will it stay clear? (pure)
+
+Fed every trusted state (time passed in), it keeps:
+- the distance of the vehicle from the planned path (core/reference.ReferencePath),
+- the clearance now (and the nearest obstacle), and the clearance predicted `horizon_s` ahead
+  from the measured position and velocity and the commanded acceleration,
+- the achieved acceleration, from the telemetry's velocity over at least `accel_window_s`
+  (a finite difference over one 50 Hz sample would turn centimetres per second of noise into
+  metres per second squared).
+`update` returns a Trip the first time a bound is left; the runtime then brakes and holds. A
+flight whose measured path came closer than `min_clearance_m` to an obstacle (or inside one) is
+recorded as such whatever happened next: it is never "complete".
+Math frame (x east, y north, z up); 2D missions use the horizontal components.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from genex_companion.core.geometry import Obstacle, surface_distance_m
+from genex_companion.core.reference import ReferencePath
+
+TRACKING, CLEARANCE = "tracking", "clearance"
+
+
+@dataclass(frozen=True)
+class MonitorLimits:
+    """max_path_distance_m: the vehicle may be this far from the planned path [m].
+    min_clearance_m: the flight's margin to every obstacle surface [m].
+    min_predicted_clearance_m: bound on the clearance predicted horizon_s [s] ahead [m].
+    accel_window_s: the achieved acceleration is a velocity difference over >= this [s]."""
+
+    max_path_distance_m: float = 1.0
+    min_clearance_m: float = 0.1
+    min_predicted_clearance_m: float = 0.0
+    horizon_s: float = 0.5
+    accel_window_s: float = 0.2
+
+
+@dataclass(frozen=True)
+class Trip:
+    """A bound left: kind is TRACKING or CLEARANCE; reason is one line for the operator."""
+
+    kind: str
+    reason: str
+    t_s: float
+
+
+@dataclass
+class Closest:
+    """The closest the measured path came to any obstacle: clearance_m (negative inside),
+    obstacle (1-based, as in the mission file), where and when."""
+
+    clearance_m: float = math.inf
+    obstacle: int | None = None
+    position_m: tuple[float, ...] | None = None
+    t_s: float | None = None
+
+
+class FlightMonitor:
+    """One flight's monitor. `update` per trusted state; `tripped` once a bound was left."""
+
+    def __init__(
+        self,
+        path: ReferencePath | None,
+        obstacles: Sequence[Obstacle],
+        dim: int,
+        limits: MonitorLimits,
+    ) -> None:
+        self.path = path
+        self.obstacles = tuple(obstacles)
+        self.dim = dim
+        self.limits = limits
+        self.closest = Closest()
+        self.min_predicted_clearance_m = math.inf
+        self.max_path_distance_m = 0.0
+        self.path_distance_m = math.nan
+        self.s_m = 0.0  # the vehicle's foot point on the path (arc length)
+        self.peak_achieved_accel_m_s2 = 0.0
+        self.tripped: Trip | None = None
+        self._velocities: deque[tuple[float, tuple[float, ...]]] = deque()
+        self._last_sample_s: float | None = None
+
+    @property
+    def breached(self) -> bool:
+        """The measured path came within min_clearance_m of an obstacle (or went inside)."""
+        return self.closest.clearance_m < self.limits.min_clearance_m
+
+    def clearance_line(self) -> str:
+        c = self.closest
+        if c.obstacle is None:
+            return "no obstacles"
+        ob = self.obstacles[c.obstacle - 1]
+        where = "inside" if c.clearance_m < 0.0 else "from"
+        return (
+            f"{abs(c.clearance_m):.2f} m {where} obstacle {c.obstacle} (centre "
+            f"{_fmt(ob.center_m)}, radius {ob.radius_m:g} m) at {_fmt(c.position_m or ())}"
+        )
+
+    def update(
+        self,
+        t_s: float,
+        position_m: Sequence[float],
+        velocity_m_s: Sequence[float],
+        accel_cmd_m_s2: Sequence[float] | None = None,
+        *,
+        sample_time_s: float | None = None,
+        check_path: bool = True,
+    ) -> Trip | None:
+        """One trusted state at t_s [s]. sample_time_s: the autopilot's sample time (a repeated
+        one, an extrapolated state, is not used for the achieved acceleration). check_path:
+        hold the vehicle to the planned path (off while taking off and braking)."""
+        lim, d = self.limits, self.dim
+        p = tuple(float(x) for x in position_m[:d])
+        v = tuple(float(x) for x in velocity_m_s[:d])
+        if sample_time_s is not None and sample_time_s != self._last_sample_s:
+            self._last_sample_s = sample_time_s
+            self._achieved(sample_time_s, v)
+        trip: Trip | None = None
+        clear, k = self._clearance(p)
+        if clear < self.closest.clearance_m:
+            self.closest = Closest(clear, k, p, t_s)
+        if clear < lim.min_clearance_m:
+            trip = Trip(CLEARANCE, f"the vehicle is {self.clearance_line()}, inside the flight's "
+                        f"margin of {lim.min_clearance_m:g} m", t_s)  # fmt: skip
+        a = tuple(accel_cmd_m_s2[:d]) if accel_cmd_m_s2 is not None else (0.0,) * d
+        pred, kp, tau = self._predicted(p, v, a)
+        self.min_predicted_clearance_m = min(self.min_predicted_clearance_m, pred)
+        if trip is None and pred < lim.min_predicted_clearance_m:
+            trip = Trip(CLEARANCE, f"clearance predicted {tau:.2f} s ahead is {pred:.2f} m from "
+                        f"obstacle {kp} (bound {lim.min_predicted_clearance_m:g} m) at "
+                        f"{math.hypot(*v):.2f} m/s", t_s)  # fmt: skip
+        if check_path and self.path is not None:
+            speed = math.hypot(*v)
+            pr = self.path.project(p, self.s_m, 1.0, 1.0 + 2.0 * speed)
+            self.s_m, self.path_distance_m = pr.s_m, pr.distance_m
+            self.max_path_distance_m = max(self.max_path_distance_m, pr.distance_m)
+            if trip is None and pr.distance_m > lim.max_path_distance_m:
+                trip = Trip(TRACKING, f"the vehicle is {pr.distance_m:.2f} m from the planned "
+                            f"path (bound {lim.max_path_distance_m:g} m) at {_fmt(p)}, "
+                            f"{pr.s_m:.1f} m along it", t_s)  # fmt: skip
+        if trip is not None and self.tripped is None:
+            self.tripped = trip
+            return trip
+        return None
+
+    def _clearance(self, p: tuple[float, ...]) -> tuple[float, int | None]:
+        best, k = math.inf, None
+        for i, ob in enumerate(self.obstacles):
+            c = surface_distance_m(p, ob)
+            if c < best:
+                best, k = c, i + 1
+        return best, k
+
+    def _predicted(self, p, v, a) -> tuple[float, int | None, float]:
+        """Smallest clearance over the next horizon_s at p + v τ + a τ²/2 (5 points)."""
+        best, k, when = math.inf, None, 0.0
+        h = self.limits.horizon_s
+        for j in range(1, 6):
+            tau = h * j / 5.0
+            q = tuple(
+                pi + vi * tau + 0.5 * ai * tau * tau for pi, vi, ai in zip(p, v, a, strict=True)
+            )
+            c, i = self._clearance(q)
+            if c < best:
+                best, k, when = c, i, tau
+        return best, k, when
+
+    def _achieved(self, t_s: float, v: tuple[float, ...]) -> None:
+        q = self._velocities
+        q.append((t_s, v))
+        w = self.limits.accel_window_s
+        while len(q) > 2 and t_s - q[1][0] >= w:
+            q.popleft()
+        t0, v0 = q[0]
+        if t_s - t0 >= w:
+            a = math.dist(v, v0) / (t_s - t0)
+            self.peak_achieved_accel_m_s2 = max(self.peak_achieved_accel_m_s2, a)
+
+
+def _fmt(p: Sequence[float]) -> str:
+    return "(" + ", ".join(f"{x:.2f}" for x in p) + ")"
