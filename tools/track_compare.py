@@ -9,8 +9,8 @@ daemon's phase sequence from hover. Judged from the vehicle's ground truth.
     .venv/bin/python -m tools.track_compare [--autopilot px4|ardupilot] [--mode reference|accel]
         [--drag K] [--lag S] [--no-comp] [--mission NAME ...]
 
---drag K: linear drag [1/s] (quadratic drag off); --no-comp: the autopilot does not learn the
-drag (PX4 SIH: the acceleration setpoint is feed-forward); --lag S: thrust response lag [s].
+--drag K: linear drag [1/s] (ArduPilot: quadratic drag off); --lag S: thrust response lag [s];
+--no-comp: ArduPilot's model does not learn the drag.
 """
 
 from __future__ import annotations
@@ -92,7 +92,15 @@ class Link:
 
 
 def vehicle_config(drag: float | None, lag: float | None, comp: bool) -> VehicleConfig:
+    """The built-in vehicle's defaults; --drag / --lag change the PX4 model's feed-forward
+    response (as genex-sitl --drag/--lag do) and ArduPilot's multirotor model."""
     cfg = VehicleConfig()
+    ff = cfg.feedforward
+    if drag is not None:
+        ff = dataclasses.replace(ff, drag_per_s=drag)
+    if lag is not None:
+        ff = dataclasses.replace(ff, lag_s=lag)
+    cfg = dataclasses.replace(cfg, feedforward=ff)
     mp = cfg.multirotor
     if drag is not None:
         mp = dataclasses.replace(mp, drag_linear_per_s=drag, drag_quadratic_per_m=0.0)

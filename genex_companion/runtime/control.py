@@ -10,8 +10,8 @@ tracking.setpoint_mode `reference` (default, docs/guidance.md#setpoints):
   path's point nearest the vehicle, velocity = v_ref · tangent, acceleration = v² · curvature
   + the speed ramp (tangent and curvature taken feedforward_lead_s ahead), in one
   SET_POSITION_TARGET_LOCAL_NED with position, velocity and acceleration (type_mask 3072).
-  v_ref ramps at accelerate_m_s2 to the cruise speed and never runs more than speed_lead_m_s ahead of the vehicle's own speed along
-  the path; a slow integral adds what the autopilot's speed loop leaves (drag). AT_SPEED at the
+  v_ref ramps at accelerate_m_s2 to the cruise speed and never runs more than speed_lead_m_s
+X AT_SPEED at the
   end of the speed-up line when faster than min_handover_speed_fraction · V (else PHASE_LIMIT);
   ARRIVED when the vehicle's foot point passes the destination.
 
@@ -215,7 +215,7 @@ class FlightController:
         self._takeoff_origin: Vec3 | None = None
         self._last_accel: Vec3 = (0.0, 0.0, 0.0)  # the last acceleration sent (monitor)
         self._v_ref_m_s: float | None = None  # reference mode: the speed along the path
-        self._v_int_m_s = 0.0  # reference mode: the along-path speed integral
+        self._drag_1_s = 0.0  # reference mode: the drag learned from the speed error
         self._last_now_s: float | None = None
 
     # --- per phase -------------------------------------------------------------------------
@@ -404,19 +404,22 @@ class FlightController:
         a_along = (v_ref - self._v_ref_m_s) / dt if dt > 0.0 else 0.0
         a_along = min(max(a_along, 0.0), c.accelerate_m_s2)
         self._v_ref_m_s = v_ref
-        if v_ref >= speed and dt > 0.0:
-            # at cruise: what the autopilot's speed loop leaves (drag) is added slowly
-            i_max = tr.speed_integral_max_fraction * speed
-            self._v_int_m_s = min(
-                i_max, max(0.0, self._v_int_m_s + tr.speed_integral_1_s * (speed - v_along) * dt)
+        if v_along > 0.5 and dt > 0.0:
+            # Drag the autopilot leaves to its velocity integrator (PX4 + SIH: ~1 m/s² per m/s)
+            # is learned here and fed forward along the path's tangent: an integrator fixed in
+            # the local frame needs seconds to follow a turn, this one turns with the path.
+            err = v_ref - v_along
+            self._drag_1_s = min(
+                tr.max_drag_estimate_1_s,
+                max(0.0, self._drag_1_s + tr.drag_estimate_gain_1_m2 * err * v_along * dt),
             )
-        v_cmd = v_ref + self._v_int_m_s
+        v_cmd = v_ref
         # velocity direction and curvature taken lead_s ahead: the autopilot's loops lag
         ahead = ref.at(s_m + max(v_along, 0.0) * tr.feedforward_lead_s)
         tv = ahead.tangent
         v_n = min(max(v_along, 0.0), 1.2 * speed)
         normal = tuple(v_n * v_n * k for k in ahead.curvature_1_m)
-        along = tuple(a_along * u for u in t)
+        along = tuple((a_along + self._drag_1_s * max(v_along, 0.0)) * u for u in tv)
         dim = self.plan.dim
         if dim == 2:
             alt = self.plan.altitude_m if self.plan.altitude_m is not None else state.position_m[2]
