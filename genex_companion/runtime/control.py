@@ -315,8 +315,13 @@ class FlightController:
                 f"{s:.1f} m along the path; holding"
             )
         end = ref.s_handover_m if phase is State.ACCELERATING else ref.s_destination_m
+        if phase is State.ACCELERATING and self.mode == "accel":
+            # the handover comes by speed, where the vehicle's response puts it
+            end *= m.phase_time_factor
         if s > end + m.phase_distance_margin_m:
-            where = "the handover point" if phase is State.ACCELERATING else "the destination"
+            where = "the destination"
+            if phase is State.ACCELERATING:
+                where = "the handover point" if self.mode == "reference" else "its limit"
             return (
                 f"{name}: {s - end:.2f} m past {where} along the path (limit "
                 f"{m.phase_distance_margin_m:g} m) at {state.speed_m_s:.2f} m/s, the cruise "

@@ -1,0 +1,107 @@
+"""Judge a flight from the autopilot's own LOCAL_POSITION_NED in a tlog (development tool).
+
+    .venv/bin/python -m tools.judge_tlog MISSION.yaml FLIGHT.tlog [--system-id N] [--json]
+
+The daemon's --tlog records both directions; only LOCAL_POSITION_NED from the autopilot
+(system id N, component 1) is used: what the autopilot believes, not what the daemon believes.
+Figures: closest approach to the destination (interpolated between samples), the heading and
+pitch error of the velocity there, the smallest clearance to every obstacle surface and which
+obstacle, the speed-up start to closest-approach time. Pass/fail with the acceptance bounds:
+destination within 0.5 m, clearance above 0.1 m, heading (and pitch in 3D) within 2 degrees.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+
+import numpy as np
+from pymavlink import mavutil
+
+from genex_companion import frames
+from genex_companion.core.geometry import heading_pitch_rad, wrap_angle_rad
+from genex_companion.core.simulator import clearance_along
+from genex_companion.mission import load_mission
+
+MISS_M, CLEARANCE_M, ANGLE_DEG = 0.5, 0.1, 2.0
+
+
+def positions(path: str, system_id: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(t_s, position ENU, velocity ENU) of the autopilot's LOCAL_POSITION_NED samples."""
+    conn = mavutil.mavlink_connection(path, dialect="common")
+    t, p, v = [], [], []
+    while (m := conn.recv_match(type="LOCAL_POSITION_NED")) is not None:
+        if m.get_srcSystem() != system_id or m.get_srcComponent() != 1:
+            continue
+        t.append(m.time_boot_ms / 1000.0)
+        p.append((m.x, m.y, m.z))
+        v.append((m.vx, m.vy, m.vz))
+    conn.close()
+    if not t:
+        raise SystemExit(f"{path}: no LOCAL_POSITION_NED from system {system_id}")
+    return np.asarray(t), frames.ned_to_enu(np.asarray(p)), frames.ned_to_enu(np.asarray(v))
+
+
+def judge(mission_path: str, tlog: str, system_id: int = 1) -> dict:
+    mission = load_mission(mission_path)
+    dim = mission.dim
+    t, p, v = positions(tlog, system_id)
+    dest = np.asarray(mission.destination.position_m)
+    # closest approach on the segments between samples
+    a, b = p[:-1, :dim], p[1:, :dim]
+    ab = b - a
+    den = np.einsum("ij,ij->i", ab, ab)
+    w = np.clip(np.einsum("ij,ij->i", dest - a, ab) / np.where(den > 0, den, 1.0), 0.0, 1.0)
+    d = np.linalg.norm(a + w[:, None] * ab - dest, axis=1)
+    k = int(np.argmin(d))
+    vel = (1.0 - w[k]) * v[k, :dim] + w[k] * v[k + 1, :dim]
+    h, pch = heading_pitch_rad(vel)
+    fh, fp = heading_pitch_rad(mission.destination.direction)
+    clear = clearance_along(p[:, :dim], mission.obstacles)
+    j = int(np.argmin(clear)) if len(mission.obstacles) else 0
+    per = [
+        float(np.min(np.linalg.norm(p[:, : ob.dim] - np.asarray(ob.center_m), axis=1)))
+        - ob.radius_m
+        for ob in mission.obstacles
+    ]
+    nearest = int(np.argmin(per)) + 1 if per else None
+    moving = np.nonzero(np.linalg.norm(v[:, :2], axis=1) > 0.3)[0]
+    out = {
+        "mission": mission.name,
+        "tlog": tlog,
+        "samples": len(t),
+        "miss_m": round(float(d[k]), 3),
+        "heading_error_deg": round(math.degrees(wrap_angle_rad(h - fh)), 2),
+        "pitch_error_deg": round(math.degrees(pch - fp), 2) if dim == 3 else None,
+        "min_clearance_m": round(float(clear[j]), 3) if per else None,
+        "closest_obstacle": nearest,
+        "closest_at_m": [round(float(x), 2) for x in p[j, :dim]] if per else None,
+        "speed_at_destination_m_s": round(float(np.linalg.norm(vel)), 2),
+        "flight_time_s": round(float(t[k] - t[moving[0]]), 1) if len(moving) else None,
+    }
+    ok = out["miss_m"] <= MISS_M and abs(out["heading_error_deg"]) <= ANGLE_DEG
+    ok = ok and (out["min_clearance_m"] is None or out["min_clearance_m"] > CLEARANCE_M)
+    ok = ok and (dim == 2 or abs(out["pitch_error_deg"]) <= ANGLE_DEG)
+    out["pass"] = bool(ok)
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("mission")
+    ap.add_argument("tlog")
+    ap.add_argument("--system-id", type=int, default=1)
+    ap.add_argument("--json", action="store_true")
+    args = ap.parse_args(argv)
+    r = judge(args.mission, args.tlog, args.system_id)
+    if args.json:
+        print(json.dumps(r))
+    else:
+        print(" ".join(f"{k}={v}" for k, v in r.items() if k != "tlog"))
+    return 0 if r["pass"] else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
