@@ -1,15 +1,18 @@
-"""The per-tick flight logic, flown in memory against a lagged point mass (no sockets)."""
+"""The per-tick flight logic, flown in memory (no sockets): acceleration mode against a lagged
+point mass; reference mode against the built-in vehicle's PX4 and ArduPilot models."""
 
 from __future__ import annotations
 
 import itertools
 import math
+from dataclasses import replace
+from pathlib import Path
 
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from genex_companion.core.geometry import clearance_m
+from genex_companion.core.geometry import Obstacle, clearance_m
 from genex_companion.mission import load_mission
 from genex_companion.runtime.config import CompanionConfig
 from genex_companion.runtime.control import FlightController, Setpoint, saturate
@@ -18,6 +21,8 @@ from genex_companion.runtime.statemachine import Event, State
 from genex_companion.runtime.telemetry import VehicleState
 
 MISSIONS = "config/missions"
+_DEFAULT = CompanionConfig()
+ACCEL = replace(_DEFAULT, tracking=replace(_DEFAULT.tracking, setpoint_mode="accel"))
 NEXT = {
     Event.AIRBORNE: State.ACCELERATING,
     Event.AT_SPEED: State.GUIDING,
@@ -80,7 +85,7 @@ class LaggedPointMass:
 
 
 def fly_in_memory(mission_file: str, rate_hz: float = 50.0):
-    cfg = CompanionConfig()
+    cfg = ACCEL
     mission = load_mission(f"{MISSIONS}/{mission_file}")
     plan = prepare_flight(mission, (0.0, 0.0, 0.0), cfg)
     ctrl = FlightController(mission, plan, cfg)
@@ -149,7 +154,7 @@ def test_braking_uses_velocity_zero_setpoints():
 
 def test_guidance_never_returns_nan_for_a_nan_state():
     # GIVEN a controller in GUIDING WHEN a non-finite state reaches it (a filter bug)
-    cfg = CompanionConfig()
+    cfg = ACCEL
     mission = load_mission(f"{MISSIONS}/paper-2d-two.yaml")
     ctrl = FlightController(mission, prepare_flight(mission, (0, 0, 0), cfg), cfg)
     bad = VehicleState((0.0, math.nan, 10.0), (0.0, 3.0, 0.0), 0.0, 0)
@@ -162,7 +167,7 @@ def test_guidance_never_returns_nan_for_a_nan_state():
 def test_a_non_finite_command_never_becomes_a_setpoint(monkeypatch):
     # GIVEN a controller in GUIDING whose guidance produces NaN from a finite state (a
     # singularity; saturate() passes NaN through, since NaN > limit is False)
-    cfg = CompanionConfig()
+    cfg = ACCEL
     mission = load_mission(f"{MISSIONS}/paper-2d-two.yaml")
     ctrl = FlightController(mission, prepare_flight(mission, (0, 0, 0), cfg), cfg)
     real = FlightController._guided_accel
@@ -192,3 +197,110 @@ def test_terminal_fade_scales_the_last_half_second_of_the_final_leg():
     # AND earlier, or with the fade off, it is untouched
     assert _faded(cmd(2.0), 0.5) == ((2.0, -4.0), False)
     assert _faded(cmd(0.1), 0.0) == ((2.0, -4.0), False)
+
+
+# --- reference mode ------------------------------------------------------------------------
+
+MISSION_FILES = sorted(p.name for p in Path(MISSIONS).glob("*.yaml"))
+# Acceptance bounds, judged from the vehicle's ground truth.
+MISS_M, CLEAR_M, ANGLE_DEG = 0.5, 0.1, 2.0
+
+
+def test_reference_setpoints_carry_position_velocity_and_acceleration_in_ned():
+    # GIVEN a position, velocity and acceleration in the math frame (x east, y north, z up)
+    sp = Setpoint.pva_enu((1.0, 2.0, 3.0), (4.0, 5.0, 6.0), (0.1, 0.2, 0.3))
+    # THEN all three leave in NED with the mask that uses them all and ignores yaw (3072)
+    assert sp.kind == "pva" and sp.type_mask == 3072
+    assert sp.value_ned == (2.0, 1.0, -3.0)
+    assert sp.velocity_ned == (5.0, 4.0, -6.0) and sp.accel_ned == (0.2, 0.1, -0.3)
+    # AND a non-finite part never becomes a setpoint
+    with pytest.raises(ValueError, match="non-finite"):
+        Setpoint.pva_enu((0.0, 0.0, 0.0), (math.nan, 0.0, 0.0), (0.0, 0.0, 0.0))
+
+
+@pytest.mark.parametrize(
+    "autopilot,drag",
+    [("px4", None), ("px4", 0.0), ("ardupilot", None)],
+    ids=["px4-default-drag", "px4-no-drag", "ardupilot"],
+)
+@pytest.mark.parametrize("mission_file", MISSION_FILES)
+def test_reference_mode_flies_every_shipped_mission_on_the_built_in_vehicle(
+    mission_file, autopilot, drag
+):
+    # GIVEN the built-in vehicle in memory (PX4: feed-forward acceleration, drag, lag and
+    # PX4's position/velocity loops; ArduPilot: its shaped multirotor) and the default config
+    from genex_companion.mavlink.autopilot import Autopilot
+    from tools.track_compare import MISSIONS as DIR
+    from tools.track_compare import fly, vehicle_config
+
+    # WHEN the controller flies the mission from the ground (take-off, speed-up, GENEX, brake)
+    r = fly(DIR / mission_file, Autopilot(autopilot), CompanionConfig(),
+            vehicle_config(drag, None, True))  # fmt: skip
+    # THEN it completes, and by the ground truth it passes the destination within 0.5 m with
+    # the destination's heading (and pitch) within 2 deg, more than 0.1 m from every obstacle
+    assert r["end"] == "complete", r["reason"]
+    assert r["miss_m"] < MISS_M
+    assert abs(r["heading_err_deg"]) < ANGLE_DEG and abs(r["pitch_err_deg"]) < ANGLE_DEG
+    assert r["min_clearance_m"] > CLEAR_M
+    # AND the monitor saw what the truth saw: no breach, the path held within its bound
+    assert not r["summary"]["clearance_breached"] and r["summary"]["stop_reason"] is None
+    assert r["max_track_m"] < CompanionConfig().monitor.max_path_distance_m
+
+
+def test_a_vehicle_that_cannot_reach_the_cruise_speed_holds_within_the_speed_up_limits():
+    # GIVEN the PX4 model with ten times the fitted drag: it cannot fly the cruise speed
+    from genex_companion.mavlink.autopilot import Autopilot
+    from tools.track_compare import MISSIONS as DIR
+    from tools.track_compare import fly, vehicle_config
+
+    cfg = CompanionConfig()
+    r = fly(DIR / "paper-2d-two.yaml", Autopilot.PX4, cfg, vehicle_config(12.0, None, True))
+    # THEN the flight ends aborted by the speed-up's limit, naming the reason
+    assert r["end"] == "aborted"
+    assert r["reason"].startswith("speed-up:") and "holding" in r["reason"]
+    # AND never a fly-away: the vehicle stayed near the start, never reached the gate
+    assert r["miss_m"] > 10.0
+    assert r["min_clearance_m"] > 5.0
+
+
+def test_accel_mode_on_the_px4_model_holds_instead_of_flying_away():
+    # GIVEN acceleration-only setpoints on the fitted PX4 model: the speed-up balances the drag
+    # below the handover speed (what real PX4 did: 284 s, 412 m north)
+    from genex_companion.mavlink.autopilot import Autopilot
+    from tools.track_compare import MISSIONS as DIR
+    from tools.track_compare import fly, vehicle_config
+
+    r = fly(DIR / "paper-2d-two.yaml", Autopilot.PX4, ACCEL, vehicle_config(None, None, True))
+    # THEN a bound stops it a few metres on: it runs straight on past the handover point, so
+    # it leaves the planned path (or the speed-up's distance limit) and holds
+    assert r["end"] == "aborted"
+    assert r["reason"].startswith(("speed-up:", "the vehicle is")), r["reason"]
+    assert "holding" in r["reason"]
+    # AND it never arrived anywhere near the destination (45 m north of the start)
+    assert r["miss_m"] > 30.0 and math.isnan(r["flight_time_s"])
+
+
+def test_a_flight_through_an_obstacle_margin_is_stopped_and_names_the_obstacle():
+    # GIVEN a flight planned without an obstacle that sits on the path (a late keep-out zone)
+    cfg = CompanionConfig()
+    mission = load_mission(f"{MISSIONS}/paper-2d-two.yaml")
+    plan = prepare_flight(mission, (0.0, 0.0, 0.0), cfg)
+    on_path = plan.reference.at(plan.reference.s_handover_m + 3.0).position_m
+    late = replace(mission, obstacles=(*mission.obstacles, Obstacle(on_path, 0.5)))
+    ctrl = FlightController(late, plan, cfg)
+    # WHEN the vehicle flies the planned path exactly (a perfect tracker)
+    event = None
+    for k in range(2000):
+        s = k * 0.02 * plan.cruise_speed_m_s
+        pt = plan.reference.at(s)
+        v = tuple(plan.cruise_speed_m_s * x for x in pt.tangent)
+        st = VehicleState((*pt.position_m, 10.0), (*v, 0.0), k * 0.02, k * 20)
+        phase = State.ACCELERATING if s < plan.reference.s_handover_m else State.GUIDING
+        res = ctrl.step(phase, k * 0.02, st)
+        if res.event is not None and res.event is not Event.AT_SPEED:
+            event = res
+            break
+    # THEN the monitor stops it before the obstacle (predicted clearance), naming obstacle 3
+    assert event is not None and event.event is Event.CLEARANCE_BREACH
+    assert "obstacle 3" in event.reason and event.setpoint.kind == "velocity"
+    assert ctrl.summary_fields()["stop_reason"] == event.reason
