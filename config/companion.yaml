@@ -98,3 +98,31 @@ keepout:
   origin_timeout_s: 15.0     # wait this long for GPS_GLOBAL_ORIGIN / HOME_POSITION
   fence_timeout_s: 1.5       # resend a fence request after this long without an answer ...
   fence_retries: 5           # ... at most this many times
+
+tracking:
+  # How the planned path is flown (docs/guidance.md#setpoints).
+  # reference: position + velocity + acceleration setpoints (type_mask 3072) along the planned
+  #            GENEX path; the autopilot's own loops close the tracking. Flies PX4 and ArduPilot.
+  # accel:     acceleration-only setpoints (3135), GENEX closed on the measured state (the
+  #            paper's loop); only for an autopilot that delivers the acceleration asked for.
+  setpoint_mode: reference
+  speedup_settle_s: 1.0      # speed-up line = V^2/(2 accelerate) + V * this
+  speed_lead_m_s: 1.0        # the reference speed never runs more than this ahead of the vehicle
+  drag_estimate_gain_1_m2: 2.0  # drag left by the autopilot, learned from the speed error ...
+  max_drag_estimate_1_s: 2.0 # ... (k in [0, this], m/s^2 per m/s) and fed forward along the path
+  feedforward_lead_s: 0.15   # velocity direction and curvature taken this far ahead (loop lag)
+  min_handover_speed_fraction: 0.5  # slower than this x V at the end of the speed-up: hold
+  runout_s: 1.0              # the path goes on this long past the destination
+
+monitor:
+  # Bounds of every phase and of the flight (docs/safety.md). Leaving one: brake, hold, exit 1.
+  max_path_distance_m: 1.0   # distance from the planned path (speed-up and GENEX phases)
+  min_clearance_m: 0.1       # the flight's margin to every obstacle: closer is never "complete"
+  min_predicted_clearance_m: 0.0  # clearance predicted horizon_s ahead (measured state + command)
+  horizon_s: 0.5
+  phase_time_factor: 2.0     # a phase may last factor x its planned time + margin
+  phase_time_margin_s: 10.0
+  phase_distance_margin_m: 2.0  # past the handover point / the destination along the path
+  takeoff_max_drift_m: 2.0   # horizontal drift allowed while climbing
+  takeoff_max_overshoot_m: 1.5  # above the take-off altitude
+  accel_window_s: 0.2        # achieved acceleration: velocity difference over >= this

@@ -1,0 +1,91 @@
+"""The five shipped missions end to end on the built-in vehicle, judged from its ground truth.
+
+Real processes over loopback (`genex-sitl`, `genex-companion run --engage auto`), the default
+configuration (tracking.setpoint_mode reference). PX4's flavor with the fitted drag and with
+none (`--drag 0`), and ArduPilot's. Acceptance bounds: destination within 0.5 m, clearance above
+0.1 m from every obstacle, heading (and pitch in 3D) within 2 degrees. Flights are spread over
+two xdist groups (about the same flying time each) so `-n 2 --dist loadgroup` runs two at once.
+"""
+
+from __future__ import annotations
+
+import pytest
+
+from genex_companion import flightlog
+from genex_companion.mission import load_mission
+from tests.runtime.harness import states
+from tests.runtime.test_loopback import _closest_approach, flight_factory  # noqa: F401
+
+pytestmark = pytest.mark.loopback
+
+MISS_M, CLEARANCE_M, ANGLE_DEG = 0.5, 0.1, 2.0
+FLAVORS = [("px4", ()), ("px4", ("--drag", "0")), ("ardupilot", ())]
+FLAVOR_IDS = ["px4-fitted-drag", "px4-no-drag", "ardupilot"]
+MISSION_FILES = [
+    "paper-2d-two.yaml",
+    "paper-2d-five.yaml",
+    "barrier-walls.yaml",
+    "paper-3d-two.yaml",
+    "paper-3d-eight.yaml",
+]
+CASES = [
+    pytest.param(
+        autopilot,
+        extra,
+        mission,
+        id=f"{fid}-{mission[:-5]}",
+        marks=pytest.mark.xdist_group(f"missions-{(i * len(MISSION_FILES) + j) % 2}"),
+    )
+    for i, ((autopilot, extra), fid) in enumerate(zip(FLAVORS, FLAVOR_IDS, strict=True))
+    for j, mission in enumerate(MISSION_FILES)
+]
+
+
+@pytest.mark.parametrize("autopilot,extra,mission_name", CASES)
+def test_shipped_mission_meets_the_acceptance_bounds(flight_factory, autopilot, extra,  # noqa: F811
+                                                     mission_name):  # fmt: skip
+    # GIVEN the built-in vehicle (this flavor, this drag) and the daemon with engage auto
+    f = flight_factory(autopilot, mission_name)
+    f.extra_sitl = list(extra)
+    f.start_vehicle()
+    f.start_daemon()
+    # WHEN the daemon flies the mission
+    code = f.wait_exit(240)
+    # THEN it completes, exit 0
+    assert code == 0, (states(f.log), f.summary().get("reason"))
+    assert states(f.log)[-1] == "complete"
+    # AND by the vehicle's ground truth: destination within 0.5 m, heading (pitch) within
+    # 2 deg, more than 0.1 m from every obstacle
+    mission = load_mission(f.mission)
+    log = f.truth_log()
+    miss, h_err, p_err = _closest_approach(log, mission)
+    assert miss < MISS_M
+    assert abs(h_err) < ANGLE_DEG and abs(p_err) < ANGLE_DEG
+    assert flightlog.min_clearance_m(log, mission.obstacles, mission.dim) > CLEARANCE_M
+    # AND the summary reports the commanded and the achieved peak acceleration apart, and no
+    # bound was left
+    s = f.summary()
+    assert s["setpoint_mode"] == "reference" and s["stop_reason"] is None
+    assert s["commanded_peak_accel_m_s2"] > 0.0 and s["achieved_peak_accel_m_s2"] > 0.0
+    assert not s["clearance_breached"]
+
+
+@pytest.mark.xdist_group("missions-1")
+def test_px4_that_cannot_reach_the_cruise_speed_holds_and_exits_1(flight_factory):  # noqa: F811
+    # GIVEN the PX4 model with ten times the fitted drag (it cannot fly the cruise speed)
+    f = flight_factory("px4", "paper-2d-two.yaml")
+    f.extra_sitl = ["--drag", "12"]
+    f.start_vehicle()
+    f.start_daemon()
+    # WHEN the daemon flies THEN it stops in the speed-up with the reason, exit 1
+    code = f.wait_exit(120)
+    assert code == 1
+    s = f.summary()
+    assert s["final_event"] == "phase_limit" and s["reason"].startswith("speed-up:")
+    assert states(f.log)[-2:] == ["accelerating", "aborted"]
+    # AND never a fly-away: by the ground truth the vehicle ends near the start line, held
+    log = f.truth_log()
+    north = log.position_ned_m[:, 0]
+    plan_line_m = 2.7**2 / 3.0 + 2.7 * 1.0  # V²/(2a) + V·settle at the fitted cruise speed
+    assert north.max() < plan_line_m + 2.0 + 2.0  # the line, its margin, the braking
+    assert log.mode[-1] == "AUTO.LOITER"
