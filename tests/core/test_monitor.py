@@ -64,7 +64,8 @@ def test_monitor_trips_when_the_vehicle_leaves_the_path():
     assert mon.path_distance_m == pytest.approx(0.5)
     # WHEN it is 1.2 m off THEN the monitor trips once, with the distance in the reason
     trip = mon.update(0.1, (1.2, 2.2), (0.0, 2.0))
-    assert trip is not None and trip.kind == TRACKING and "1.20 m from the planned path" in trip.reason
+    assert trip is not None and trip.kind == TRACKING
+    assert "1.20 m from the planned path" in trip.reason
     assert mon.update(0.2, (1.3, 2.4), (0.0, 2.0)) is None and mon.tripped is trip
     # AND off the path check (take-off, braking) distance is not judged
     mon2 = FlightMonitor(path, (), 2, limits())
