@@ -220,7 +220,7 @@ class TrackingConfig:
     setpoint_mode: str = "reference"
     speedup_settle_s: float = 1.0
     speed_lead_m_s: float = 1.0
-    drag_estimate_gain_1_m2: float = 2.0
+    drag_estimate_gain_1_m2: float = 1.0
     max_drag_estimate_1_s: float = 2.0
     feedforward_lead_s: float = 0.15
     min_handover_speed_fraction: float = 0.5

@@ -424,7 +424,8 @@ class FlightController:
         tv = ahead.tangent
         v_n = min(max(v_along, 0.0), 1.2 * speed)
         normal = tuple(v_n * v_n * k for k in ahead.curvature_1_m)
-        along = tuple((a_along + self._drag_1_s * max(v_along, 0.0)) * u for u in tv)
+        # k × v_ref, not × the measured speed: fed back, an over-estimate would push the speed up
+        along = tuple((a_along + self._drag_1_s * v_ref) * u for u in tv)
         dim = self.plan.dim
         if dim == 2:
             alt = self.plan.altitude_m if self.plan.altitude_m is not None else state.position_m[2]
