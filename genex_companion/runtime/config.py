@@ -207,9 +207,9 @@ class TrackingConfig:
     loop; needs an autopilot that delivers the acceleration it is asked for).
     speedup_settle_s: reference mode: the speed-up line is V²/(2 accelerate) + V · this long.
     speed_lead_m_s: the reference speed never runs more than this ahead of the vehicle's.
-    drag_estimate_gain_1_m2 / max_drag_estimate_1_s: the drag the autopilot does not cancel
-    (PX4 + SIH: ~1 m/s² per m/s) is learned from the speed error, d(k)/dt = gain (v_ref - v) v,
-    and k v fed forward along the path's tangent; k is kept in [0, max].
+    drag_estimate_gain_1_s2 / max_drag_estimate_1_s: the drag the autopilot does not cancel
+    (PX4 + SIH: ~1 m/s² per m/s) is learned from the speed error, d(k v_ref)/dt ≈ gain
+    (v_ref - v), and k v_ref fed forward along the path's tangent; k is kept in [0, max].
     feedforward_lead_s: the velocity direction and the curvature are taken this far ahead on the
     path (the autopilot's loops lag).
     min_handover_speed_fraction: at the end of the speed-up line the vehicle must be this fast
@@ -220,7 +220,7 @@ class TrackingConfig:
     setpoint_mode: str = "reference"
     speedup_settle_s: float = 1.0
     speed_lead_m_s: float = 1.0
-    drag_estimate_gain_1_m2: float = 1.0
+    drag_estimate_gain_1_s2: float = 2.0
     max_drag_estimate_1_s: float = 2.0
     feedforward_lead_s: float = 0.15
     min_handover_speed_fraction: float = 0.5
@@ -338,7 +338,7 @@ _RULES: dict[str, tuple[Any, str]] = {
         f"one of {', '.join(SETPOINT_MODES)}",
     ),
     "tracking.speedup_settle_s": (lambda v: v >= 0.0, _NONNEG),
-    "tracking.drag_estimate_gain_1_m2": (lambda v: v >= 0.0, _NONNEG),
+    "tracking.drag_estimate_gain_1_s2": (lambda v: v >= 0.0, _NONNEG),
     "tracking.max_drag_estimate_1_s": (lambda v: v >= 0.0, _NONNEG),
     "tracking.feedforward_lead_s": (lambda v: 0.0 <= v <= 2.0, "a number between 0 and 2"),
     "tracking.min_handover_speed_fraction": (lambda v: 0.0 <= v <= 1.0, "a fraction in [0, 1]"),

@@ -409,14 +409,17 @@ class FlightController:
         a_along = (v_ref - self._v_ref_m_s) / dt if dt > 0.0 else 0.0
         a_along = min(max(a_along, 0.0), c.accelerate_m_s2)
         self._v_ref_m_s = v_ref
-        if v_along > 0.5 and dt > 0.0:
+        if v_ref > 0.3 and dt > 0.0:
             # Drag the autopilot leaves to its velocity integrator (PX4 + SIH: ~1 m/s² per m/s)
             # is learned here and fed forward along the path's tangent: an integrator fixed in
-            # the local frame needs seconds to follow a turn, this one turns with the path.
+            # the local frame needs seconds to follow a turn, this one turns with the path. Its
+            # rate in m/s² per s is gain × the speed error at every speed, several times PX4's
+            # integrator (MPC_XY_VEL_I_ACC 0.4), so it takes the drag from the start of the
+            # speed-up instead of leaving it to the frame-fixed integrator.
             err = v_ref - v_along
             self._drag_1_s = min(
                 tr.max_drag_estimate_1_s,
-                max(0.0, self._drag_1_s + tr.drag_estimate_gain_1_m2 * err * v_along * dt),
+                max(0.0, self._drag_1_s + tr.drag_estimate_gain_1_s2 * err / v_ref * dt),
             )
         v_cmd = v_ref
         # velocity direction and curvature taken lead_s ahead: the autopilot's loops lag
