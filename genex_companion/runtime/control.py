@@ -212,7 +212,6 @@ class FlightController:
         self._rest_since_s: float | None = None
         self._phase_start: dict[State, float] = {}
         self._prev_pos: Vec3 | None = None
-        self._takeoff_origin: Vec3 | None = None
         self._last_accel: Vec3 = (0.0, 0.0, 0.0)  # the last acceleration sent (monitor)
         self._v_ref_m_s: float | None = None  # reference mode: the speed along the path
         self._drag_1_s = 0.0  # reference mode: the drag learned from the speed error
@@ -284,14 +283,13 @@ class FlightController:
         m = self.cfg.monitor
         p = state.position_m
         if phase is State.TAKING_OFF:
-            if self._takeoff_origin is None:
-                self._takeoff_origin = p
-            o = self._takeoff_origin
+            # measured from the planned start: the speed-up line begins there
+            o = self.plan.start_position_m
             drift = math.hypot(p[0] - o[0], p[1] - o[1])
             if drift > m.takeoff_max_drift_m:
                 return (
-                    f"take-off: drifted {drift:.2f} m horizontally while climbing (limit "
-                    f"{m.takeoff_max_drift_m:g} m); holding"
+                    f"take-off: {drift:.2f} m horizontally from the planned start "
+                    f"{_fmt(o[:2])} while climbing (limit {m.takeoff_max_drift_m:g} m); holding"
                 )
             over = p[2] - self.plan.takeoff_altitude_m
             if over > m.takeoff_max_overshoot_m:
@@ -702,3 +700,7 @@ def _segment_distance(point, a, b) -> float:
         s = max(0.0, min(1.0, s))
     closest = [x + s * d for x, d in zip(a, ab, strict=True)]
     return math.dist(point, closest)
+
+
+def _fmt(p) -> str:
+    return "(" + ", ".join(f"{x:.2f}" for x in p) + ")"

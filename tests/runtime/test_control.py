@@ -304,3 +304,18 @@ def test_a_flight_through_an_obstacle_margin_is_stopped_and_names_the_obstacle()
     assert event is not None and event.event is Event.CLEARANCE_BREACH
     assert "obstacle 3" in event.reason and event.setpoint.kind == "velocity"
     assert ctrl.summary_fields()["stop_reason"] == event.reason
+
+
+def test_take_off_far_from_the_planned_start_is_a_phase_limit():
+    # GIVEN a flight planned from the origin, and a vehicle whose position moved 3 m east while
+    # climbing (an estimator settling after boot, wind)
+    cfg = CompanionConfig()
+    mission = load_mission(f"{MISSIONS}/paper-2d-two.yaml")
+    ctrl = FlightController(mission, prepare_flight(mission, (0.0, 0.0, 0.0), cfg), cfg)
+    ok = ctrl.step(State.TAKING_OFF, 0.0, VehicleState((0.5, 0.0, 4.0), (0.0, 0.0, 1.0), 0.0, 0))
+    assert ok.event is None
+    moved = VehicleState((3.0, 0.0, 5.0), (0.0, 0.0, 1.0), 1.0, 1000)
+    res = ctrl.step(State.TAKING_OFF, 1.0, moved)
+    # THEN the take-off stops at its distance limit with the reason, before any speed-up
+    assert res.event is Event.PHASE_LIMIT and res.setpoint.kind == "velocity"
+    assert res.reason.startswith("take-off: 3.00 m horizontally from the planned start")
