@@ -425,8 +425,10 @@ class FlightController:
         tv = ahead.tangent
         v_n = min(max(v_along, 0.0), 1.2 * speed)
         normal = tuple(v_n * v_n * k for k in ahead.curvature_1_m)
-        # k × v_ref, not × the measured speed: fed back, an over-estimate would push the speed up
-        along = tuple((a_along + self._drag_1_s * v_ref) * u for u in tv)
+        along = tuple(a_along * u for u in tv)
+        # k × v_ref, not × the measured speed: fed back, an over-estimate would push the speed
+        # up. It cancels drag, so it is not part of the manoeuvre's acceleration budget.
+        drag = tuple(self._drag_1_s * v_ref * u for u in tv)
         dim = self.plan.dim
         if dim == 2:
             alt = self.plan.altitude_m if self.plan.altitude_m is not None else state.position_m[2]
@@ -440,6 +442,7 @@ class FlightController:
             n3 = (normal[0], normal[1], normal[2])
             e3 = (along[0], along[1], along[2])
         a, clipped = saturate(n3, e3, lim.max_accel_horizontal_m_s2, lim.max_accel_vertical_m_s2)
+        a = (a[0] + drag[0], a[1] + drag[1], a[2] + (drag[2] if dim == 3 else 0.0))
         rec = self.record
         if pt.waypoint_index > rec.waypoint_index:
             for i in range(rec.waypoint_index, min(pt.waypoint_index, len(rec.reached_at_s))):
