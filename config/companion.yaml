@@ -111,6 +111,10 @@ tracking:
   drag_estimate_gain_1_s2: 2.0  # drag left by the autopilot, learned from the speed error ...
   max_drag_estimate_1_s: 2.0 # ... (k in [0, this], m/s^2 per m/s) and fed forward along the path
   feedforward_lead_s: 0.15   # velocity direction and curvature taken this far ahead (loop lag)
+  cross_track_kp_1_s2: 1.0   # cross-track PI(D) added to the feed-forward, in the path's
+  cross_track_ki_1_s3: 0.5   # normal plane (the integral turns with the path) ...
+  cross_track_kd_1_s: 0.5
+  cross_track_max_int_m_s2: 1.5  # ... its integral at most this
   min_handover_speed_fraction: 0.5  # slower than this x V at the end of the speed-up: hold
   runout_s: 1.0              # the path goes on this long past the destination
 

@@ -212,6 +212,9 @@ class TrackingConfig:
     (v_ref - v), and k v_ref fed forward along the path's tangent; k is kept in [0, max].
     feedforward_lead_s: the velocity direction and the curvature are taken this far ahead on the
     path (the autopilot's loops lag).
+    cross_track_kp_1_s2 / cross_track_ki_1_s3 / cross_track_kd_1_s: a PI(D) on the cross-track
+    error added to the feed-forward, in the path's normal plane (the integral turns with the
+    path, at most cross_track_max_int_m_s2).
     min_handover_speed_fraction: at the end of the speed-up line the vehicle must be this fast
     (fraction of the cruise speed), or it holds: it cannot reach the cruise speed.
     runout_s: the path goes on this long past the destination along its final direction.
@@ -223,6 +226,10 @@ class TrackingConfig:
     drag_estimate_gain_1_s2: float = 2.0
     max_drag_estimate_1_s: float = 2.0
     feedforward_lead_s: float = 0.15
+    cross_track_kp_1_s2: float = 1.0
+    cross_track_ki_1_s3: float = 0.5
+    cross_track_kd_1_s: float = 0.5
+    cross_track_max_int_m_s2: float = 1.5
     min_handover_speed_fraction: float = 0.5
     runout_s: float = 1.0
 

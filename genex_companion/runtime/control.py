@@ -18,7 +18,7 @@ X AT_SPEED at the
 tracking.setpoint_mode `accel` (acceleration-only setpoints, GENEX closed on the measured state):
 - TAKING_OFF: climb at takeoff.climb_speed_m_s with velocity setpoints (PX4; ArduPilot climbs on
   its own NAV_TAKEOFF and the runtime sends nothing); AIRBORNE within the altitude tolerance.
-  The same in both modes.
+  Reference mode adds the planned start as the horizontal position.
 - ACCELERATING: from hover along the start direction: a = min(accelerate, k (V - v·d)) along d,
   a PD term toward the line, the altitude hold. From `handover_speed_fraction` of V the command
   is blended linearly into the GUIDING command over `handover_blend_s`: no jump at the handover.
@@ -215,6 +215,7 @@ class FlightController:
         self._last_accel: Vec3 = (0.0, 0.0, 0.0)  # the last acceleration sent (monitor)
         self._v_ref_m_s: float | None = None  # reference mode: the speed along the path
         self._drag_1_s = 0.0  # reference mode: the drag learned from the speed error
+        self._xt_int: list[float] = [0.0] * plan.dim  # reference mode: cross-track integral
         self._last_now_s: float | None = None
 
     # --- per phase -------------------------------------------------------------------------
@@ -425,6 +426,7 @@ class FlightController:
         tv = ahead.tangent
         v_n = min(max(v_along, 0.0), 1.2 * speed)
         normal = tuple(v_n * v_n * k for k in ahead.curvature_1_m)
+        normal = self._cross_track(normal, state, pt, dt)
         along = tuple(a_along * u for u in tv)
         # k × v_ref, not × the measured speed: fed back, an over-estimate would push the speed
         # up. It cancels drag, so it is not part of the manoeuvre's acceleration budget.
@@ -457,6 +459,35 @@ class FlightController:
         self._last_accel = a
         return TickResult(Setpoint.pva_enu(pos, vel, a), accel_enu_m_s2=a)
 
+    def _cross_track(self, normal, state: VehicleState, pt, dt: float) -> tuple:
+        """normal + a PI(D) on the cross-track error, in the plane normal to the path.
+
+        The autopilot's own position loop is soft (PX4 MPC_XY_P 0.95) and a shortfall of the
+        delivered acceleration in a long turn (real PX4 SIH: 0.4 m off in the turns) is a
+        steady error to it. The integral lives in the path's normal plane and is re-projected
+        every tick, so it turns with the path instead of staying fixed in the local frame.
+        """
+        tr = self.cfg.tracking
+        dim = self.plan.dim
+        t = pt.tangent
+        p, v = state.position_m[:dim], state.velocity_m_s[:dim]
+        e = [f - x for f, x in zip(pt.position_m, p, strict=True)]
+        ve = sum(a * b for a, b in zip(v, t, strict=True))
+        v_perp = [a - ve * b for a, b in zip(v, t, strict=True)]
+        i = self._xt_int
+        along_i = sum(x * y for x, y in zip(i, t, strict=True))
+        i = [a - along_i * b for a, b in zip(i, t, strict=True)]
+        if dt > 0.0:
+            i = [a + tr.cross_track_ki_1_s3 * b * dt for a, b in zip(i, e, strict=True)]
+            n = math.hypot(*i)
+            if n > tr.cross_track_max_int_m_s2:
+                i = [a * tr.cross_track_max_int_m_s2 / n for a in i]
+        self._xt_int = i
+        return tuple(
+            a + tr.cross_track_kp_1_s2 * b - tr.cross_track_kd_1_s * c + d
+            for a, b, c, d in zip(normal, e, v_perp, i, strict=True)
+        )
+
     # --- accel mode ------------------------------------------------------------------------
 
     def _takeoff(self, state: VehicleState) -> TickResult:
@@ -469,6 +500,13 @@ class FlightController:
                 f"at {state.position_m[2]:.1f} m (target {self.plan.takeoff_altitude_m:.1f} m)",
             )
         vz = max(-c.climb_speed_m_s, min(c.climb_speed_m_s, 1.0 * err))
+        if self.mode == "reference":
+            # climb on the planned start: a velocity-only climb drifts (1.7 m on PX4 SIH), and
+            # the speed-up line begins there
+            o = self.plan.start_position_m
+            return TickResult(
+                Setpoint.pva_enu((o[0], o[1], state.position_m[2]), (0.0, 0.0, vz), (0.0, 0.0, 0.0))
+            )
         return TickResult(Setpoint.velocity_enu((0.0, 0.0, vz)))
 
     def _accelerate(self, now_s: float, state: VehicleState) -> TickResult:
