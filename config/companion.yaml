@@ -108,6 +108,8 @@ tracking:
   setpoint_mode: reference
   speedup_settle_s: 1.0      # speed-up line = V^2/(2 accelerate) + V * this
   speed_lead_m_s: 1.0        # the reference speed never runs more than this ahead of the vehicle
+  speed_kp_1_s: 1.0          # the daemon's speed loop along the path (the velocity setpoint
+                             # carries the measured speed: the autopilot's loop does not act there)
   drag_estimate_gain_1_s2: 2.0  # drag left by the autopilot, learned from the speed error ...
   max_drag_estimate_1_s: 2.0 # ... (k in [0, this], m/s^2 per m/s) and fed forward along the path
   feedforward_lead_s: 0.15   # velocity direction and curvature taken this far ahead (loop lag)

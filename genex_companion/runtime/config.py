@@ -207,6 +207,9 @@ class TrackingConfig:
     loop; needs an autopilot that delivers the acceleration it is asked for).
     speedup_settle_s: reference mode: the speed-up line is V²/(2 accelerate) + V · this long.
     speed_lead_m_s: the reference speed never runs more than this ahead of the vehicle's.
+    speed_kp_1_s: the daemon's speed loop along the path (acceleration per m/s of error); the
+    velocity setpoint carries the measured speed, so the autopilot's own loop does not act along
+    the path.
     drag_estimate_gain_1_s2 / max_drag_estimate_1_s: the drag the autopilot does not cancel
     (PX4 + SIH: ~1 m/s² per m/s) is learned from the speed error, d(k v_ref)/dt ≈ gain
     (v_ref - v), and k v_ref fed forward along the path's tangent; k is kept in [0, max].
@@ -223,6 +226,7 @@ class TrackingConfig:
     setpoint_mode: str = "reference"
     speedup_settle_s: float = 1.0
     speed_lead_m_s: float = 1.0
+    speed_kp_1_s: float = 1.0
     drag_estimate_gain_1_s2: float = 2.0
     max_drag_estimate_1_s: float = 2.0
     feedforward_lead_s: float = 0.15

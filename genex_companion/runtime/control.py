@@ -420,14 +420,20 @@ class FlightController:
                 tr.max_drag_estimate_1_s,
                 max(0.0, self._drag_1_s + tr.drag_estimate_gain_1_s2 * err / v_ref * dt),
             )
-        v_cmd = v_ref
+        # The speed loop is ours, along the tangent: the velocity setpoint carries the measured
+        # speed, so the autopilot's velocity integrator (fixed in the local frame) sees no
+        # along-path error to integrate; two integrators on one error split the drag
+        # arbitrarily, and the autopilot's share points the wrong way after a turn (real PX4:
+        # 0.55 m inside the curves).
+        v_cmd = min(max(v_along, 0.0), 1.5 * speed)
+        a_speed = tr.speed_kp_1_s * (v_ref - v_along)
         # velocity direction and curvature taken lead_s ahead: the autopilot's loops lag
         ahead = ref.at(s_m + max(v_along, 0.0) * tr.feedforward_lead_s)
         tv = ahead.tangent
         v_n = min(max(v_along, 0.0), 1.2 * speed)
         normal = tuple(v_n * v_n * k for k in ahead.curvature_1_m)
         normal = self._cross_track(normal, state, pt, dt)
-        along = tuple(a_along * u for u in tv)
+        along = tuple((a_along + a_speed) * u for u in tv)
         # k × v_ref, not × the measured speed: fed back, an over-estimate would push the speed
         # up. It cancels drag, so it is not part of the manoeuvre's acceleration budget.
         drag = tuple(self._drag_1_s * v_ref * u for u in tv)
