@@ -112,7 +112,8 @@ tracking:
                              # carries the measured speed: the autopilot's loop does not act there)
   drag_estimate_gain_1_s2: 2.0  # drag left by the autopilot, learned from the speed error ...
   max_drag_estimate_1_s: 2.0 # ... (k in [0, this], m/s^2 per m/s) and fed forward along the path
-  feedforward_lead_s: 0.15   # velocity direction and curvature taken this far ahead (loop lag)
+  feedforward_lead_s: 0.15   # curvature taken this far ahead on the path (response lag) ...
+  velocity_lead_s: 0.07      # ... and the velocity direction (more pulls inside steady turns)
   cross_track_kp_1_s2: 1.0   # cross-track PI(D) added to the feed-forward, in the path's
   cross_track_ki_1_s3: 0.5   # normal plane (the integral turns with the path) ...
   cross_track_kd_1_s: 0.5

@@ -213,8 +213,9 @@ class TrackingConfig:
     drag_estimate_gain_1_s2 / max_drag_estimate_1_s: the drag the autopilot does not cancel
     (PX4 + SIH: ~1 m/s² per m/s) is learned from the speed error, d(k v_ref)/dt ≈ gain
     (v_ref - v), and k v_ref fed forward along the path's tangent; k is kept in [0, max].
-    feedforward_lead_s: the velocity direction and the curvature are taken this far ahead on the
-    path (the autopilot's loops lag).
+    feedforward_lead_s / velocity_lead_s: the curvature / the velocity direction are taken this
+    far ahead on the path (the autopilot's response lags; too much lead pulls the vehicle inside
+    every steady turn).
     cross_track_kp_1_s2 / cross_track_ki_1_s3 / cross_track_kd_1_s: a PI(D) on the cross-track
     error added to the feed-forward, in the path's normal plane (the integral turns with the
     path, at most cross_track_max_int_m_s2).
@@ -230,6 +231,7 @@ class TrackingConfig:
     drag_estimate_gain_1_s2: float = 2.0
     max_drag_estimate_1_s: float = 2.0
     feedforward_lead_s: float = 0.15
+    velocity_lead_s: float = 0.07
     cross_track_kp_1_s2: float = 1.0
     cross_track_ki_1_s3: float = 0.5
     cross_track_kd_1_s: float = 0.5
@@ -352,6 +354,7 @@ _RULES: dict[str, tuple[Any, str]] = {
     "tracking.drag_estimate_gain_1_s2": (lambda v: v >= 0.0, _NONNEG),
     "tracking.max_drag_estimate_1_s": (lambda v: v >= 0.0, _NONNEG),
     "tracking.feedforward_lead_s": (lambda v: 0.0 <= v <= 2.0, "a number between 0 and 2"),
+    "tracking.velocity_lead_s": (lambda v: 0.0 <= v <= 2.0, "a number between 0 and 2"),
     "tracking.min_handover_speed_fraction": (lambda v: 0.0 <= v <= 1.0, "a fraction in [0, 1]"),
     "monitor.min_clearance_m": (lambda v: v >= 0.0, _NONNEG),
     "monitor.min_predicted_clearance_m": (lambda v: math.isfinite(v), "a number"),

@@ -427,16 +427,22 @@ class FlightController:
         # 0.55 m inside the curves).
         v_cmd = min(max(v_along, 0.0), 1.5 * speed)
         a_speed = tr.speed_kp_1_s * (v_ref - v_along)
-        # velocity direction and curvature taken lead_s ahead: the autopilot's loops lag
+        # curvature taken lead_s ahead: the autopilot's response lags
         ahead = ref.at(s_m + max(v_along, 0.0) * tr.feedforward_lead_s)
-        tv = ahead.tangent
+        tv = ref.at(s_m + max(v_along, 0.0) * tr.velocity_lead_s).tangent
         v_n = min(max(v_along, 0.0), 1.2 * speed)
         normal = tuple(v_n * v_n * k for k in ahead.curvature_1_m)
         normal = self._cross_track(normal, state, pt, dt)
-        along = tuple((a_along + a_speed) * u for u in tv)
+        along = tuple((a_along + a_speed) * u for u in t)
         # k × v_ref, not × the measured speed: fed back, an over-estimate would push the speed
         # up. It cancels drag, so it is not part of the manoeuvre's acceleration budget.
-        drag = tuple(self._drag_1_s * v_ref * u for u in tv)
+        # Drag acts along the vehicle's own velocity; a direction taken ahead would pull the
+        # vehicle inside every steady turn (real PX4: 0.2-0.3 m).
+        sp_now = math.hypot(*state.velocity_m_s[: self.plan.dim])
+        vd = (
+            tuple(x / sp_now for x in state.velocity_m_s[: self.plan.dim]) if sp_now > 0.5 else t
+        )
+        drag = tuple(self._drag_1_s * v_ref * u for u in vd)
         dim = self.plan.dim
         if dim == 2:
             alt = self.plan.altitude_m if self.plan.altitude_m is not None else state.position_m[2]
