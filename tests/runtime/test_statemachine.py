@@ -87,3 +87,19 @@ def test_link_loss_then_reconnect_goes_back_to_connecting_not_to_flying():
     sup.handle(Event.LINK_UP, "heartbeat", 2.0)
     assert sup.state is State.CONNECTING
     assert sup.handle(Event.AT_SPEED, "stale event", 3.0) is None
+
+
+@pytest.mark.parametrize("event", [Event.PHASE_LIMIT, Event.TRACKING_LOST, Event.CLEARANCE_BREACH])
+@pytest.mark.parametrize("state", sorted(ENGAGED, key=lambda s: s.value))
+def test_the_flights_own_bounds_abort_with_a_hold_from_every_commanding_state(state, event):
+    # GIVEN a commanding state WHEN a phase limit, a lost track or a clearance breach arrives
+    found = next_state(state, event)
+    # THEN the flight aborts and the vehicle is told to hold (exit 1, never "complete")
+    assert found == (State.ABORTED, Action.HOLD)
+
+
+@pytest.mark.parametrize("event", [Event.PHASE_LIMIT, Event.TRACKING_LOST, Event.CLEARANCE_BREACH])
+def test_the_flights_own_bounds_mean_nothing_outside_a_flight(event):
+    # GIVEN the idle and terminal states THEN these events are ignored (nothing is commanded)
+    for state in (State.CONNECTING, State.WAITING_ENGAGE, State.LINK_LOST, *TERMINAL):
+        assert next_state(state, event) is None
