@@ -120,6 +120,7 @@ tracking:
   cross_track_max_int_m_s2: 1.5  # ... its integral at most this
   min_handover_speed_fraction: 0.5  # slower than this x V at the end of the speed-up: hold
   runout_s: 1.0              # the path goes on this long past the destination
+  terminal_align_s: 0.5      # the last this-many seconds: align with the path, no pull onto it
 
 monitor:
   # Bounds of every phase and of the flight (docs/safety.md). Leaving one: brake, hold, exit 1.

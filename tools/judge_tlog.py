@@ -4,7 +4,8 @@
 
 The daemon's --tlog records both directions; only LOCAL_POSITION_NED from the autopilot
 (system id N, component 1) is used: what the autopilot believes, not what the daemon believes.
-Figures: closest approach to the destination (interpolated between samples), the heading and
+Figures, over the flight (first motion to the first stop after it): closest approach to the
+destination (interpolated between samples), the heading and
 pitch error of the velocity there, the smallest clearance to every obstacle surface and which
 obstacle, the speed-up start to closest-approach time. Pass/fail with the acceptance bounds:
 destination within 0.5 m, clearance above 0.1 m, heading (and pitch in 3D) within 2 degrees.
@@ -49,6 +50,25 @@ def judge(mission_path: str, tlog: str, system_id: int = 1) -> dict:
     dim = mission.dim
     t, p, v = positions(tlog, system_id)
     dest = np.asarray(mission.destination.position_m)
+    # The flight: from the first motion to the first stop after it (the braking at the
+    # destination, or a hold); what the autopilot does afterwards (its hold mode returning to
+    # a point) is not the pass.
+    clear = clearance_along(p[:, :dim], mission.obstacles)  # the whole log
+    j = int(np.argmin(clear)) if len(mission.obstacles) else 0
+    per = [
+        float(np.min(np.linalg.norm(p[:, : ob.dim] - np.asarray(ob.center_m), axis=1)))
+        - ob.radius_m
+        for ob in mission.obstacles
+    ]
+    nearest = int(np.argmin(per)) + 1 if per else None
+    closest_at = [round(float(x), 2) for x in p[j, :dim]] if per else None
+    speed = np.linalg.norm(v[:, :dim], axis=1)
+    fast = np.nonzero(speed > 0.5)[0]
+    if len(fast):
+        k0 = int(fast[0])
+        slow = np.nonzero(speed[k0:] < 0.2)[0]
+        k1 = k0 + int(slow[0]) + 1 if len(slow) else len(t)
+        t, p, v = t[: max(k1, 2)], p[: max(k1, 2)], v[: max(k1, 2)]
     # closest approach on the segments between samples
     a, b = p[:-1, :dim], p[1:, :dim]
     ab = b - a
@@ -59,14 +79,6 @@ def judge(mission_path: str, tlog: str, system_id: int = 1) -> dict:
     vel = (1.0 - w[k]) * v[k, :dim] + w[k] * v[k + 1, :dim]
     h, pch = heading_pitch_rad(vel)
     fh, fp = heading_pitch_rad(mission.destination.direction)
-    clear = clearance_along(p[:, :dim], mission.obstacles)
-    j = int(np.argmin(clear)) if len(mission.obstacles) else 0
-    per = [
-        float(np.min(np.linalg.norm(p[:, : ob.dim] - np.asarray(ob.center_m), axis=1)))
-        - ob.radius_m
-        for ob in mission.obstacles
-    ]
-    nearest = int(np.argmin(per)) + 1 if per else None
     moving = np.nonzero(np.linalg.norm(v[:, :2], axis=1) > 0.3)[0]
     out = {
         "mission": mission.name,
@@ -77,7 +89,7 @@ def judge(mission_path: str, tlog: str, system_id: int = 1) -> dict:
         "pitch_error_deg": round(math.degrees(pch - fp), 2) if dim == 3 else None,
         "min_clearance_m": round(float(clear[j]), 3) if per else None,
         "closest_obstacle": nearest,
-        "closest_at_m": [round(float(x), 2) for x in p[j, :dim]] if per else None,
+        "closest_at_m": closest_at,
         "speed_at_destination_m_s": round(float(np.linalg.norm(vel)), 2),
         "flight_time_s": round(float(t[k] - t[moving[0]]), 1) if len(moving) else None,
     }

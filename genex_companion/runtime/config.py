@@ -222,6 +222,8 @@ class TrackingConfig:
     min_handover_speed_fraction: at the end of the speed-up line the vehicle must be this fast
     (fraction of the cruise speed), or it holds: it cannot reach the cruise speed.
     runout_s: the path goes on this long past the destination along its final direction.
+    terminal_align_s: over the last this-many seconds before the destination the vehicle is only
+    aligned with the path's direction, not pulled back onto it (heading over position).
     """
 
     setpoint_mode: str = "reference"
@@ -238,6 +240,7 @@ class TrackingConfig:
     cross_track_max_int_m_s2: float = 1.5
     min_handover_speed_fraction: float = 0.5
     runout_s: float = 1.0
+    terminal_align_s: float = 0.5
 
 
 @dataclass(frozen=True)

@@ -432,7 +432,16 @@ class FlightController:
         tv = ref.at(s_m + max(v_along, 0.0) * tr.velocity_lead_s).tangent
         v_n = min(max(v_along, 0.0), 1.2 * speed)
         normal = tuple(v_n * v_n * k for k in ahead.curvature_1_m)
-        normal = self._cross_track(normal, state, pt, dt)
+        # The last terminal_align_s before the destination: the heading is what is left to
+        # win. The position setpoint follows the vehicle across the path (no cross-track
+        # correction, whose sideways velocity is a heading error at arrival) and the velocity is
+        # the tangent's; the offset there stays a miss distance (metres in the bound of 0.5 m).
+        align = ref.s_destination_m - s_m < tr.terminal_align_s * max(v_along, 0.5)
+        if not align:
+            normal = self._cross_track(normal, state, pt, dt)
+        foot = state.position_m if align else pt.position_m
+        if align:
+            tv = t
         along = tuple((a_along + a_speed) * u for u in t)
         # k × v_ref, not × the measured speed: fed back, an over-estimate would push the speed
         # up. It cancels drag, so it is not part of the manoeuvre's acceleration budget.
@@ -446,12 +455,12 @@ class FlightController:
         dim = self.plan.dim
         if dim == 2:
             alt = self.plan.altitude_m if self.plan.altitude_m is not None else state.position_m[2]
-            pos: Vec3 = (pt.position_m[0], pt.position_m[1], alt)
+            pos: Vec3 = (foot[0], foot[1], alt)
             vel: Vec3 = (v_cmd * tv[0], v_cmd * tv[1], 0.0)
             n3: Vec3 = (normal[0], normal[1], 0.0)
             e3: Vec3 = (along[0], along[1], 0.0)
         else:
-            pos = (pt.position_m[0], pt.position_m[1], pt.position_m[2])
+            pos = (foot[0], foot[1], foot[2])
             vel = (v_cmd * tv[0], v_cmd * tv[1], v_cmd * tv[2])
             n3 = (normal[0], normal[1], normal[2])
             e3 = (along[0], along[1], along[2])

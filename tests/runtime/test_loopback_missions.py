@@ -13,6 +13,8 @@ import pytest
 
 from genex_companion import flightlog
 from genex_companion.mission import load_mission
+from genex_companion.runtime.config import CompanionConfig
+from genex_companion.runtime.flightplan import prepare_flight
 from tests.runtime.harness import states
 from tests.runtime.test_loopback import _closest_approach, flight_factory  # noqa: F401
 
@@ -86,6 +88,8 @@ def test_px4_that_cannot_reach_the_cruise_speed_holds_and_exits_1(flight_factory
     # AND never a fly-away: by the ground truth the vehicle ends near the start line, held
     log = f.truth_log()
     north = log.position_ned_m[:, 0]
-    plan_line_m = 2.7**2 / 3.0 + 2.7 * 1.0  # V²/(2a) + V·settle at the fitted cruise speed
-    assert north.max() < plan_line_m + 2.0 + 2.0  # the line, its margin, the braking
+    cfg = CompanionConfig()
+    line_m = prepare_flight(load_mission(f.mission), (0.0, 0.0, 0.0), cfg).reference.s_handover_m
+    # the speed-up line, its margin and the braking from the low speed it reached
+    assert north.max() < line_m + cfg.monitor.phase_distance_margin_m + 1.0
     assert log.mode[-1] == "AUTO.LOITER"
