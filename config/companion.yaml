@@ -116,11 +116,12 @@ tracking:
   velocity_lead_s: 0.07      # ... and the velocity direction (more pulls inside steady turns)
   cross_track_kp_1_s2: 1.0   # cross-track PI(D) added to the feed-forward, in the path's
   cross_track_ki_1_s3: 0.5   # normal plane (the integral turns with the path) ...
-  cross_track_kd_1_s: 0.5
+  cross_track_kd_1_s: 0.0    # (the autopilot's loop damps; PX4 SIH's velocity is rotated)
   cross_track_max_int_m_s2: 1.5  # ... its integral at most this
   min_handover_speed_fraction: 0.5  # slower than this x V at the end of the speed-up: hold
   runout_s: 1.0              # the path goes on this long past the destination
-  terminal_align_s: 0.5      # the last this-many seconds: align with the path, no pull onto it
+  velocity_bias_tau_s: 1.0   # reported velocity minus the track's (PX4 SIH: up to 10 deg off),
+  max_velocity_bias_m_s: 1.0 # low-passed (0: off) and bounded; corrected and carried back
 
 monitor:
   # Bounds of every phase and of the flight (docs/safety.md). Leaving one: brake, hold, exit 1.

@@ -5,10 +5,11 @@
 The daemon's --tlog records both directions; only LOCAL_POSITION_NED from the autopilot
 (system id N, component 1) is used: what the autopilot believes, not what the daemon believes.
 Figures, over the flight (first motion to the first stop after it): closest approach to the
-destination (interpolated between samples), the heading and
-pitch error of the velocity there, the smallest clearance to every obstacle surface and which
-obstacle, the speed-up start to closest-approach time. Pass/fail with the acceptance bounds:
-destination within 0.5 m, clearance above 0.1 m, heading (and pitch in 3D) within 2 degrees.
+destination (interpolated between samples), the heading and pitch error of the track there
+(the displacement over +-0.25 s; the reported velocity's too), the smallest clearance to every
+obstacle surface and which obstacle, the speed-up start to closest-approach time. Pass/fail
+with the acceptance bounds: destination within 0.5 m, clearance above 0.1 m, heading (and
+pitch in 3D) within 2 degrees.
 """
 
 from __future__ import annotations
@@ -77,8 +78,14 @@ def judge(mission_path: str, tlog: str, system_id: int = 1) -> dict:
     d = np.linalg.norm(a + w[:, None] * ab - dest, axis=1)
     k = int(np.argmin(d))
     vel = (1.0 - w[k]) * v[k, :dim] + w[k] * v[k + 1, :dim]
-    h, pch = heading_pitch_rad(vel)
     fh, fp = heading_pitch_rad(mission.destination.direction)
+    # The heading judged is the track's: the displacement over +-0.25 s around the pass. The
+    # reported velocity's heading is given too; on PX4 SIH it is rotated by up to 8° from the
+    # track the positions draw (an estimator artefact), so it does not say where the vehicle went.
+    lo = int(np.searchsorted(t, t[k] - 0.25))
+    hi = min(int(np.searchsorted(t, t[k + 1] + 0.25)), len(t) - 1)
+    h, pch = heading_pitch_rad(p[hi, :dim] - p[lo, :dim])
+    hv, pv = heading_pitch_rad(vel)
     moving = np.nonzero(np.linalg.norm(v[:, :2], axis=1) > 0.3)[0]
     out = {
         "mission": mission.name,
@@ -87,6 +94,8 @@ def judge(mission_path: str, tlog: str, system_id: int = 1) -> dict:
         "miss_m": round(float(d[k]), 3),
         "heading_error_deg": round(math.degrees(wrap_angle_rad(h - fh)), 2),
         "pitch_error_deg": round(math.degrees(pch - fp), 2) if dim == 3 else None,
+        "velocity_heading_error_deg": round(math.degrees(wrap_angle_rad(hv - fh)), 2),
+        "velocity_pitch_error_deg": round(math.degrees(pv - fp), 2) if dim == 3 else None,
         "min_clearance_m": round(float(clear[j]), 3) if per else None,
         "closest_obstacle": nearest,
         "closest_at_m": closest_at,

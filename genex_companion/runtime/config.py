@@ -218,12 +218,14 @@ class TrackingConfig:
     every steady turn).
     cross_track_kp_1_s2 / cross_track_ki_1_s3 / cross_track_kd_1_s: a PI(D) on the cross-track
     error added to the feed-forward, in the path's normal plane (the integral turns with the
-    path, at most cross_track_max_int_m_s2).
+    path, at most cross_track_max_int_m_s2). No D by default: the autopilot's velocity loop
+    damps, and PX4 SIH's reported velocity is rotated by up to 8° from its track.
     min_handover_speed_fraction: at the end of the speed-up line the vehicle must be this fast
     (fraction of the cruise speed), or it holds: it cannot reach the cruise speed.
     runout_s: the path goes on this long past the destination along its final direction.
-    terminal_align_s: over the last this-many seconds before the destination the vehicle is only
-    aligned with the path's direction, not pulled back onto it (heading over position).
+    velocity_bias_tau_s / max_velocity_bias_m_s: the reported velocity minus the velocity of the
+    track the reported positions draw (PX4 SIH: up to 10° of rotation), low-passed with this
+    time constant (0: off) and bounded; the controller uses the corrected velocity.
     """
 
     setpoint_mode: str = "reference"
@@ -236,11 +238,12 @@ class TrackingConfig:
     velocity_lead_s: float = 0.07
     cross_track_kp_1_s2: float = 1.0
     cross_track_ki_1_s3: float = 0.5
-    cross_track_kd_1_s: float = 0.5
+    cross_track_kd_1_s: float = 0.0
     cross_track_max_int_m_s2: float = 1.5
     min_handover_speed_fraction: float = 0.5
     runout_s: float = 1.0
-    terminal_align_s: float = 0.5
+    velocity_bias_tau_s: float = 1.0
+    max_velocity_bias_m_s: float = 1.0
 
 
 @dataclass(frozen=True)
@@ -358,6 +361,7 @@ _RULES: dict[str, tuple[Any, str]] = {
     "tracking.max_drag_estimate_1_s": (lambda v: v >= 0.0, _NONNEG),
     "tracking.feedforward_lead_s": (lambda v: 0.0 <= v <= 2.0, "a number between 0 and 2"),
     "tracking.velocity_lead_s": (lambda v: 0.0 <= v <= 2.0, "a number between 0 and 2"),
+    "tracking.velocity_bias_tau_s": (lambda v: v >= 0.0, _NONNEG),
     "tracking.min_handover_speed_fraction": (lambda v: 0.0 <= v <= 1.0, "a fraction in [0, 1]"),
     "monitor.min_clearance_m": (lambda v: v >= 0.0, _NONNEG),
     "monitor.min_predicted_clearance_m": (lambda v: math.isfinite(v), "a number"),

@@ -31,6 +31,7 @@ tracking.setpoint_mode `accel` (acceleration-only setpoints, GENEX closed on the
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -216,6 +217,9 @@ class FlightController:
         self._v_ref_m_s: float | None = None  # reference mode: the speed along the path
         self._drag_1_s = 0.0  # reference mode: the drag learned from the speed error
         self._xt_int: list[float] = [0.0] * plan.dim  # reference mode: cross-track integral
+        self._samples: deque[tuple[float, Vec3, Vec3]] = deque()  # (sample s, position, velocity)
+        self.velocity_bias_m_s: Vec3 = (0.0, 0.0, 0.0)  # reported velocity - the track's
+        self.max_velocity_bias_m_s = 0.0
         self._last_now_s: float | None = None
 
     # --- per phase -------------------------------------------------------------------------
@@ -233,6 +237,7 @@ class FlightController:
             check_path=flying,
         )
         self._track(state)
+        self._observe_velocity_bias(state)
         if trip is None and flying and self.plan.dim == 2:
             trip = self._altitude_bound(now_s, state)
         if trip is not None:
@@ -248,13 +253,21 @@ class FlightController:
     def _phase_step(self, phase: State, now_s: float, state: VehicleState) -> TickResult:
         if phase is State.TAKING_OFF:
             return self._takeoff(state)
+        if self.mode == "reference" and phase in (State.ACCELERATING, State.GUIDING):
+            b = self.velocity_bias_m_s
+            v = state.velocity_m_s
+            corrected = VehicleState(
+                state.position_m,
+                (v[0] - b[0], v[1] - b[1], v[2] - b[2]),
+                state.received_s,
+                state.time_boot_ms,
+            )
+            if phase is State.ACCELERATING:
+                return self._ref_accelerate(now_s, corrected)
+            return self._ref_guide(now_s, corrected)
         if phase is State.ACCELERATING:
-            if self.mode == "reference":
-                return self._ref_accelerate(now_s, state)
             return self._accelerate(now_s, state)
         if phase is State.GUIDING:
-            if self.mode == "reference":
-                return self._ref_guide(now_s, state)
             return self._guide(now_s, state)
         if phase is State.BRAKING:
             return self._brake(now_s, state)
@@ -432,40 +445,32 @@ class FlightController:
         tv = ref.at(s_m + max(v_along, 0.0) * tr.velocity_lead_s).tangent
         v_n = min(max(v_along, 0.0), 1.2 * speed)
         normal = tuple(v_n * v_n * k for k in ahead.curvature_1_m)
-        # The last terminal_align_s before the destination: the heading is what is left to
-        # win. The position setpoint follows the vehicle across the path (no cross-track
-        # correction, whose sideways velocity is a heading error at arrival) and the velocity is
-        # the tangent's; the offset there stays a miss distance (metres in the bound of 0.5 m).
-        align = ref.s_destination_m - s_m < tr.terminal_align_s * max(v_along, 0.5)
-        if not align:
-            normal = self._cross_track(normal, state, pt, dt)
-        foot = state.position_m if align else pt.position_m
-        if align:
-            tv = t
+        normal = self._cross_track(normal, state, pt, dt)
         along = tuple((a_along + a_speed) * u for u in t)
         # k × v_ref, not × the measured speed: fed back, an over-estimate would push the speed
         # up. It cancels drag, so it is not part of the manoeuvre's acceleration budget.
-        # Drag acts along the vehicle's own velocity; a direction taken ahead would pull the
-        # vehicle inside every steady turn (real PX4: 0.2-0.3 m).
-        sp_now = math.hypot(*state.velocity_m_s[: self.plan.dim])
-        vd = (
-            tuple(x / sp_now for x in state.velocity_m_s[: self.plan.dim]) if sp_now > 0.5 else t
-        )
+        # Along the path's direction, not the reported velocity's: PX4 SIH's LOCAL_POSITION_NED
+        # velocity is rotated by up to 8° from the track its positions draw (measured), and a
+        # drag term of 3 m/s² turned by that pushes 0.4 m/s² sideways.
+        vd = tv
         drag = tuple(self._drag_1_s * v_ref * u for u in vd)
         dim = self.plan.dim
         if dim == 2:
             alt = self.plan.altitude_m if self.plan.altitude_m is not None else state.position_m[2]
-            pos: Vec3 = (foot[0], foot[1], alt)
+            pos: Vec3 = (pt.position_m[0], pt.position_m[1], alt)
             vel: Vec3 = (v_cmd * tv[0], v_cmd * tv[1], 0.0)
             n3: Vec3 = (normal[0], normal[1], 0.0)
             e3: Vec3 = (along[0], along[1], 0.0)
         else:
-            pos = (foot[0], foot[1], foot[2])
+            pos = (pt.position_m[0], pt.position_m[1], pt.position_m[2])
             vel = (v_cmd * tv[0], v_cmd * tv[1], v_cmd * tv[2])
             n3 = (normal[0], normal[1], normal[2])
             e3 = (along[0], along[1], along[2])
         a, clipped = saturate(n3, e3, lim.max_accel_horizontal_m_s2, lim.max_accel_vertical_m_s2)
         a = (a[0] + drag[0], a[1] + drag[1], a[2] + (drag[2] if dim == 3 else 0.0))
+        b = self.velocity_bias_m_s
+        # the autopilot flies its own velocity estimate to the setpoint: carry its bias
+        vel = (vel[0] + b[0], vel[1] + b[1], vel[2] + (b[2] if dim == 3 else 0.0))
         rec = self.record
         if pt.waypoint_index > rec.waypoint_index:
             for i in range(rec.waypoint_index, min(pt.waypoint_index, len(rec.reached_at_s))):
@@ -479,6 +484,40 @@ class FlightController:
         rec.peak_accel_m_s2 = max(rec.peak_accel_m_s2, math.hypot(*a))
         self._last_accel = a
         return TickResult(Setpoint.pva_enu(pos, vel, a), accel_enu_m_s2=a)
+
+    def _observe_velocity_bias(self, state: VehicleState) -> None:
+        """Reported velocity minus the velocity of the track the reported positions draw.
+
+        An estimator can report a velocity inconsistent with its own positions: PX4 SIH's
+        LOCAL_POSITION_NED velocity was rotated by up to 10° from its track (measured), and the
+        autopilot's velocity loop then flies the true track 10° off the setpoint. The bias is
+        low-passed (tracking.velocity_bias_tau_s) from windows of at least 0.4 s of fresh
+        samples, bounded by tracking.max_velocity_bias_m_s; the speed and cross-track terms use
+        the corrected velocity and the velocity setpoint carries the bias back.
+        """
+        tr = self.cfg.tracking
+        t_s = state.time_boot_ms / 1000.0
+        q = self._samples
+        if q and t_s <= q[-1][0]:
+            return  # not a new sample (an extrapolated state between telemetry)
+        q.append((t_s, state.position_m, state.velocity_m_s))
+        while len(q) > 2 and t_s - q[1][0] >= 0.4:
+            q.popleft()
+        t0, p0, _ = q[0]
+        span = t_s - t0
+        if span < 0.4 or span > 1.0 or tr.velocity_bias_tau_s <= 0.0:
+            return
+        n = len(q)
+        mean_v = [sum(x[2][i] for x in q) / n for i in range(3)]
+        track_v = [(state.position_m[i] - p0[i]) / span for i in range(3)]
+        k = min(1.0, (t_s - q[-2][0]) / tr.velocity_bias_tau_s)
+        b = [bi + k * ((mv - tv) - bi) for bi, mv, tv in
+             zip(self.velocity_bias_m_s, mean_v, track_v, strict=True)]  # fmt: skip
+        norm = math.sqrt(sum(x * x for x in b))
+        if norm > tr.max_velocity_bias_m_s:
+            b = [x * tr.max_velocity_bias_m_s / norm for x in b]
+        self.velocity_bias_m_s = (b[0], b[1], b[2])
+        self.max_velocity_bias_m_s = max(self.max_velocity_bias_m_s, min(norm, 1e9))
 
     def _cross_track(self, normal, state: VehicleState, pt, dt: float) -> tuple:
         """normal + a PI(D) on the cross-track error, in the plane normal to the path.
@@ -722,6 +761,7 @@ class FlightController:
             "clearance_breached": mon.breached,
             "clearance": mon.clearance_line(),
             "stop_reason": rec.stop_reason,
+            "max_velocity_bias_m_s": r(self.max_velocity_bias_m_s),
         }
 
     @property
