@@ -319,3 +319,30 @@ def test_take_off_far_from_the_planned_start_is_a_phase_limit():
     # THEN the take-off stops at its distance limit with the reason, before any speed-up
     assert res.event is Event.PHASE_LIMIT and res.setpoint.kind == "velocity"
     assert res.reason.startswith("take-off: 3.00 m horizontally from the planned start")
+
+
+def test_a_reported_velocity_inconsistent_with_the_positions_is_corrected():
+    # GIVEN a vehicle flying north at 2 m/s along the speed-up line, whose autopilot reports
+    # its velocity rotated 10 deg to the east (PX4 SIH's estimator did, against its own track)
+    cfg = CompanionConfig()
+    mission = load_mission(f"{MISSIONS}/paper-2d-two.yaml")
+    plan = prepare_flight(mission, (0.0, 0.0, 0.0), cfg)
+    ctrl = FlightController(mission, plan, cfg)
+    rot = math.radians(10.0)
+    reported = (2.0 * math.sin(rot), 2.0 * math.cos(rot), 0.0)
+    res = None
+    for k in range(120):  # 2.4 s at 50 Hz: 4.8 m, still on the 5.1 m speed-up line
+        t = k * 0.02
+        st = VehicleState((0.0, 2.0 * t, 10.0), reported, t, k * 20)
+        res = ctrl.step(State.ACCELERATING, t, st)
+        assert res.event is None
+    # THEN the bias (reported - track), (0.35, -0.03) m/s east/north, is mostly learned (a
+    # 1 s low-pass, 2 s after its first 0.4 s window)
+    b = ctrl.velocity_bias_m_s
+    assert 0.8 * 2.0 * math.sin(rot) < b[0] < 2.0 * math.sin(rot) + 0.01
+    assert abs(b[1]) < 0.05
+    # AND the velocity setpoint carries it back: the autopilot's estimate is asked for the
+    # rotated velocity, so the true track stays on the line (NED: east is index 1)
+    assert res.setpoint.kind == "pva"
+    assert res.setpoint.velocity_ned[1] == pytest.approx(b[0], abs=0.05)
+    assert ctrl.summary_fields()["max_velocity_bias_m_s"] > 0.3
