@@ -6,10 +6,10 @@ The daemon's --tlog records both directions; only LOCAL_POSITION_NED from the au
 (system id N, component 1) is used: what the autopilot believes, not what the daemon believes.
 Figures, over the flight (first motion to the first stop after it): closest approach to the
 destination (interpolated between samples), the heading and pitch error of the track there
-(the displacement over +-0.25 s; the reported velocity's too), the smallest clearance to every
-obstacle surface and which obstacle, the speed-up start to closest-approach time. Pass/fail
-with the acceptance bounds: destination within 0.5 m, clearance above 0.1 m, heading (and
-pitch in 3D) within 2 degrees.
+(the displacement over the 0.5 s before it; the reported velocity's too), the smallest
+clearance to every obstacle surface and which obstacle, the speed-up start to closest-approach
+time. Pass/fail with the acceptance bounds: destination within 0.5 m, clearance above 0.1 m,
+heading (and pitch in 3D) within 2 degrees.
 """
 
 from __future__ import annotations
@@ -79,12 +79,13 @@ def judge(mission_path: str, tlog: str, system_id: int = 1) -> dict:
     k = int(np.argmin(d))
     vel = (1.0 - w[k]) * v[k, :dim] + w[k] * v[k + 1, :dim]
     fh, fp = heading_pitch_rad(mission.destination.direction)
-    # The heading judged is the track's: the displacement over +-0.25 s around the pass. The
+    # The heading judged is the track's: the displacement over the 0.5 s before the pass (after
+    # it the vehicle brakes). The
     # reported velocity's heading is given too; on PX4 SIH it is rotated by up to 8° from the
     # track the positions draw (an estimator artefact), so it does not say where the vehicle went.
-    lo = int(np.searchsorted(t, t[k] - 0.25))
-    hi = min(int(np.searchsorted(t, t[k + 1] + 0.25)), len(t) - 1)
-    h, pch = heading_pitch_rad(p[hi, :dim] - p[lo, :dim])
+    lo = int(np.searchsorted(t, t[k] - 0.5))
+    pass_m = a[k] + w[k] * ab[k]
+    h, pch = heading_pitch_rad(pass_m - p[lo, :dim])
     hv, pv = heading_pitch_rad(vel)
     moving = np.nonzero(np.linalg.norm(v[:, :2], axis=1) > 0.3)[0]
     out = {
