@@ -448,12 +448,10 @@ class FlightController:
         normal = self._cross_track(normal, state, pt, dt)
         along = tuple((a_along + a_speed) * u for u in t)
         # k × v_ref, not × the measured speed: fed back, an over-estimate would push the speed
-        # up. It cancels drag, so it is not part of the manoeuvre's acceleration budget.
-        # Along the path's direction, not the reported velocity's: PX4 SIH's LOCAL_POSITION_NED
-        # velocity is rotated by up to 8° from the track its positions draw (measured), and a
-        # drag term of 3 m/s² turned by that pushes 0.4 m/s² sideways.
-        vd = tv
-        drag = tuple(self._drag_1_s * v_ref * u for u in vd)
+        # up. Along the path, not the reported velocity (PX4 SIH's is rotated by up to 10° from
+        # its own track: 3 m/s² turned by that is 0.5 m/s² sideways). It cancels drag, so it
+        # is not part of the manoeuvre's acceleration budget.
+        drag = tuple(self._drag_1_s * v_ref * u for u in tv)
         dim = self.plan.dim
         if dim == 2:
             alt = self.plan.altitude_m if self.plan.altitude_m is not None else state.position_m[2]
