@@ -122,3 +122,40 @@ altitude:
   # `check` and `run` refuse a mission outside them (exit 2) before anything flies.
   floor_m: 0.0               # nothing planned below the origin's height (no underground points)
   ceiling_m: 120.0           # the usual limit for small drones; raise it only where allowed
+
+tracking:
+  # How the planned path is flown (docs/guidance.md#setpoints).
+  # reference: position + velocity + acceleration setpoints (type_mask 3072) along the planned
+  #            GENEX path; the autopilot's own loops close the tracking. Flies PX4 and ArduPilot.
+  # accel:     acceleration-only setpoints (3135), GENEX closed on the measured state (the
+  #            paper's loop); only for an autopilot that delivers the acceleration asked for.
+  setpoint_mode: reference
+  speedup_settle_s: 1.0      # speed-up line = V^2/(2 accelerate) + V * this
+  speed_lead_m_s: 1.0        # the reference speed never runs more than this ahead of the vehicle
+  speed_kp_1_s: 1.0          # the daemon's speed loop along the path (the velocity setpoint
+                             # carries the measured speed: the autopilot's loop does not act there)
+  drag_estimate_gain_1_s2: 2.0  # drag left by the autopilot, learned from the speed error ...
+  max_drag_estimate_1_s: 2.0 # ... (k in [0, this], m/s^2 per m/s) and fed forward along the path
+  feedforward_lead_s: 0.15   # curvature taken this far ahead on the path (response lag) ...
+  velocity_lead_s: 0.07      # ... and the velocity direction (more pulls inside steady turns)
+  cross_track_kp_1_s2: 1.0   # cross-track PI(D) added to the feed-forward, in the path's
+  cross_track_ki_1_s3: 0.5   # normal plane (the integral turns with the path) ...
+  cross_track_kd_1_s: 0.0    # (the autopilot's loop damps; PX4 SIH's velocity is rotated)
+  cross_track_max_int_m_s2: 1.5  # ... its integral at most this
+  min_handover_speed_fraction: 0.5  # slower than this x V at the end of the speed-up: hold
+  runout_s: 1.0              # the path goes on this long past the destination
+  velocity_bias_tau_s: 1.0   # reported velocity minus the track's (PX4 SIH: up to 10 deg off),
+  max_velocity_bias_m_s: 1.0 # low-passed (0: off) and bounded; corrected and carried back
+
+monitor:
+  # Bounds of every phase and of the flight (docs/safety.md). Leaving one: brake, hold, exit 1.
+  max_path_distance_m: 1.0   # distance from the planned path (speed-up and GENEX phases)
+  min_clearance_m: 0.1       # the flight's margin to every obstacle: closer is never "complete"
+  min_predicted_clearance_m: 0.0  # clearance predicted horizon_s ahead (measured state + command)
+  horizon_s: 0.5
+  phase_time_factor: 2.0     # a phase may last factor x its planned time + margin
+  phase_time_margin_s: 10.0
+  phase_distance_margin_m: 2.0  # past the handover point / the destination along the path
+  takeoff_max_drift_m: 2.0   # horizontal drift allowed while climbing
+  takeoff_max_overshoot_m: 1.5  # above the take-off altitude
+  accel_window_s: 0.2        # achieved acceleration: velocity difference over >= this

@@ -732,6 +732,7 @@ class Companion:
             ctrl
             and ctrl.record.arrived_s is not None
             and ctrl.record.miss_distance_m <= self.cfg.control.reach_tolerance_m
+            and not ctrl.monitor.breached  # never "complete" inside an obstacle's margin
         )
 
     def exit_reason(self, internal_error: str | None = None) -> str:
@@ -740,6 +741,9 @@ class Companion:
             return f"internal error: {internal_error}; asked the autopilot to hold"
         if final is None:
             return "stopped without a final state"
+        ctrl = self.controller
+        if final.target is State.COMPLETE and ctrl is not None and ctrl.monitor.breached:
+            return f"came inside the flight's obstacle margin: {ctrl.monitor.clearance_line()}"
         if final.target is State.COMPLETE and not self.reached():
             miss = self.controller.record.miss_distance_m if self.controller else math.nan
             return (
@@ -824,6 +828,8 @@ class Companion:
         t_ms = int((now_s - self.t_boot) * 1000) & 0xFFFFFFFF
         if sp.kind == "accel":
             vals = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, x[0], x[1], x[2])
+        elif sp.kind == "pva":
+            vals = (*x, *sp.velocity_ned, *sp.accel_ned)
         else:
             vals = (0.0, 0.0, 0.0, x[0], x[1], x[2], 0.0, 0.0, 0.0)
         msg = self.codec.set_position_target_local_ned_encode(
@@ -918,6 +924,7 @@ class Companion:
             out["peak_accel_m_s2"] = _r(rec.peak_accel_m_s2)
             out["saturated_ticks"] = rec.saturated_ticks
             out["cruise_speed_m_s"] = _r(ctrl.plan.cruise_speed_m_s)
+            out.update(ctrl.summary_fields())
         plan = ctrl.plan if ctrl is not None else self.plan
         if plan is not None:
             out["route"] = [

@@ -3,7 +3,7 @@
 Every tunable of the runtime lives here with its unit in its name; the YAML file documents each
 one. A bad file gives one ConfigError naming the file, the field and what was expected.
 Sections: connection, engage, tick, telemetry, vehicle, speed, control, takeoff, brake, keepout,
-altitude, planning. Values that would switch a safety check off (a telemetry staleness of hours,
+altitude, planning, tracking, monitor. Values that would switch a safety check off (a telemetry staleness of hours,
 jump limits of kilometres, ...) are bounded (_SAFETY_BOUNDS; the table is in docs/daemon.md).
 The file is read by genex_companion.files (YAML 1.2, size and nesting bounded).
 """
@@ -25,6 +25,7 @@ DEFAULT_CONFIG_PATH = Path(__file__).resolve().parents[2] / "config" / "companio
 ENGAGE_MODES = ("auto", "operator")
 SPEED_POLICIES = ("fit", "refuse")
 OBSTACLES_FROM = ("mission", "fence", "both")
+SETPOINT_MODES = ("reference", "accel")
 
 
 class ConfigError(FileError):
@@ -235,6 +236,83 @@ class AltitudeConfig:
 
 
 @dataclass(frozen=True)
+class TrackingConfig:
+    """How the planned path is flown (docs/guidance.md#setpoints).
+
+    setpoint_mode: reference (position + velocity + acceleration setpoints along the planned
+    path: the autopilot's loops close the tracking, GENEX's acceleration is the feed-forward)
+    or accel (acceleration-only setpoints, GENEX closed on the measured state: the paper's
+    loop; needs an autopilot that delivers the acceleration it is asked for).
+    speedup_settle_s: reference mode: the speed-up line is V²/(2 accelerate) + V · this long.
+    speed_lead_m_s: the reference speed never runs more than this ahead of the vehicle's.
+    speed_kp_1_s: the daemon's speed loop along the path (acceleration per m/s of error); the
+    velocity setpoint carries the measured speed, so the autopilot's own loop does not act along
+    the path.
+    drag_estimate_gain_1_s2 / max_drag_estimate_1_s: the drag the autopilot does not cancel
+    (PX4 + SIH: ~1 m/s² per m/s) is learned from the speed error, d(k v_ref)/dt ≈ gain
+    (v_ref - v), and k v_ref fed forward along the path's tangent; k is kept in [0, max].
+    feedforward_lead_s / velocity_lead_s: the curvature / the velocity direction are taken this
+    far ahead on the path (the autopilot's response lags; too much lead pulls the vehicle inside
+    every steady turn).
+    cross_track_kp_1_s2 / cross_track_ki_1_s3 / cross_track_kd_1_s: a PI(D) on the cross-track
+    error added to the feed-forward, in the path's normal plane (the integral turns with the
+    path, at most cross_track_max_int_m_s2). No D by default: the autopilot's velocity loop
+    damps, and PX4 SIH's reported velocity is rotated by up to 8° from its track.
+    min_handover_speed_fraction: at the end of the speed-up line the vehicle must be this fast
+    (fraction of the cruise speed), or it holds: it cannot reach the cruise speed.
+    runout_s: the path goes on this long past the destination along its final direction.
+    velocity_bias_tau_s / max_velocity_bias_m_s: the reported velocity minus the velocity of the
+    track the reported positions draw (PX4 SIH: up to 10° of rotation), low-passed with this
+    time constant (0: off) and bounded; the controller uses the corrected velocity.
+    """
+
+    setpoint_mode: str = "reference"
+    speedup_settle_s: float = 1.0
+    speed_lead_m_s: float = 1.0
+    speed_kp_1_s: float = 1.0
+    drag_estimate_gain_1_s2: float = 2.0
+    max_drag_estimate_1_s: float = 2.0
+    feedforward_lead_s: float = 0.15
+    velocity_lead_s: float = 0.07
+    cross_track_kp_1_s2: float = 1.0
+    cross_track_ki_1_s3: float = 0.5
+    cross_track_kd_1_s: float = 0.0
+    cross_track_max_int_m_s2: float = 1.5
+    min_handover_speed_fraction: float = 0.5
+    runout_s: float = 1.0
+    velocity_bias_tau_s: float = 1.0
+    max_velocity_bias_m_s: float = 1.0
+
+
+@dataclass(frozen=True)
+class MonitorConfig:
+    """Bounds of every phase and of the flight (core/monitor.py; docs/safety.md).
+
+    max_path_distance_m: the vehicle may be this far from the planned path (speed-up and
+    GENEX phases). min_clearance_m: the flight's margin to every obstacle surface: a flight
+    that comes closer is stopped and never "complete" (the route is planned with
+    control.clearance_margin_m, larger). min_predicted_clearance_m / horizon_s: the
+    clearance predicted this far ahead from the measured state and the command.
+    phase_time_factor / phase_time_margin_s: a phase may last factor × its planned time +
+    margin. phase_distance_margin_m: the speed-up may run this far past its planned length,
+    the GENEX phase this far past the destination. takeoff_max_drift_m: horizontal drift
+    allowed while climbing; takeoff_max_overshoot_m: above the take-off altitude.
+    accel_window_s: the achieved acceleration is a velocity difference over >= this.
+    """
+
+    max_path_distance_m: float = 1.0
+    min_clearance_m: float = 0.1
+    min_predicted_clearance_m: float = 0.0
+    horizon_s: float = 0.5
+    phase_time_factor: float = 2.0
+    phase_time_margin_s: float = 10.0
+    phase_distance_margin_m: float = 2.0
+    takeoff_max_drift_m: float = 2.0
+    takeoff_max_overshoot_m: float = 1.5
+    accel_window_s: float = 0.2
+
+
+@dataclass(frozen=True)
 class CompanionConfig:
     connection: ConnectionConfig = field(default_factory=ConnectionConfig)
     engage: EngageConfig = field(default_factory=EngageConfig)
@@ -248,6 +326,8 @@ class CompanionConfig:
     keepout: KeepoutConfig = field(default_factory=KeepoutConfig)
     altitude: AltitudeConfig = field(default_factory=AltitudeConfig)
     planning: PlanningConfig = field(default_factory=PlanningConfig)
+    tracking: TrackingConfig = field(default_factory=TrackingConfig)
+    monitor: MonitorConfig = field(default_factory=MonitorConfig)
     source: str = field(default="<defaults>", compare=False)
 
     def with_overrides(
@@ -281,6 +361,8 @@ _SECTIONS: dict[str, type] = {
     "keepout": KeepoutConfig,
     "altitude": AltitudeConfig,
     "planning": PlanningConfig,
+    "tracking": TrackingConfig,
+    "monitor": MonitorConfig,
 }
 
 # (section.field) -> (test, what was expected). Numbers are also checked finite.
@@ -323,6 +405,25 @@ _RULES: dict[str, tuple[Any, str]] = {
     "telemetry.area_margin_m": (lambda v: 1.0 <= v <= 10_000.0, "a distance 1-10000 m"),
     "telemetry.trust_timeout_s": (lambda v: 1.0 <= v <= 600.0, "a number between 1 and 600"),
     "planning.timeout_s": (lambda v: 1.0 <= v <= 600.0, "a number between 1 and 600"),
+    "tracking.setpoint_mode": (
+        lambda v: v in SETPOINT_MODES,
+        f"one of {', '.join(SETPOINT_MODES)}",
+    ),
+    "tracking.speedup_settle_s": (lambda v: v >= 0.0, _NONNEG),
+    "tracking.drag_estimate_gain_1_s2": (lambda v: v >= 0.0, _NONNEG),
+    "tracking.max_drag_estimate_1_s": (lambda v: v >= 0.0, _NONNEG),
+    "tracking.feedforward_lead_s": (lambda v: 0.0 <= v <= 2.0, "a number between 0 and 2"),
+    "tracking.velocity_lead_s": (lambda v: 0.0 <= v <= 2.0, "a number between 0 and 2"),
+    "tracking.velocity_bias_tau_s": (lambda v: v >= 0.0, _NONNEG),
+    "tracking.cross_track_kp_1_s2": (lambda v: v >= 0.0, _NONNEG),
+    "tracking.cross_track_ki_1_s3": (lambda v: v >= 0.0, _NONNEG),
+    "tracking.cross_track_kd_1_s": (lambda v: v >= 0.0, _NONNEG),
+    "tracking.min_handover_speed_fraction": (lambda v: 0.0 <= v <= 1.0, "a fraction in [0, 1]"),
+    "monitor.min_clearance_m": (lambda v: v >= 0.0, _NONNEG),
+    "monitor.min_predicted_clearance_m": (lambda v: math.isfinite(v), "a number"),
+    "monitor.phase_time_factor": (lambda v: v >= 1.0, "a number >= 1"),
+    "monitor.phase_time_margin_s": (lambda v: v >= 0.0, _NONNEG),
+    "monitor.phase_distance_margin_m": (lambda v: v >= 0.0, _NONNEG),
 }
 
 

@@ -61,6 +61,9 @@ class Event(enum.Enum):
     ENGAGE_TIMEOUT = "engage_timeout"
     GUIDANCE_ERROR = "guidance_error"  # an exception in the per-tick computation
     OBSTACLE_NEAR = "obstacle_near"  # a tracked (live) obstacle within the clearance margin
+    PHASE_LIMIT = "phase_limit"  # take-off, speed-up or GENEX phase beyond its time/distance
+    TRACKING_LOST = "tracking_lost"  # the vehicle left the planned path's bound
+    CLEARANCE_BREACH = "clearance_breach"  # inside the margin of an obstacle, now or predicted
     LINK_LOST = "link_lost"
     LINK_UP = "link_up"
     SHUTDOWN = "shutdown"  # SIGTERM / SIGINT / SIGHUP / SIGQUIT
@@ -105,6 +108,10 @@ TRANSITIONS: tuple[tuple[frozenset[State], Event, State, Action], ...] = (
     (ENGAGED, E.DISARMED, S.ABORTED, A.RELEASE),
     (ENGAGED, E.LANDED, S.ABORTED, A.RELEASE),
     (ENGAGED, E.COMMAND_REJECTED, S.ABORTED, A.HOLD),
+    # the flight's own bounds (control.py, core/monitor.py): brake and hold
+    (ENGAGED, E.PHASE_LIMIT, S.ABORTED, A.HOLD),
+    (ENGAGED, E.TRACKING_LOST, S.ABORTED, A.HOLD),
+    (ENGAGED, E.CLEARANCE_BREACH, S.ABORTED, A.HOLD),
     # the link
     (ENGAGED | WAITING | {S.CONNECTING, S.PLANNING}, E.LINK_LOST, S.LINK_LOST, A.RELEASE),
     (frozenset({S.LINK_LOST}), E.LINK_UP, S.CONNECTING, A.NONE),
