@@ -228,6 +228,11 @@ def fly_one(task: tuple[CampaignOptions, int]) -> dict:
     text = mission_text(sc, opts.altitude_m)
     mission = parse_mission_text(text, f"<campaign seed {seed}>")
     cfg = opts.config if opts.config is not None else CompanionConfig()
+    # The response models take an acceleration: the campaign flies the acceleration-only
+    # setpoint mode (the daemon's default reference mode needs the autopilot's position and
+    # velocity loops, which only the built-in vehicle models).
+    accel_only = dataclasses.replace(cfg.tracking, setpoint_mode="accel")
+    cfg = dataclasses.replace(cfg, tracking=accel_only)
     rec: dict = {"seed": seed, "dim": sc.dim, "obstacles": len(sc.obstacles), "model": opts.model}
     start3 = (
         *mission.start.position_m[:2],

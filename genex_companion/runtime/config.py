@@ -3,8 +3,9 @@
 Every tunable of the runtime lives here with its unit in its name; the YAML file documents each
 one. A bad file gives one ConfigError naming the file, the field and what was expected.
 Sections: connection, engage, tick, telemetry, vehicle, speed, control, takeoff, brake, keepout,
-altitude, planning, tracking, monitor. Values that would switch a safety check off (a telemetry staleness of hours,
-jump limits of kilometres, ...) are bounded (_SAFETY_BOUNDS; the table is in docs/daemon.md).
+altitude, planning, tracking, monitor. Values that would switch a safety check off (a telemetry
+staleness of hours, jump limits of kilometres, ...) are bounded (_SAFETY_BOUNDS; the table is in
+docs/daemon.md).
 The file is read by genex_companion.files (YAML 1.2, size and nesting bounded).
 """
 

@@ -62,10 +62,10 @@ class FlightPlan:
     gates: tuple[tuple[int, int], ...]
     guidance: GuidanceParams
     speed_limited: bool
-    obstacles: tuple[Obstacle, ...] = ()  # what it was planned against (the flight's one set)
     reference: ReferencePath
     speedup_time_s: float
     guided_time_s: float
+    obstacles: tuple[Obstacle, ...] = ()  # what it was planned against (the flight's one set)
 
 
 def takeoff_altitude_m(mission: Mission, cfg: CompanionConfig) -> float:

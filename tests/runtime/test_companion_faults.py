@@ -176,7 +176,7 @@ def test_a_climb_past_its_time_limit_is_an_engage_timeout():
 def test_an_exception_in_guidance_holds_and_stops_streaming(monkeypatch):
     # GIVEN guidance that raises on its 25th GENEX tick
     calls = {"n": 0}
-    real = FlightController._guided_accel
+    real = FlightController._ref_guide  # the GENEX phase of the default reference mode
 
     def faulty(self, now_s, state):
         calls["n"] += 1
@@ -184,7 +184,7 @@ def test_an_exception_in_guidance_holds_and_stops_streaming(monkeypatch):
             raise ZeroDivisionError("injected fault")
         return real(self, now_s, state)
 
-    monkeypatch.setattr(FlightController, "_guided_accel", faulty)
+    monkeypatch.setattr(FlightController, "_ref_guide", faulty)
     p = CorePair(Autopilot.PX4)
     # WHEN it flies
     p.run(60.0)

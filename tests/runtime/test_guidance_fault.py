@@ -28,7 +28,7 @@ pytestmark = pytest.mark.loopback
 def test_exception_in_guidance_holds_and_stops_streaming(tmp_path, monkeypatch):
     # GIVEN guidance that raises on its 25th GENEX tick
     calls = {"n": 0}
-    real = FlightController._guided_accel
+    real = FlightController._ref_guide  # the GENEX phase of the default reference mode
 
     def faulty(self, now_s, state):
         calls["n"] += 1
@@ -36,7 +36,7 @@ def test_exception_in_guidance_holds_and_stops_streaming(tmp_path, monkeypatch):
             raise ZeroDivisionError("injected fault")
         return real(self, now_s, state)
 
-    monkeypatch.setattr(FlightController, "_guided_accel", faulty)
+    monkeypatch.setattr(FlightController, "_ref_guide", faulty)
     port = free_port()
     out = io.StringIO()
     logs.configure(json=True, stream=out)
