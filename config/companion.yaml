@@ -135,3 +135,5 @@ monitor:
   takeoff_max_drift_m: 2.0   # horizontal drift allowed while climbing
   takeoff_max_overshoot_m: 1.5  # above the take-off altitude
   accel_window_s: 0.2        # achieved acceleration: velocity difference over >= this
+  tracking_confirm_s: 1.5    # the path bound trips once left this long (a disarm or take-over
+                             # shows in the next 1 Hz HEARTBEAT first); clearance trips at once

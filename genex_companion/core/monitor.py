@@ -31,13 +31,17 @@ class MonitorLimits:
     """max_path_distance_m: the vehicle may be this far from the planned path [m].
     min_clearance_m: the flight's margin to every obstacle surface [m].
     min_predicted_clearance_m: bound on the clearance predicted horizon_s [s] ahead [m].
-    accel_window_s: the achieved acceleration is a velocity difference over >= this [s]."""
+    accel_window_s: the achieved acceleration is a velocity difference over >= this [s].
+    tracking_confirm_s: the path bound trips once left this long without a break [s] (a
+    disarm or a pilot's take-over shows in the next 1 Hz HEARTBEAT and is the better reason;
+    the clearance bounds trip at once)."""
 
     max_path_distance_m: float = 1.0
     min_clearance_m: float = 0.1
     min_predicted_clearance_m: float = 0.0
     horizon_s: float = 0.5
     accel_window_s: float = 0.2
+    tracking_confirm_s: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -83,6 +87,7 @@ class FlightMonitor:
         self.tripped: Trip | None = None
         self._velocities: deque[tuple[float, tuple[float, ...]]] = deque()
         self._last_sample_s: float | None = None
+        self._off_path_since_s: float | None = None
 
     @property
     def breached(self) -> bool:
@@ -138,7 +143,13 @@ class FlightMonitor:
             pr = self.path.project(p, self.s_m, 1.0, 1.0 + 2.0 * speed)
             self.s_m, self.path_distance_m = pr.s_m, pr.distance_m
             self.max_path_distance_m = max(self.max_path_distance_m, pr.distance_m)
-            if trip is None and pr.distance_m > lim.max_path_distance_m:
+            off = pr.distance_m > lim.max_path_distance_m
+            if not off:
+                self._off_path_since_s = None
+            elif self._off_path_since_s is None:
+                self._off_path_since_s = t_s
+            confirmed = off and t_s - self._off_path_since_s >= lim.tracking_confirm_s
+            if trip is None and confirmed:
                 trip = Trip(TRACKING, f"the vehicle is {pr.distance_m:.2f} m from the planned "
                             f"path (bound {lim.max_path_distance_m:g} m) at {_fmt(p)}, "
                             f"{pr.s_m:.1f} m along it", t_s)  # fmt: skip

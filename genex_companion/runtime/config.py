@@ -260,6 +260,8 @@ class MonitorConfig:
     the GENEX phase this far past the destination. takeoff_max_drift_m: horizontal drift
     allowed while climbing; takeoff_max_overshoot_m: above the take-off altitude.
     accel_window_s: the achieved acceleration is a velocity difference over >= this.
+    tracking_confirm_s: the path (and 2D altitude) bound trips once left this long: a disarm or
+    a take-over shows in the next 1 Hz HEARTBEAT and is the better reason (clearance: at once).
     """
 
     max_path_distance_m: float = 1.0
@@ -272,6 +274,7 @@ class MonitorConfig:
     takeoff_max_drift_m: float = 2.0
     takeoff_max_overshoot_m: float = 1.5
     accel_window_s: float = 0.2
+    tracking_confirm_s: float = 1.5
 
 
 @dataclass(frozen=True)
@@ -367,6 +370,7 @@ _RULES: dict[str, tuple[Any, str]] = {
     "tracking.cross_track_kd_1_s": (lambda v: v >= 0.0, _NONNEG),
     "tracking.min_handover_speed_fraction": (lambda v: 0.0 <= v <= 1.0, "a fraction in [0, 1]"),
     "monitor.min_clearance_m": (lambda v: v >= 0.0, _NONNEG),
+    "monitor.tracking_confirm_s": (lambda v: v >= 0.0, _NONNEG),
     "monitor.min_predicted_clearance_m": (lambda v: math.isfinite(v), "a number"),
     "monitor.phase_time_factor": (lambda v: v >= 1.0, "a number >= 1"),
     "monitor.phase_time_margin_s": (lambda v: v >= 0.0, _NONNEG),

@@ -204,6 +204,7 @@ class FlightController:
                 min_predicted_clearance_m=m.min_predicted_clearance_m,
                 horizon_s=m.horizon_s,
                 accel_window_s=m.accel_window_s,
+                tracking_confirm_s=m.tracking_confirm_s,
             ),
         )
         d = plan.direction
@@ -221,6 +222,7 @@ class FlightController:
         self.velocity_bias_m_s: Vec3 = (0.0, 0.0, 0.0)  # reported velocity - the track's
         self.max_velocity_bias_m_s = 0.0
         self._last_now_s: float | None = None
+        self._off_alt_since_s: float | None = None
 
     # --- per phase -------------------------------------------------------------------------
 
@@ -351,7 +353,12 @@ class FlightController:
         alt = self.plan.altitude_m
         bound = self.cfg.monitor.max_path_distance_m
         z = state.position_m[2]
-        if alt is not None and abs(z - alt) > bound:
+        if alt is None or abs(z - alt) <= bound:
+            self._off_alt_since_s = None
+            return None
+        if self._off_alt_since_s is None:
+            self._off_alt_since_s = now_s
+        if now_s - self._off_alt_since_s >= self.cfg.monitor.tracking_confirm_s:
             return Trip(
                 TRACKING,
                 f"the vehicle is at {z:.2f} m, {abs(z - alt):.2f} m off the mission altitude "

@@ -113,3 +113,17 @@ def test_achieved_acceleration_is_a_velocity_difference_over_the_window():
     # AND a repeated sample time (an extrapolated state) is not a new sample
     mon.update(1.0, (0.0, 0.0), (0.0, 50.0), sample_time_s=0.98)
     assert mon.peak_achieved_accel_m_s2 < 2.1
+
+
+def test_the_path_bound_trips_only_once_left_for_the_confirm_time():
+    path, _ = quarter_turn_path()
+    mon = FlightMonitor(path, (), 2, limits(tracking_confirm_s=1.0))
+    # GIVEN the vehicle 1.2 m off the line for 0.9 s, back on it, then off again
+    for k in range(10):
+        assert mon.update(0.1 * k, (1.2, 2.0), (0.0, 0.1)) is None
+    assert mon.update(1.0, (0.2, 2.0), (0.0, 0.1)) is None
+    for k in range(10):
+        assert mon.update(1.1 + 0.1 * k, (1.2, 2.0), (0.0, 0.1)) is None
+    # WHEN it stays off for the full second THEN it trips
+    trip = mon.update(2.2, (1.2, 2.0), (0.0, 0.1))
+    assert trip is not None and trip.kind == TRACKING

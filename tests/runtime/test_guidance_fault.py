@@ -26,17 +26,18 @@ pytestmark = pytest.mark.loopback
 
 
 def test_exception_in_guidance_holds_and_stops_streaming(tmp_path, monkeypatch):
-    # GIVEN guidance that raises on its 25th GENEX tick
+    # GIVEN guidance whose path-tracking computation (the default setpoint mode) raises on its
+    # 25th tick
     calls = {"n": 0}
-    real = FlightController._guided_accel
+    real = FlightController._ref_setpoint
 
-    def faulty(self, now_s, state):
+    def faulty(self, now_s, state, s_m):
         calls["n"] += 1
         if calls["n"] == 25:
             raise ZeroDivisionError("injected fault")
-        return real(self, now_s, state)
+        return real(self, now_s, state, s_m)
 
-    monkeypatch.setattr(FlightController, "_guided_accel", faulty)
+    monkeypatch.setattr(FlightController, "_ref_setpoint", faulty)
     port = free_port()
     out = io.StringIO()
     logs.configure(json=True, stream=out)
