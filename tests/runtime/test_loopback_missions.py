@@ -17,6 +17,7 @@ from genex_companion.runtime.config import CompanionConfig
 from genex_companion.runtime.flightplan import prepare_flight
 from tests.runtime.harness import states
 from tests.runtime.test_loopback import _closest_approach, flight_factory  # noqa: F401
+from tools.loopback import wait_for
 
 pytestmark = pytest.mark.loopback
 
@@ -92,4 +93,4 @@ def test_px4_that_cannot_reach_the_cruise_speed_holds_and_exits_1(flight_factory
     line_m = prepare_flight(load_mission(f.mission), (0.0, 0.0, 0.0), cfg).reference.s_handover_m
     # the speed-up line, its margin and the braking from the low speed it reached
     assert north.max() < line_m + cfg.monitor.phase_distance_margin_m + 1.0
-    assert log.mode[-1] == "AUTO.LOITER"
+    assert wait_for(lambda: f.truth_log().mode[-1] == "AUTO.LOITER", 3.0)  # CSV flushed ~1 Hz
