@@ -5,7 +5,7 @@ Run: .venv/bin/python bench/bench_core.py [--repeats 5]
 Guidance: the states of the paper-2d-five (5 obstacles, 2D) and paper-3d-eight (8 obstacles,
 3D) flights, at 1 ms, replayed through a fresh Guidance each repeat, so every call does the
 sequencing, GENEX and the barrier loop over all obstacles; each call timed with perf_counter_ns.
-Targets (issue 2): median <= 20 us. Simulator: `fly` of a 10.0 s flight at a 1 ms step (10 000
+Targets: median <= 20 us. Simulator: `fly` of a 10.0 s flight at a 1 ms step (10 000
 RK4 steps with a guidance call each), wall time; target <= 0.5 s.
 """
 

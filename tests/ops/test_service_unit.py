@@ -1,4 +1,4 @@
-"""The systemd unit: `systemd-analyze verify`, its security exposure, and the settings issue 5 asks.
+"""The systemd unit: `systemd-analyze verify`, its security exposure, and its hardening settings.
 
 `systemd-analyze verify` checks that ExecStart's binary exists, so the unit is verified as a copy
 whose ExecStart points at this checkout's installed console script (the shipped unit points at
