@@ -206,7 +206,12 @@ def mission_text(sc, altitude_m: float) -> str:
 
 def fly_one(task: tuple[CampaignOptions, int]) -> dict:
     """Plan and fly one map; a JSON-ready record (the worker function)."""
-    from genex_companion.core.geometry import clearance_m, heading_pitch_rad, wrap_angle_rad
+    from genex_companion.core.geometry import (
+        clearance_m,
+        heading_pitch_rad,
+        segment_distance_m,
+        wrap_angle_rad,
+    )
     from genex_companion.core.response import (
         Kinematic,
         PointMass,
@@ -297,7 +302,7 @@ def fly_one(task: tuple[CampaignOptions, int]) -> dict:
         path.append(p)
         min_clear = min(min_clear, clearance_m(p[:dim], mission.obstacles))
         if ctrl.guidance.waypoint_index >= len(plan.waypoints) - 1:
-            miss = min(miss, _segment_distance(dest, prev[:dim], p[:dim]))
+            miss = min(miss, segment_distance_m(dest, prev[:dim], p[:dim]))
         prev = p
         if sp or sv:
             n = rng.standard_normal(6)
@@ -362,15 +367,6 @@ def _walled(mission) -> bool:
     )
     return wall is not None
 
-
-def _segment_distance(point, a, b) -> float:
-    ab = [y - x for x, y in zip(a, b, strict=True)]
-    den = sum(x * x for x in ab)
-    s = 0.0
-    if den > 0.0:
-        s = sum((pt - x) * d for pt, x, d in zip(point, a, ab, strict=True)) / den
-        s = max(0.0, min(1.0, s))
-    return math.dist(point, [x + s * d for x, d in zip(a, ab, strict=True)])
 
 
 def _decimate(path: list, dim: int) -> list:

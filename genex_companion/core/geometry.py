@@ -90,3 +90,15 @@ def wrap_angle_rad(angle_rad: float) -> float:
     if a <= 0.0:
         a += 2.0 * math.pi
     return a - math.pi
+
+
+def segment_distance_m(point: Sequence[float], a: Sequence[float], b: Sequence[float]) -> float:
+    """Distance from `point` to the segment a-b (any dimension, metres): how close a track
+    sampled at a and b passed a point (the destination's miss distance between two samples)."""
+    ab = [y - x for x, y in zip(a, b, strict=True)]
+    den = sum(x * x for x in ab)
+    s = 0.0
+    if den > 0.0:
+        s = sum((pt - x) * d for pt, x, d in zip(point, a, ab, strict=True)) / den
+        s = max(0.0, min(1.0, s))
+    return math.dist(point, [x + s * d for x, d in zip(a, ab, strict=True)])

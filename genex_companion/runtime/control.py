@@ -37,7 +37,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from genex_companion import frames
-from genex_companion.core.geometry import clearance_m, heading_pitch_rad, wrap_angle_rad
+from genex_companion.core.geometry import (
+    clearance_m,
+    heading_pitch_rad,
+    segment_distance_m,
+    wrap_angle_rad,
+)
 from genex_companion.core.guidance import Guidance, GuidanceCommand
 from genex_companion.core.monitor import TRACKING, FlightMonitor, MonitorLimits, Trip
 from genex_companion.mavlink.autopilot import (
@@ -731,7 +736,7 @@ class FlightController:
         if last_leg and rec.arrived_s is None:
             dest = self.plan.waypoints[-1].position_m
             prev = self._prev_pos[:dim] if self._prev_pos is not None else pd
-            rec.miss_distance_m = min(rec.miss_distance_m, _segment_distance(dest, prev, pd))
+            rec.miss_distance_m = min(rec.miss_distance_m, segment_distance_m(dest, prev, pd))
         self._prev_pos = p
 
     def _arrive(self, now_s: float, state: VehicleState) -> None:
@@ -797,16 +802,6 @@ def _faded(cmd: GuidanceCommand, fade_s: float) -> tuple[tuple[float, ...], bool
     k = max(0.0, cmd.t_go_s / fade_s)
     return tuple(k * x for x in a), True
 
-
-def _segment_distance(point, a, b) -> float:
-    ab = [y - x for x, y in zip(a, b, strict=True)]
-    den = sum(x * x for x in ab)
-    s = 0.0
-    if den > 0.0:
-        s = sum((pt - x) * d for pt, x, d in zip(point, a, ab, strict=True)) / den
-        s = max(0.0, min(1.0, s))
-    closest = [x + s * d for x, d in zip(a, ab, strict=True)]
-    return math.dist(point, closest)
 
 
 def _fmt(p) -> str:

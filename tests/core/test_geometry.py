@@ -47,3 +47,14 @@ def test_angles_round_trip():
     assert wrap_angle_rad(3 * math.pi) == pytest.approx(math.pi)
     assert wrap_angle_rad(-math.pi) == pytest.approx(math.pi)
     assert wrap_angle_rad(0.25) == pytest.approx(0.25)
+
+
+def test_segment_distance_is_the_perpendicular_inside_and_the_end_point_outside():
+    from genex_companion.core.geometry import segment_distance_m
+
+    # GIVEN the segment (0,0)-(10,0)
+    # WHEN a point lies above its middle, beyond its end, or the segment is a single point
+    # THEN the distance is the perpendicular, the distance to the end, the distance to the point
+    assert segment_distance_m((5.0, 3.0), (0.0, 0.0), (10.0, 0.0)) == pytest.approx(3.0)
+    assert segment_distance_m((13.0, 4.0), (0.0, 0.0), (10.0, 0.0)) == pytest.approx(5.0)
+    assert segment_distance_m((3.0, 4.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)) == pytest.approx(5.0)
