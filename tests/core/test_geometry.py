@@ -57,4 +57,5 @@ def test_segment_distance_is_the_perpendicular_inside_and_the_end_point_outside(
     # THEN the distance is the perpendicular, the distance to the end, the distance to the point
     assert segment_distance_m((5.0, 3.0), (0.0, 0.0), (10.0, 0.0)) == pytest.approx(3.0)
     assert segment_distance_m((13.0, 4.0), (0.0, 0.0), (10.0, 0.0)) == pytest.approx(5.0)
-    assert segment_distance_m((3.0, 4.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)) == pytest.approx(5.0)
+    origin = (0.0, 0.0, 0.0)
+    assert segment_distance_m((3.0, 4.0, 0.0), origin, origin) == pytest.approx(5.0)
