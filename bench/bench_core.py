@@ -80,6 +80,54 @@ def bench_simulator(name: str, repeats: int, speed_m_s: float | None = None) -> 
             "median_s": statistics.median(walls), "max_s": max(walls)}  # fmt: skip
 
 
+def bench_prepare(maps: int, dim: int = 2) -> dict:
+    """prepare_flight (route per handover guess, speed fit, pre-flight check) on the campaign
+    benchmark's maps (bench/bench_campaign.py: seeded, 5 obstacles), one process, wall time
+    per map; and the fly-outs it made (simulator.fly calls, counted)."""
+    import genex_companion.core.planner.flyout as flyout_mod
+    import genex_companion.core.simulator as sim_mod
+    import genex_companion.runtime.flightplan as fp_mod
+    from genex_companion.commands.campaign import mission_text
+    from genex_companion.core.scenarios import MapSpec, draw_scenario
+    from genex_companion.mission import parse_mission_text
+    from genex_companion.runtime.config import CompanionConfig
+
+    calls = {"n": 0}
+    real_fly = sim_mod.fly
+
+    def counted(*a, **k):
+        calls["n"] += 1
+        return real_fly(*a, **k)
+
+    patched = [m for m in (fp_mod, flyout_mod, sim_mod) if getattr(m, "fly", None) is real_fly]
+    for m in patched:
+        m.fly = counted
+    cfg = CompanionConfig()
+    cfg = dataclasses.replace(cfg, tracking=dataclasses.replace(cfg.tracking,
+                                                                setpoint_mode="accel"))
+    walls, flights, refused = [], [], 0
+    try:
+        for seed in range(maps):
+            sc = draw_scenario(MapSpec(dim=dim, obstacles=(5, 5)), seed)
+            mission = parse_mission_text(mission_text(sc, 30.0), f"<seed {seed}>")
+            start = (*mission.start.position_m[:2],
+                     30.0 if dim == 2 else mission.start.position_m[2])  # fmt: skip
+            calls["n"] = 0
+            t0 = time.perf_counter()
+            try:
+                fp_mod.prepare_flight(mission, start, cfg)
+            except fp_mod.FlightPlanError:
+                refused += 1
+            walls.append(time.perf_counter() - t0)
+            flights.append(calls["n"])
+    finally:
+        for m in patched:
+            m.fly = real_fly
+    return {"case": f"prepare_flight, {dim}D 5-obstacle campaign maps, {maps} maps",
+            "median_s": statistics.median(walls), "max_s": max(walls),
+            "flights": statistics.mean(flights), "refused": refused}  # fmt: skip
+
+
 def compare_designs() -> None:
     """The numbers behind the defaults in docs/guidance.md: n and the t_go mode on the five
     missions, and the final-direction envelope of each t_go mode."""
@@ -142,6 +190,8 @@ def compare_designs() -> None:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--prepare", type=int, default=20, metavar="MAPS",
+                    help="prepare_flight on this many campaign maps (0: skip)")  # fmt: skip
     ap.add_argument("--compare", action="store_true",
                     help="print the n / t_go comparison of docs/guidance.md")  # fmt: skip
     args = ap.parse_args(argv)
@@ -169,6 +219,12 @@ def main(argv: list[str] | None = None) -> int:
         r = bench_simulator(name, args.repeats, speed)
         ok &= r["median_s"] <= 0.5
         print(f"  {r['case']:52s} median {r['median_s']:.3f} s  max {r['max_s']:.3f} s")
+    if args.prepare:
+        print("daemon pre-flight (runtime/flightplan.py):")
+        r = bench_prepare(args.prepare)
+        print(f"  {r['case']:52s} median {r['median_s'] * 1e3:.1f} ms  max "
+              f"{r['max_s'] * 1e3:.1f} ms  ({r['flights']:.1f} fly-outs per map, "
+              f"{r['refused']} refused)")  # fmt: skip
     print("targets met" if ok else "TARGET MISSED")
     return 0 if ok else 1
 

@@ -18,7 +18,8 @@ active while d_i < R_s,i. It is broken: ln(...) >= 0 pushes +x/+y on whichever s
 is, and a component of Δ near zero gives a huge push far from any collision.
 
 Both return the inertial-frame sum; the guidance projects it onto the velocity normal.
-Plain float math: this runs for every obstacle on every guidance step.
+The corrected push of one obstacle is core/kernel.barrier_push, the function the guidance
+step itself runs for every obstacle; barrier_accel is its inertial sum over the obstacles.
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ import math
 from collections.abc import Sequence
 
 from genex_companion.core.geometry import Obstacle
+from genex_companion.core.kernel import barrier_push, literal_push
 
 
 def barrier_accel(
@@ -62,24 +64,16 @@ def barrier_accel(
         mu = ob.mu if ob.mu is not None else default_mu
         gain = mu * rho
         if literal_eq22:
-            if dist < 1e-12:
-                continue
-            # Δ = vector from the vehicle to the nearest surface point, = -(p-C)(1 - R/|p-C|)
-            f = -(1.0 - ob.radius_m / dist)
-            comps = (dx * f, dy * f, dz * f)
+            push = literal_push(dx, dy, dz, ob.radius_m, rs, gain, d_min_m)
             for k in range(dim):
-                acc[k] += gain * math.log(rs / max(abs(comps[k]), d_min_m))
+                acc[k] += push[k]
             continue
-        if dist < 1e-12:
-            continue  # at the centre the direction is undefined
-        mag = gain * math.log(rs / max(d, d_min_m)) / dist
-        if closing_weight:
-            speed = math.sqrt(vx * vx + vy * vy + vz * vz)
-            w = -(dx * vx + dy * vy + dz * vz) / (dist * speed) if speed > 0.0 else 0.0
-            if w <= 0.0:
-                continue
-            if w < closing_ramp:
-                mag *= w / closing_ramp
+        speed = math.sqrt(vx * vx + vy * vy + vz * vz)
+        inv_v = 1.0 / speed if speed > 0.0 else 0.0  # not moving: never closing
+        mag = barrier_push(dx, dy, dz, ob.radius_m, rs, gain, d_min_m, vx * inv_v, vy * inv_v,
+                           vz * inv_v, closing_weight, closing_ramp)  # fmt: skip
+        if mag == 0.0:
+            continue
         acc[0] += mag * dx
         acc[1] += mag * dy
         if dim == 3:

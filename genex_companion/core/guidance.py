@@ -1,8 +1,8 @@
 """GENEX + barrier + waypoint sequencing: one guidance command from the current state.
 
 `Guidance.step(t_s, position_m, velocity_m_s)` is the hot path (the daemon calls it at 50-200 Hz):
-plain float math on tuples, no numpy, no allocation beyond the returned command. The only state
-is the waypoint index; time is passed in. Vectors are in the mission's math frame (x east,
+the compiled kernel (core/kernel.py) does the arithmetic; the only state is the waypoint index;
+time is passed in. Vectors are in the mission's math frame (x east,
 y north, z up), 2 components for 2D missions and 3 for 3D ones.
 """
 
@@ -12,10 +12,13 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from genex_companion.core.barrier import barrier_accel
+import numpy as np
+
+from genex_companion.core import kernel
 from genex_companion.core.gates import Gate, gate_final_direction
 from genex_companion.core.genex import T_GO_MODES, gains
 from genex_companion.core.geometry import Obstacle
+from genex_companion.core.kernel import step as _kernel_step
 
 
 @dataclass(frozen=True, slots=True)
@@ -130,13 +133,12 @@ class GuidanceCommand:
 class Guidance:
     """Sequenced GENEX guidance through `waypoints` (GMPs, then the destination).
 
-    Internally every vector has 3 components (2D missions: z = 0 and 2D obstacles are vertical
-    cylinders, which is the same thing), written out as scalars: per-call numpy or generator
-    overhead would dominate at this size.
+    The step itself is `core/kernel.step` (compiled): this class checks the input, holds the
+    waypoint index and the tables the kernel reads, and packs its answer.
     """
 
-    __slots__ = ("_bar", "_dim", "_index", "_k1", "_k2", "_obstacles", "_params", "_pf1", "_pf2",
-                 "_pf3", "_waypoints", "_wp3", "_zero")  # fmt: skip
+    __slots__ = ("_bar", "_dim", "_index", "_obstacles", "_params", "_prm", "_waypoints", "_wp",
+                 "_zero")  # fmt: skip
 
     def __init__(
         self,
@@ -163,17 +165,12 @@ class Guidance:
         self._waypoints = tuple(waypoints)
         self._obstacles = tuple(obstacles)
         self._params = params
-        self._k1, self._k2 = gains(params.n)
-        # path_length_factor(n, θ0, θf, cos φ) = 1 + pf1 θ0² - pf2 θ0 θf cos φ + pf3 θf²
-        n = params.n
-        den = 2.0 * (2.0 * n + 3.0) * (2.0 * n + 5.0)
-        self._pf1 = (n + 2.0) / den
-        self._pf2 = (n + 1.0) / den
-        self._pf3 = (n + 1.0) ** 2 * (n + 2.0) / den
         self._index = 0
         self._zero = (0.0,) * dim
+        self._prm = kernel_params(params, dim)
         pad = (0.0,) if dim == 2 else ()
-        self._wp3 = tuple((*wp.position_m, *pad, *wp.direction, *pad) for wp in self._waypoints)
+        self._wp = _table([(*wp.position_m, *pad, *wp.direction, *pad)
+                           for wp in self._waypoints], 6)  # fmt: skip
         # barrier table: (cx, cy, cz, z_on, radius, safety radius, mu*rho); z_on = 0 makes a 2D
         # obstacle a vertical cylinder. Obstacles whose push is identically zero are left out.
         bar = []
@@ -186,7 +183,7 @@ class Guidance:
                 c = ob.center_m
                 cz, z_on = (c[2], 1.0) if len(c) == 3 else (0.0, 0.0)
                 bar.append((c[0], c[1], cz, z_on, ob.radius_m, rs, gain))
-        self._bar = tuple(bar)
+        self._bar = _table(bar, 7)
 
     @property
     def waypoints(self) -> tuple[Waypoint, ...]:
@@ -199,6 +196,11 @@ class Guidance:
     @property
     def complete(self) -> bool:
         return self._index >= len(self._waypoints)
+
+    @property
+    def tables(self) -> tuple:
+        """(waypoints, barrier obstacles, parameters) as core/kernel reads them."""
+        return self._wp, self._bar, self._prm
 
     def reset(self, waypoint_index: int = 0) -> None:
         """Restart the sequence at `waypoint_index` (e.g. when a pilot hands control back)."""
@@ -216,7 +218,6 @@ class Guidance:
         dim = self._dim
         if len(position_m) != dim or len(velocity_m_s) != dim:
             raise ValueError(f"expected {dim}-component position and velocity")
-        sqrt = math.sqrt
         if dim == 2:
             px, py = position_m
             vx, vy = velocity_m_s
@@ -227,151 +228,16 @@ class Guidance:
         # NaN/inf check in one go: any non-finite term makes the sum non-finite
         if not math.isfinite(px + py + pz + vx + vy + vz):
             raise ValueError("non-finite (or absurdly large) position or velocity")
-        p = self._params
-        zero = self._zero
-        speed = sqrt(vx * vx + vy * vy + vz * vz)
-        wp3 = self._wp3
-        n_wp = len(wp3)
-        idx = self._index
-        if speed < p.min_speed_m_s:
-            rng = math.dist(self._waypoints[idx].position_m, position_m) if idx < n_wp else 0.0
-            return GuidanceCommand(
-                zero, zero, zero, idx, math.inf, rng, False, idx >= n_wp, low_speed=True
-            )
-        inv_v = 1.0 / speed
-        ux, uy, uz = vx * inv_v, vy * inv_v, vz * inv_v
-
-        # --- sequencing (Algorithm 1 with the non-hanging rule of core/sequencer.py) ---
-        switched = False
-        rx = ry = rz = fx = fy = fz = rng = 0.0
-        cap, t_sw, sw_r = p.capture_radius_m, p.t_switch_s, p.switch_radius_m
-        # sequencer.overshoot_radius_m, inlined: within the tightest turn radius a passed
-        # closest approach cannot be recovered without a loop (saturated, it would orbit)
-        ov_r = speed * speed / p.accel_limit_m_s2
-        if ov_r < sw_r:
-            ov_r = sw_r
-        while idx < n_wp:
-            wx, wy, wz, fx, fy, fz = wp3[idx]
-            rx, ry, rz = wx - px, wy - py, wz - pz
-            rng = sqrt(rx * rx + ry * ry + rz * rz)
-            if (
-                rng > cap
-                and rng * inv_v > t_sw
-                and (rng > ov_r or (rx * vx + ry * vy + rz * vz) > 0.0)
-                and (rng > sw_r or (rx * fx + ry * fy + rz * fz) > 0.0)
-            ):
-                break  # same rule as sequencer.switch_reason(...) is None, inlined
-            idx += 1
-            switched = True
+        (idx, switched, complete, low_speed, saturated, tie, t, rng,
+         tx, ty, tz, gx, gy, gz, bx, by, bz) = _kernel_step(
+            px, py, pz, vx, vy, vz, self._index,
+            self._wp, self._bar, self._prm,
+        )  # fmt: skip
         self._index = idx
-        if idx >= n_wp:
-            return GuidanceCommand(zero, zero, zero, idx, 0.0, rng, switched, True)
-
-        # --- GENEX (eq. 1), projected on the velocity normal (note §2) ---
-        t_go = rng * inv_v
-        if p.t_go_mode == "path_corrected":
-            # genex.los_angles + path_length_factor, written out in scalars for speed
-            inv_r = 1.0 / rng
-            lx, ly, lz = rx * inv_r, ry * inv_r, rz * inv_r
-            c0 = ux * lx + uy * ly + uz * lz
-            cf = fx * lx + fy * ly + fz * lz
-            d0x, d0y, d0z = ux - c0 * lx, uy - c0 * ly, uz - c0 * lz
-            dfx, dfy, dfz = fx - cf * lx, fy - cf * ly, fz - cf * lz
-            n0 = sqrt(d0x * d0x + d0y * d0y + d0z * d0z)
-            nf = sqrt(dfx * dfx + dfy * dfy + dfz * dfz)
-            th0 = math.atan2(n0, c0)
-            thf = math.atan2(nf, cf)
-            den = n0 * nf
-            cphi = (d0x * dfx + d0y * dfy + d0z * dfz) / den if den > 1e-18 else 0.0
-            t_go *= 1.0 + (
-                self._pf1 * th0 * th0 - self._pf2 * th0 * thf * cphi + self._pf3 * thf * thf
-            )
-        t = t_go if t_go > p.t_go_floor_s else p.t_go_floor_s
-        k1, k2 = self._k1, self._k2
-        inv_t2 = 1.0 / (t * t)
-        k2t = k2 * t
-        ax = (k1 * (rx - vx * t) + k2t * (speed * fx - vx)) * inv_t2
-        ay = (k1 * (ry - vy * t) + k2t * (speed * fy - vy)) * inv_t2
-        az = (k1 * (rz - vz * t) + k2t * (speed * fz - vz)) * inv_t2
-        s = ax * ux + ay * uy + az * uz
-        gx, gy, gz = ax - s * ux, ay - s * uy, az - s * uz
-        gen_mag = sqrt(gx * gx + gy * gy + gz * gz)
-        tie = False
-        scale = -k2 * speed / t  # what a 90° velocity error would command
-        if gen_mag <= 1e-9 * scale and (
-            rx * ux + ry * uy + rz * uz < 0.0 or fx * ux + fy * uy + fz * uz < 0.0
-        ):
-            # head-on tie (note §2): LOS along v̂ with v̂_f = -v̂ (or the waypoint dead astern)
-            # gives no normal command at all; pick the left turn explicitly.
-            ex, ey, ez = _left_normal3(ux, uy, uz)
-            gx, gy, gz = scale * ex, scale * ey, scale * ez
-            gen_mag = scale
-            tie = True
-
-        # --- barrier (eq. 22, corrected form; core/barrier.py), on the velocity normal ---
-        bx = by = bz = 0.0
-        if p.barrier_enabled and self._bar:
-            if p.literal_eq22:
-                b = barrier_accel(
-                    position_m, velocity_m_s, self._obstacles,
-                    p.barrier_rho, p.barrier_safety_radius_m, p.barrier_mu, p.barrier_d_min_m,
-                    literal_eq22=True,
-                )  # fmt: skip
-                bx, by = b[0], b[1]
-                bz = b[2] if dim == 3 else 0.0
-            else:
-                d_min = p.barrier_d_min_m
-                weight = p.barrier_closing_weight
-                ramp = p.barrier_closing_ramp
-                log = math.log
-                for cx, cy, cz, z_on, radius, rs, gain in self._bar:
-                    dx, dy, dz = px - cx, py - cy, (pz - cz) * z_on
-                    dist = sqrt(dx * dx + dy * dy + dz * dz)
-                    d = dist - radius
-                    if d >= rs or dist < 1e-12:
-                        continue
-                    mag = gain * log(rs / (d if d > d_min else d_min)) / dist
-                    if weight:
-                        w = -(dx * ux + dy * uy + dz * uz) / dist
-                        if w <= 0.0:
-                            continue
-                        if w < ramp:
-                            mag *= w / ramp
-                    bx += mag * dx
-                    by += mag * dy
-                    bz += mag * dz
-                v_ref = p.barrier_reference_speed_m_s
-                if v_ref is not None:
-                    k = (speed / v_ref) ** 2  # same path bend at any speed (see params)
-                    bx, by, bz = bx * k, by * k, bz * k
-            b_mag = sqrt(bx * bx + by * by + bz * bz)
-            if b_mag > 0.0:
-                sb = bx * ux + by * uy + bz * uz
-                bx, by, bz = bx - sb * ux, by - sb * uy, bz - sb * uz
-                bp_mag = sqrt(bx * bx + by * by + bz * bz)
-                floor = p.barrier_tie_sin * b_mag
-                if not p.literal_eq22 and bp_mag < floor and sb < 0.0:
-                    # obstacle (nearly) dead ahead: the projection alone vanishes; turn, on the
-                    # side it already pushes to, else the side GENEX turns to, else left.
-                    if bp_mag > 1e-9 * b_mag:
-                        k = floor / bp_mag
-                        bx, by, bz = bx * k, by * k, bz * k
-                    elif gen_mag > 0.0:
-                        k = floor / gen_mag
-                        bx, by, bz = gx * k, gy * k, gz * k
-                    else:
-                        ex, ey, ez = _left_normal3(ux, uy, uz)
-                        bx, by, bz = floor * ex, floor * ey, floor * ez
-                    tie = True
-
-        # --- sum and saturation ---
-        tx, ty, tz = gx + bx, gy + by, gz + bz
-        mag = sqrt(tx * tx + ty * ty + tz * tz)
-        limit = p.accel_limit_m_s2
-        saturated = mag > limit
-        if saturated:
-            k = limit / mag
-            tx, ty, tz = tx * k, ty * k, tz * k
+        if low_speed or complete:
+            zero = self._zero
+            return GuidanceCommand(zero, zero, zero, idx, t, rng, switched, complete,
+                                   low_speed=low_speed)  # fmt: skip
         if dim == 2:
             return GuidanceCommand((tx, ty), (gx, gy), (bx, by), idx, t, rng, switched, False,
                                    saturated, tie)  # fmt: skip
@@ -379,15 +245,38 @@ class Guidance:
                                False, saturated, tie)  # fmt: skip
 
 
-def _left_normal3(ux: float, uy: float, uz: float) -> tuple[float, float, float]:
-    """A deterministic unit normal to the unit vector u: the horizontal left one
-    (counter-clockwise seen from above); for a vertical u, +x made normal to u."""
-    h = math.sqrt(ux * ux + uy * uy)
-    if h > 1e-6:
-        return (-uy / h, ux / h, 0.0)
-    qx, qy, qz = 1.0 - ux * ux, -ux * uy, -ux * uz
-    m = math.sqrt(qx * qx + qy * qy + qz * qz)
-    return (qx / m, qy / m, qz / m)
+def kernel_params(params: GuidanceParams, dim: int):
+    """GuidanceParams as the parameter vector of core/kernel (indices kernel.P_*)."""
+    n = params.n
+    k1, k2 = gains(n)
+    # path_length_factor(n, θ0, θf, cos φ) = 1 + pf1 θ0² - pf2 θ0 θf cos φ + pf3 θf²
+    den = 2.0 * (2.0 * n + 3.0) * (2.0 * n + 5.0)
+    v_ref = params.barrier_reference_speed_m_s
+    values = [0.0] * kernel.P_COUNT
+    for i, v in (
+        (kernel.P_K1, k1), (kernel.P_K2, k2), (kernel.P_PF1, (n + 2.0) / den),
+        (kernel.P_PF2, (n + 1.0) / den), (kernel.P_PF3, (n + 1.0) ** 2 * (n + 2.0) / den),
+        (kernel.P_PATH_CORRECTED, float(params.t_go_mode == "path_corrected")),
+        (kernel.P_T_FLOOR, params.t_go_floor_s), (kernel.P_LIMIT, params.accel_limit_m_s2),
+        (kernel.P_T_SWITCH, params.t_switch_s), (kernel.P_CAPTURE, params.capture_radius_m),
+        (kernel.P_SWITCH_R, params.switch_radius_m), (kernel.P_MIN_SPEED, params.min_speed_m_s),
+        (kernel.P_BARRIER, float(params.barrier_enabled)),
+        (kernel.P_LITERAL, float(params.literal_eq22)), (kernel.P_D_MIN, params.barrier_d_min_m),
+        (kernel.P_CLOSING, float(params.barrier_closing_weight)),
+        (kernel.P_RAMP, params.barrier_closing_ramp),
+        (kernel.P_V_REF, 0.0 if v_ref is None else v_ref),  # 0: not speed-scaled
+        (kernel.P_TIE_SIN, params.barrier_tie_sin), (kernel.P_DIM, float(dim)),
+    ):  # fmt: skip
+        values[i] = float(v)
+    return np.array(values) if kernel.JIT else tuple(values)
+
+
+def _table(rows: list[tuple[float, ...]], cols: int):
+    """A kernel table: a C-contiguous float array when compiled; tuples in plain Python, where
+    indexing them is faster than indexing an array."""
+    if kernel.JIT:
+        return np.array(rows, dtype=float).reshape(len(rows), cols)
+    return tuple(tuple(float(x) for x in r) for r in rows)
 
 
 def waypoints_through_gates(

@@ -2,7 +2,8 @@
 
 `fly` runs Guidance.step and the kinematic model in lockstep (the command is held over each
 step, as the daemon's setpoints are) and returns the sampled flight with its summary numbers.
-The loop is plain floats; numpy only packs the result and computes the summary.
+The loop is compiled (core/kernel.py fly_loop); numpy packs the result and computes the
+summary. `fly_stepwise` flies the same flight through the public Guidance.step (the reference).
 """
 
 from __future__ import annotations
@@ -14,8 +15,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from genex_companion.core import kernel
 from genex_companion.core.geometry import Obstacle, heading_pitch_rad, wrap_angle_rad
 from genex_companion.core.guidance import Guidance, GuidanceParams, Waypoint
+from genex_companion.core.kernel import fly_loop
 from genex_companion.core.kinematics import planar_step, spatial_step
 
 DEFAULT_DT_S = 0.001
@@ -87,22 +90,45 @@ def fly(
     """Fly from the start state through `waypoints` at the constant speed |start_velocity_m_s|.
 
     Stops when the sequencer passes the destination or at t_max_s [s] (default: generous, from
-    the route length). dt_s: fixed RK4 step [s].
+    the route length). dt_s: fixed RK4 step [s]. The loop is core/kernel.fly_loop (compiled);
+    `fly_stepwise` is the same flight one Guidance.step at a time.
     """
+    guidance, speed, n_steps = _setup(start_position_m, start_velocity_m_s, waypoints,
+                                      obstacles, params, dt_s, t_max_s)  # fmt: skip
     dim = len(start_position_m)
-    if dim not in (2, 3) or len(start_velocity_m_s) != dim:
-        raise ValueError("start position and velocity must both have 2 or 3 components")
-    speed = math.hypot(*start_velocity_m_s)
-    if not speed > 0.0:
-        raise ValueError("the start speed must be > 0 (the models are constant-speed)")
-    if not dt_s > 0.0:
-        raise ValueError("dt_s must be > 0")
-    guidance = Guidance(waypoints, obstacles, params)
-    wps = guidance.waypoints
-    if t_max_s is None:
-        t_max_s = default_t_max_s(start_position_m, wps, speed)
-    n_steps = math.ceil(t_max_s / dt_s)
+    p = [float(x) for x in start_position_m] + [0.0] * (3 - dim)
+    u = [float(v) / speed for v in start_velocity_m_s] + [0.0] * (3 - dim)
+    rows, idxs, reached, complete = fly_loop(p[0], p[1], p[2], u[0], u[1], u[2], speed, dim,
+                                             *guidance.tables, float(dt_s), n_steps)  # fmt: skip
+    rows = np.asarray(rows)
 
+    def cols(c: int) -> np.ndarray:
+        return np.ascontiguousarray(rows[:, c:c + dim])
+
+    reached_at = [None if math.isnan(x) else float(x) for x in reached]
+    return _pack(rows[:, kernel.ROW_T].copy(), cols(kernel.ROW_P), cols(kernel.ROW_V),
+                 cols(kernel.ROW_A), cols(kernel.ROW_G), cols(kernel.ROW_B), np.asarray(idxs),
+                 guidance.waypoints, tuple(obstacles), reached_at, bool(complete),
+                 reach_tolerance_m, dim)  # fmt: skip
+
+
+def fly_stepwise(
+    start_position_m: Sequence[float],
+    start_velocity_m_s: Sequence[float],
+    waypoints: Sequence[Waypoint],
+    obstacles: Sequence[Obstacle],
+    params: GuidanceParams,
+    dt_s: float = DEFAULT_DT_S,
+    t_max_s: float | None = None,
+    reach_tolerance_m: float = DEFAULT_REACH_TOLERANCE_M,
+) -> Flight:
+    """`fly` one public Guidance.step and one kinematics step at a time, in Python: the
+    daemon's way of calling the law, kept as the reference the compiled loop is checked
+    against (tests/core/test_fast_flyout.py). Same arguments and result as `fly`."""
+    guidance, speed, n_steps = _setup(start_position_m, start_velocity_m_s, waypoints,
+                                      obstacles, params, dt_s, t_max_s)  # fmt: skip
+    dim = len(start_position_m)
+    wps = guidance.waypoints
     pos = tuple(float(x) for x in start_position_m)
     u_vec = tuple(float(v) / speed for v in start_velocity_m_s)
     heading = math.atan2(u_vec[1], u_vec[0])
@@ -143,8 +169,28 @@ def fly(
             pos, heading = planar_step(pos, heading, speed, cmd.accel_m_s2, dt_s, t)
         else:
             pos, u_vec = spatial_step(pos, u_vec, speed, cmd.accel_m_s2, dt_s, t)
-    return _pack(ts, ps, vs, acc, gen, bar, idxs, tuple(wps), tuple(obstacles), reached_at,
-                 complete, reach_tolerance_m, dim)  # fmt: skip
+    return _pack(np.asarray(ts), np.asarray(ps, dtype=float), np.asarray(vs, dtype=float),
+                 np.asarray(acc, dtype=float), np.asarray(gen, dtype=float),
+                 np.asarray(bar, dtype=float), np.asarray(idxs, dtype=int), tuple(wps),
+                 tuple(obstacles), reached_at, complete, reach_tolerance_m, dim)  # fmt: skip
+
+
+def _setup(start_position_m, start_velocity_m_s, waypoints, obstacles, params, dt_s, t_max_s):
+    """Checks shared by fly and fly_stepwise; (guidance, speed [m/s], number of steps)."""
+    dim = len(start_position_m)
+    if dim not in (2, 3) or len(start_velocity_m_s) != dim:
+        raise ValueError("start position and velocity must both have 2 or 3 components")
+    speed = math.hypot(*start_velocity_m_s)
+    if not speed > 0.0:
+        raise ValueError("the start speed must be > 0 (the models are constant-speed)")
+    if not dt_s > 0.0:
+        raise ValueError("dt_s must be > 0")
+    if not all(math.isfinite(x) for x in (*start_position_m, speed)):
+        raise ValueError("start position and velocity must be finite")
+    guidance = Guidance(waypoints, obstacles, params)
+    if t_max_s is None:
+        t_max_s = default_t_max_s(start_position_m, guidance.waypoints, speed)
+    return guidance, speed, math.ceil(t_max_s / dt_s)
 
 
 def normal_components(
@@ -167,12 +213,7 @@ def normal_components(
     return heading, zero, -np.sin(heading) * a[:, 0] + np.cos(heading) * a[:, 1], zero
 
 
-def _pack(ts, ps, vs, acc, gen, bar, idxs, wps, obstacles, reached_at, complete, tol, dim):
-    t = np.asarray(ts)
-    p = np.asarray(ps, dtype=float)
-    v = np.asarray(vs, dtype=float)
-    a = np.asarray(acc, dtype=float)
-    idx = np.asarray(idxs, dtype=int)
+def _pack(t, p, v, a, gen, bar, idx, wps, obstacles, reached_at, complete, tol, dim):
     heading, pitch, a_h, a_v = normal_components(v, a)
 
     dest = wps[-1]
@@ -184,8 +225,8 @@ def _pack(ts, ps, vs, acc, gen, bar, idxs, wps, obstacles, reached_at, complete,
     final_pitch_error = float(pitch[-1]) - fp if dim == 3 else 0.0
     return Flight(
         t_s=t, position_m=p, velocity_m_s=v, accel_m_s2=a,
-        genex_accel_m_s2=np.asarray(gen, dtype=float),
-        barrier_accel_m_s2=np.asarray(bar, dtype=float),
+        genex_accel_m_s2=gen,
+        barrier_accel_m_s2=bar,
         accel_horizontal_m_s2=a_h, accel_vertical_m_s2=a_v,
         heading_rad=heading, pitch_rad=pitch, waypoint_index=idx,
         waypoints=wps, reached_at_s=tuple(reached_at), complete=complete,

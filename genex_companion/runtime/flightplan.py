@@ -5,7 +5,8 @@ from hover along the mission's start direction, and hands over to GENEX at the h
 the route (the gates) is planned from that point. Then the cruise speed is fitted to the limits:
 with t_go = R/V the GENEX path does not depend on the speed and the command scales with V², so
 the speed at which the fly-out's peak command equals `guidance_accel_budget_m_s2` is the fastest
-speed that never saturates through a gate (core/simulator.speed_for_accel_limit). Policy `fit`
+speed that never saturates through a gate; one fly-out per planned route gives it, and the last
+one, at the speed flown, is the pre-flight check. Policy `fit`
 flies at min(mission speed, that speed, max speed); policy `refuse` stops with that number when
 the mission's own speed is faster. The checked fly-out, with the speed-up line before it and a
 run-out after it, is the reference path the vehicle is held to (core/reference.py).
@@ -23,7 +24,7 @@ from genex_companion.core.geometry import Obstacle, clearance_m
 from genex_companion.core.guidance import GuidanceParams, Waypoint
 from genex_companion.core.planner import NoRouteError, plan_route
 from genex_companion.core.reference import ReferencePath, build_reference
-from genex_companion.core.simulator import fly, speed_for_accel_limit
+from genex_companion.core.simulator import fly
 from genex_companion.mission import Mission
 from genex_companion.runtime.config import CompanionConfig
 
@@ -157,6 +158,7 @@ def prepare_flight(
     fitted = math.inf
     waypoints: tuple[Waypoint, ...] = ()
     handover: tuple[float, ...] = ()
+    check = None
     for it in range(5):
         # First pass from p0 itself: a speed guess that keeps the speed-up short.
         s = handover_distance_m(speed, cfg) if it else 0.0
@@ -179,18 +181,16 @@ def prepare_flight(
                 )
         except NoRouteError as exc:
             raise FlightPlanError(f"no route from the vehicle's position: {exc}") from None
-        fitted = speed_for_accel_limit(
-            handover,
-            tuple(speed * u for u in d),
-            waypoints,
-            mission.obstacles,
-            params,
-            accel_limit_m_s2=budget,
-        )
-        if it and speed <= fitted * 1.001:
-            break
-        if speed <= fitted * 1.001:
-            continue
+        # One fly-out at this speed gives the speed fit: the path does not depend on V and the
+        # command scales with V² (speed: in config/companion.yaml), so the peak equals the
+        # budget at V sqrt(budget / peak). It is flown at the pre-flight check's 2 cm step, so
+        # the flight of the last pass, at the speed flown, is that check.
+        check = _fly_check(handover, speed, d, waypoints, mission.obstacles, unsat)
+        fitted = _fitted_speed(speed, check.peak_accel_m_s2, budget)
+        if speed <= fitted * FIT_TOLERANCE:
+            if it:
+                break
+            continue  # fits from p0: plan once more from the handover at this speed
         if cfg.speed.policy == "refuse":
             raise FlightPlanError(
                 f"the mission's speed {mission_speed:.2f} m/s does not fit the vehicle's limits: "
@@ -198,22 +198,28 @@ def prepare_flight(
                 f"{fitted:.2f} m/s (speed.policy: refuse; set start.speed_m_s <= {fitted:.2f} "
                 f"or speed.policy: fit)"
             )
-        speed = fitted
+        # a little below the fit, so that the small departures from the V² scaling (the T
+        # floor, the switching thresholds) do not ask for one more pass
+        speed = fitted * FIT_AIM
     else:
-        speed = min(speed, fitted)
+        # five routes without settling: the last route, flown (and checked) at the new speed,
+        # and once more lower if that still does not fit
+        for _ in range(2):
+            check = _fly_check(handover, speed, d, waypoints, mission.obstacles, unsat)
+            fitted = _fitted_speed(speed, check.peak_accel_m_s2, budget)
+            if speed <= fitted * FIT_TOLERANCE:
+                break
+            speed = fitted * FIT_AIM
+        else:
+            raise FlightPlanError(
+                f"the route's peak guidance command does not settle within {budget:g} m/s² "
+                f"(fly-out at {speed:.2f} m/s: {check.peak_accel_m_s2:.2f} m/s²)"
+            )
     if speed < cfg.speed.min_speed_m_s:
         raise FlightPlanError(
             f"the mission fits the vehicle's limits only at {speed:.2f} m/s, below "
             f"speed.min_speed_m_s = {cfg.speed.min_speed_m_s:g} m/s"
         )
-    check = fly(
-        handover,
-        tuple(speed * u for u in d),
-        waypoints,
-        mission.obstacles,
-        unsat,
-        dt_s=0.02 / max(speed, 1.0),
-    )
     if not check.reached or check.min_clearance_m <= 0.0:
         raise FlightPlanError(
             f"the route from the vehicle's position does not reach the destination clear of the "
@@ -272,6 +278,27 @@ def prepare_flight(
         speedup_time_s=speedup_time_s(speed, cfg),
         guided_time_s=check.flight_time_s,
     )
+
+
+# The fit is accepted when the fly-out's peak is within 0.5 % of the budget (speed within
+# 0.25 % of the fitted one); a new speed aims 1 % below the budget (0.5 % in speed), because
+# the route planned from the new handover point peaks a little differently.
+FIT_TOLERANCE = 1.0025
+FIT_AIM = 0.995
+
+
+def _fly_check(handover, speed, direction, waypoints, obstacles, unsat):
+    """The pre-flight fly-out: the route at `speed` [m/s], unsaturated, at 2 cm steps."""
+    return fly(handover, tuple(speed * u for u in direction), waypoints, obstacles, unsat,
+               dt_s=0.02 / max(speed, 1.0))  # fmt: skip
+
+
+def _fitted_speed(speed: float, peak_m_s2: float, budget_m_s2: float) -> float:
+    """The speed [m/s] at which a fly-out that peaked at peak_m_s2 at `speed` peaks at the
+    budget (command ∝ V²); inf when nothing is commanded."""
+    if not peak_m_s2 > 0.0:
+        return math.inf
+    return speed * math.sqrt(budget_m_s2 / peak_m_s2)
 
 
 def _check_line(a: Sequence[float], b: Sequence[float], mission: Mission, margin: float) -> None:
