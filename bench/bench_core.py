@@ -128,6 +128,112 @@ def bench_prepare(maps: int, dim: int = 2) -> dict:
             "flights": statistics.mean(flights), "refused": refused}  # fmt: skip
 
 
+def compare_implementations(repeats: int) -> None:
+    """The options for a fast fly-out (docs/guidance.md, Speed of the fly-out): the compiled
+    kernel, the same source as plain CPython (NUMBA_DISABLE_JIT=1, in a child process), the
+    Python loop over the public Guidance.step, and numpy vectorisation of the one part of a step
+    that could be vectorised (the barrier over the obstacles); plus the import cost."""
+    import os
+    import subprocess
+
+    import numpy as np
+
+    from genex_companion.core import kernel
+    from genex_companion.core.simulator import fly_stepwise
+
+    def flights(fn) -> tuple[float, float]:
+        out = []
+        for name, speed in (("paper-3d-eight", None), ("paper-2d-two", 5.0)):
+            m = load_mission(MISSIONS / f"{name}.yaml")
+            if speed is not None:
+                m = dataclasses.replace(m, start=dataclasses.replace(m.start, speed_m_s=speed))
+            wps, _ = plan_waypoints(m, m.guidance)
+            walls = []
+            for _ in range(repeats):
+                t0 = time.perf_counter()
+                fn(m.start.position_m, m.start.velocity_m_s, wps, m.obstacles, m.guidance,
+                   dt_s=0.001, t_max_s=10.0)  # fmt: skip
+                walls.append(time.perf_counter() - t0)
+            out.append(statistics.median(walls))
+        return out[0], out[1]
+
+    if not kernel.JIT:  # the child: plain Python
+        a, b = flights(fly)
+        print(f"{a} {b}")
+        return
+    env = {**os.environ, "NUMBA_DISABLE_JIT": "1"}
+    child = subprocess.run([sys.executable, __file__, "--implementations",
+                            "--repeats", str(max(1, repeats // 2))], env=env,
+                           capture_output=True, text=True, check=True)  # fmt: skip
+    plain = tuple(float(x) for x in child.stdout.split()[-2:])
+    rows = (("compiled kernel (simulator.fly, numba)", flights(fly)),
+            ("Python loop over Guidance.step (fly_stepwise)", flights(fly_stepwise)),
+            ("the kernel's source as plain CPython (NUMBA_DISABLE_JIT=1)", plain))  # fmt: skip
+    print("fly-out, 10.0 s at 1 ms (10 000 steps): paper-3d-eight / paper-2d-two at 5 m/s")
+    for label, (a, b) in rows:
+        print(f"  {label:60s} {a * 1e3:8.1f} / {b * 1e3:8.1f} ms")
+    print("barrier term of one step over K obstacles (5 % of them in their zone), per call:")
+    rng = np.random.default_rng(0)
+    for count in (5, 100, 1000):
+        centres = rng.uniform(-50.0, 50.0, (count, 3))
+        radii = rng.uniform(1.0, 3.0, count)
+        table = np.ascontiguousarray(np.column_stack(
+            [centres, np.ones(count), radii, np.full(count, 1.0), np.full(count, 2.0)]))
+        p = centres[0] + np.array([radii[0] + 0.5, 0.0, 0.0])
+        u = np.array([-1.0, 0.0, 0.0])
+
+        def vectorised(p=p, u=u, centres=centres, radii=radii):
+            d = p - centres
+            dist = np.sqrt(np.einsum("ij,ij->i", d, d))
+            gap = dist - radii
+            on = (gap < 1.0) & (dist > 1e-12)
+            w = np.clip(-(d[on] @ u) / dist[on] / 0.25, 0.0, 1.0)
+            k = 2.0 * np.log(1.0 / np.maximum(gap[on], 0.05)) / dist[on] * w
+            return (k[:, None] * d[on]).sum(axis=0)
+
+        prm = kernel_params_for_bench()
+        wp = np.array([[1e3, 0.0, 0.0, 1.0, 0.0, 0.0]])
+        n = 2000
+        t_vec = min(timeit_n(vectorised, n) for _ in range(3))
+        def compiled(p=p, table=table, wp=wp, prm=prm):
+            return kernel.step(p[0], p[1], p[2], -10.0, 0.0, 0.0, 0, wp, table, prm)
+
+        t_ker = min(timeit_n(compiled, n) for _ in range(3))
+        print(f"  K = {count:4d}: numpy vectorised barrier alone {t_vec * 1e6:7.1f} us, "
+              f"the whole compiled step {t_ker * 1e6:6.2f} us")
+    print("import cost (python -c 'import genex_companion.core.simulator'), wall:")
+    for label, extra in (("numba cache warm", {}), ("plain Python, NUMBA_DISABLE_JIT=1",
+                                                    {"NUMBA_DISABLE_JIT": "1"})):  # fmt: skip
+        walls = []
+        for _ in range(3):
+            t0 = time.perf_counter()
+            subprocess.run([sys.executable, "-c", "import genex_companion.core.simulator"],
+                           env={**os.environ, **extra}, check=True)  # fmt: skip
+            walls.append(time.perf_counter() - t0)
+        print(f"  {label:40s} {min(walls):.2f} s")
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as cold:
+        t0 = time.perf_counter()
+        subprocess.run([sys.executable, "-c", "import genex_companion.core.simulator"],
+                       env={**os.environ, "NUMBA_CACHE_DIR": cold}, check=True)  # fmt: skip
+        print(f"  {'numba cache empty (compile, then cached)':40s} "
+              f"{time.perf_counter() - t0:.2f} s")
+
+
+def kernel_params_for_bench():
+    from genex_companion.core.guidance import GuidanceParams, kernel_params
+
+    return kernel_params(GuidanceParams(), 3)
+
+
+def timeit_n(fn, n: int) -> float:
+    t0 = time.perf_counter()
+    for _ in range(n):
+        fn()
+    return (time.perf_counter() - t0) / n
+
+
 def compare_designs() -> None:
     """The numbers behind the defaults in docs/guidance.md: n and the t_go mode on the five
     missions, and the final-direction envelope of each t_go mode."""
@@ -194,7 +300,12 @@ def main(argv: list[str] | None = None) -> int:
                     help="prepare_flight on this many campaign maps (0: skip)")  # fmt: skip
     ap.add_argument("--compare", action="store_true",
                     help="print the n / t_go comparison of docs/guidance.md")  # fmt: skip
+    ap.add_argument("--implementations", action="store_true",
+                    help="compare the fly-out implementations (docs/guidance.md)")  # fmt: skip
     args = ap.parse_args(argv)
+    if args.implementations:
+        compare_implementations(args.repeats)
+        return 0
     if args.compare:
         compare_designs()
         return 0

@@ -4,7 +4,8 @@
 
 minimises J = 1/2 ∫ |a|² / t_go^n dt with r(t_f) = r_f and v(t_f) = v_f. The paper's vehicle
 keeps its speed (eqs 24-29), so only the part normal to v acts: a⊥ = a - (a·v̂) v̂ (note §2),
-and v_f = |v| v̂_f. Plain float math on tuples: this is the guidance hot path.
+and v_f = |v| v̂_f. These are the reference forms of the law, vector by vector; the guidance
+runs core/kernel.py's scalar form, which tests/core checks against them.
 """
 
 from __future__ import annotations

@@ -1,5 +1,7 @@
 """The compiled hot path: one GENEX + barrier + switching step, RK4 of the paper's models, and
-the kinematic fly-out loop, written once in plain float arithmetic.
+the kinematic fly-out loop with its summary, in plain float arithmetic. The law (GENEX, the
+barrier, the switching rule, the saturation) is written here only: Guidance.step (the daemon),
+simulator.fly (the planner, the pre-flight check) and barrier.barrier_accel all run it.
 
 Everything here is compiled by numba (`@njit`, explicit signatures: compiled, or loaded from
 numba's on-disk cache, when this module is imported, never in the middle of a flight). Without
@@ -79,7 +81,11 @@ def _jit(signature: str):
         if not JIT:
             return fn
         # error_model numpy: no zero-division checks (every division here is guarded)
-        return numba.njit(signature, cache=_CACHE, nogil=True, error_model="numpy")(fn)
+        options = {"nogil": True, "error_model": "numpy"}
+        try:
+            return numba.njit(signature, cache=_CACHE, **options)(fn)
+        except RuntimeError:  # numba found no writable cache location after all
+            return numba.njit(signature, cache=False, **options)(fn)
 
     return wrap
 
@@ -305,8 +311,9 @@ def step(px, py, pz, vx, vy, vz, idx, wp, bar, prm):
 @_jit("UniTuple(float64, 3)(float64, float64, float64, float64, float64, float64, float64)")
 def planar_rk4(x, y, psi, speed, ax, ay, dt):
     """One RK4 step of eqs 24-26 under the inertial command (ax, ay), its normal part held as u
-    over the step. Returns (x, y, heading) [m, m, rad]. The heading rate u/V does not depend on
-    the state, so the four stages need only ψ (kinematics.rk4_step is the general reference)."""
+    over the step. Returns (x, y, heading) [m, m, rad]. The same arithmetic as
+    kinematics.planar_step, which stays plain Python so that the built-in vehicle does not load
+    numba; tests/core/test_fast_flyout.py holds the two to the same flight."""
     cos, sin = math.cos, math.sin
     u = -sin(psi) * ax + cos(psi) * ay
     w = u / speed
@@ -328,7 +335,7 @@ def _unit_rate(ux, uy, uz, ax, ay, az, inv_v):
       "float64, float64, float64, float64)")  # fmt: skip
 def spatial_rk4(x, y, z, ux, uy, uz, speed, ax, ay, az, dt):
     """One RK4 step of eqs 27-29 on the unit velocity (renormalised after the step).
-    Returns (x, y, z [m], ux, uy, uz)."""
+    Returns (x, y, z [m], ux, uy, uz). The same arithmetic as kinematics.spatial_step."""
     inv_v = 1.0 / speed
     h2 = 0.5 * dt
     d1x, d1y, d1z = _unit_rate(ux, uy, uz, ax, ay, az, inv_v)
@@ -414,3 +421,71 @@ def fly_loop(px, py, pz, ux, uy, uz, speed, dim, wp, bar, prm, dt, n_steps):
                                                  r[10], dt)  # fmt: skip
         k += 1
     return rows[: k + 1], idxs[: k + 1], reached, complete
+
+
+_SUMMARY_SIG = (
+    "Tuple((float64[:, ::1], float64, float64, float64))"
+    "(float64[:, ::1], int64[::1], int64, int64, float64, float64, float64, float64[:, ::1])"
+)
+
+
+@_jit(_SUMMARY_SIG)
+def flight_summary(rows, idxs, dim, n_wp, dest_x, dest_y, dest_z, obs):
+    """What core/simulator.Flight reports about the rows of fly_loop (simulator.normal_components,
+    _min_distance_to_polyline and min_clearance_along are the numpy reference forms).
+
+    obs (k, 5): centre x, y, z, z_on, radius [m] of every obstacle. Returns (per row: heading,
+    pitch [rad], u_h = a·e_ψ, u_v = a·e_γ [m/s²] as (N, 4); miss distance to the destination on
+    the last leg [m]; min clearance [m] (inf without obstacles); peak |command| [m/s²]).
+    """
+    n = rows.shape[0]
+    out = np.empty((n, 4))
+    peak = 0.0
+    clear = math.inf
+    first = -1
+    for k in range(n):
+        r = rows[k]
+        vx, vy, vz = r[4], r[5], r[6]
+        ax, ay, az = r[7], r[8], r[9]
+        h = math.atan2(vy, vx)
+        ch, sh = math.cos(h), math.sin(h)
+        if dim == 3:
+            p = math.atan2(vz, math.hypot(vx, vy))
+            cp, sp = math.cos(p), math.sin(p)
+            out[k, 1] = p
+            out[k, 3] = -sp * ch * ax - sp * sh * ay + cp * az
+        else:
+            out[k, 1] = 0.0
+            out[k, 3] = 0.0
+        out[k, 0] = h
+        out[k, 2] = -sh * ax + ch * ay
+        m = math.sqrt(ax * ax + ay * ay + az * az)
+        if m > peak:
+            peak = m
+        px, py, pz = r[1], r[2], r[3]
+        for i in range(obs.shape[0]):
+            o = obs[i]
+            dz = (pz - o[2]) * o[3]
+            c = math.sqrt((px - o[0]) ** 2 + (py - o[1]) ** 2 + dz * dz) - o[4]
+            if c < clear:
+                clear = c
+        if first < 0 and idxs[k] >= n_wp - 1:
+            first = k
+    if first < 0:
+        first = n - 1
+    first = first - 1 if first > 0 else 0
+    # closest approach to the destination along the polyline of the last leg's samples
+    a = rows[first]
+    miss = math.sqrt((dest_x - a[1]) ** 2 + (dest_y - a[2]) ** 2 + (dest_z - a[3]) ** 2)
+    for k in range(first, n - 1):
+        a, b = rows[k], rows[k + 1]
+        ex, ey, ez = b[1] - a[1], b[2] - a[2], b[3] - a[3]
+        wx, wy, wz = dest_x - a[1], dest_y - a[2], dest_z - a[3]
+        den = ex * ex + ey * ey + ez * ez
+        s = (wx * ex + wy * ey + wz * ez) / den if den > 0.0 else 0.0
+        s = 0.0 if s < 0.0 else (1.0 if s > 1.0 else s)
+        cx, cy, cz = wx - s * ex, wy - s * ey, wz - s * ez
+        d = math.sqrt(cx * cx + cy * cy + cz * cz)
+        if d < miss:
+            miss = d
+    return out, miss, clear, peak

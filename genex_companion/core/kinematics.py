@@ -14,8 +14,6 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 
-from genex_companion.core.kernel import planar_rk4, spatial_rk4
-
 State = tuple[float, ...]
 RatesFn = Callable[[float, State, Sequence[float]], State]
 
@@ -62,11 +60,21 @@ def planar_step(
     """Advance the 2D model one RK4 step under an inertial accel command (its normal part acts,
     held as the normal component u over the step). Returns ((x_m, y_m), heading_rad).
 
-    Same arithmetic as rk4_step(planar_rates, ...), written out in scalars (core/kernel.py).
+    Same arithmetic as rk4_step(planar_rates, ...), written out in scalars for speed.
     """  # fmt: skip
-    x, y, psi = planar_rk4(position_m[0], position_m[1], heading_rad, speed_m_s,
-                           accel_m_s2[0], accel_m_s2[1], dt_s)  # fmt: skip
-    return (x, y), psi
+    cos, sin = math.cos, math.sin
+    psi = heading_rad
+    u = -sin(psi) * accel_m_s2[0] + cos(psi) * accel_m_s2[1]
+    w = u / speed_m_s  # ψ̇, constant over the step
+    h2 = 0.5 * dt_s
+    # the heading rate does not depend on the state, so the four stages only need ψ
+    c1, s1 = cos(psi), sin(psi)
+    c2, s2 = cos(psi + h2 * w), sin(psi + h2 * w)
+    c4, s4 = cos(psi + dt_s * w), sin(psi + dt_s * w)
+    k = speed_m_s * dt_s / 6.0
+    x = position_m[0] + k * (c1 + 4.0 * c2 + c4)
+    y = position_m[1] + k * (s1 + 4.0 * s2 + s4)
+    return (x, y), psi + dt_s * w
 
 
 def spatial_step(
@@ -76,10 +84,31 @@ def spatial_step(
     """Advance the 3D model one RK4 step; the unit velocity is renormalised after the step.
     Returns ((x, y, z) [m], (ux, uy, uz)).
 
-    Same arithmetic as rk4_step(spatial_rates, ...), written out in scalars (core/kernel.py).
+    Same arithmetic as rk4_step(spatial_rates, ...), written out in scalars for speed.
     """  # fmt: skip
-    x, y, z, ux, uy, uz = spatial_rk4(
-        position_m[0], position_m[1], position_m[2], unit_velocity[0], unit_velocity[1],
-        unit_velocity[2], speed_m_s, accel_m_s2[0], accel_m_s2[1], accel_m_s2[2], dt_s,
-    )  # fmt: skip
-    return (x, y, z), (ux, uy, uz)
+    ax, ay, az = accel_m_s2[0], accel_m_s2[1], accel_m_s2[2]
+    inv_v = 1.0 / speed_m_s
+    h2 = 0.5 * dt_s
+
+    def du(ux: float, uy: float, uz: float) -> tuple[float, float, float]:
+        s = ax * ux + ay * uy + az * uz
+        return (ax - s * ux) * inv_v, (ay - s * uy) * inv_v, (az - s * uz) * inv_v
+
+    u1x, u1y, u1z = unit_velocity[0], unit_velocity[1], unit_velocity[2]
+    d1x, d1y, d1z = du(u1x, u1y, u1z)
+    u2x, u2y, u2z = u1x + h2 * d1x, u1y + h2 * d1y, u1z + h2 * d1z
+    d2x, d2y, d2z = du(u2x, u2y, u2z)
+    u3x, u3y, u3z = u1x + h2 * d2x, u1y + h2 * d2y, u1z + h2 * d2z
+    d3x, d3y, d3z = du(u3x, u3y, u3z)
+    u4x, u4y, u4z = u1x + dt_s * d3x, u1y + dt_s * d3y, u1z + dt_s * d3z
+    d4x, d4y, d4z = du(u4x, u4y, u4z)
+    kp = speed_m_s * dt_s / 6.0
+    x = position_m[0] + kp * (u1x + 2.0 * u2x + 2.0 * u3x + u4x)
+    y = position_m[1] + kp * (u1y + 2.0 * u2y + 2.0 * u3y + u4y)
+    z = position_m[2] + kp * (u1z + 2.0 * u2z + 2.0 * u3z + u4z)
+    ku = dt_s / 6.0
+    nx = u1x + ku * (d1x + 2.0 * d2x + 2.0 * d3x + d4x)
+    ny = u1y + ku * (d1y + 2.0 * d2y + 2.0 * d3y + d4y)
+    nz = u1z + ku * (d1z + 2.0 * d2z + 2.0 * d3z + d4z)
+    n = math.sqrt(nx * nx + ny * ny + nz * nz)
+    return (x, y, z), (nx / n, ny / n, nz / n)

@@ -18,7 +18,7 @@ import numpy as np
 from genex_companion.core import kernel
 from genex_companion.core.geometry import Obstacle, heading_pitch_rad, wrap_angle_rad
 from genex_companion.core.guidance import Guidance, GuidanceParams, Waypoint
-from genex_companion.core.kernel import fly_loop
+from genex_companion.core.kernel import flight_summary, fly_loop
 from genex_companion.core.kinematics import planar_step, spatial_step
 
 DEFAULT_DT_S = 0.001
@@ -101,15 +101,42 @@ def fly(
     rows, idxs, reached, complete = fly_loop(p[0], p[1], p[2], u[0], u[1], u[2], speed, dim,
                                              *guidance.tables, float(dt_s), n_steps)  # fmt: skip
     rows = np.asarray(rows)
+    idxs = np.asarray(idxs)
+    wps = guidance.waypoints
+    dest = [float(x) for x in wps[-1].position_m] + [0.0] * (3 - dim)
+    angles, miss, min_clear, peak = flight_summary(rows, idxs, dim, len(wps), *dest,
+                                                   _obstacle_table(obstacles))  # fmt: skip
 
     def cols(c: int) -> np.ndarray:
         return np.ascontiguousarray(rows[:, c:c + dim])
 
-    reached_at = [None if math.isnan(x) else float(x) for x in reached]
-    return _pack(rows[:, kernel.ROW_T].copy(), cols(kernel.ROW_P), cols(kernel.ROW_V),
-                 cols(kernel.ROW_A), cols(kernel.ROW_G), cols(kernel.ROW_B), np.asarray(idxs),
-                 guidance.waypoints, tuple(obstacles), reached_at, bool(complete),
-                 reach_tolerance_m, dim)  # fmt: skip
+    heading, pitch = angles[:, 0].copy(), angles[:, 1].copy()
+    fh, fp = heading_pitch_rad(wps[-1].direction)
+    return Flight(
+        t_s=rows[:, kernel.ROW_T].copy(), position_m=cols(kernel.ROW_P),
+        velocity_m_s=cols(kernel.ROW_V), accel_m_s2=cols(kernel.ROW_A),
+        genex_accel_m_s2=cols(kernel.ROW_G), barrier_accel_m_s2=cols(kernel.ROW_B),
+        accel_horizontal_m_s2=angles[:, 2].copy(), accel_vertical_m_s2=angles[:, 3].copy(),
+        heading_rad=heading, pitch_rad=pitch, waypoint_index=idxs, waypoints=wps,
+        reached_at_s=tuple(None if math.isnan(x) else float(x) for x in reached),
+        complete=bool(complete), reached=bool(complete and miss <= reach_tolerance_m),
+        miss_distance_m=float(miss),
+        final_heading_error_rad=wrap_angle_rad(float(heading[-1]) - fh),
+        final_pitch_error_rad=float(pitch[-1]) - fp if dim == 3 else 0.0,
+        min_clearance_m=float(min_clear), peak_accel_m_s2=float(peak),
+        flight_time_s=float(rows[-1, kernel.ROW_T]), dim=dim,
+    )  # fmt: skip
+
+
+def _obstacle_table(obstacles: Sequence[Obstacle]) -> np.ndarray:
+    """(k, 5) centre x, y, z, z_on, radius: the clearance table of kernel.flight_summary."""
+    table = np.zeros((len(obstacles), 5))
+    for i, ob in enumerate(obstacles):
+        c = ob.center_m
+        table[i, : len(c)] = c
+        table[i, 3] = 1.0 if len(c) == 3 else 0.0
+        table[i, 4] = ob.radius_m
+    return table
 
 
 def fly_stepwise(

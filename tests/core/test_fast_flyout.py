@@ -41,11 +41,15 @@ def _assert_same_flight(fast, ref) -> None:
     assert len(fast.t_s) == len(ref.t_s)
     assert np.array_equal(fast.waypoint_index, ref.waypoint_index)
     for name in ("t_s", "position_m", "velocity_m_s", "accel_m_s2", "genex_accel_m_s2",
-                 "barrier_accel_m_s2"):  # fmt: skip
+                 "barrier_accel_m_s2", "heading_rad", "pitch_rad", "accel_horizontal_m_s2",
+                 "accel_vertical_m_s2"):  # fmt: skip
         np.testing.assert_allclose(getattr(fast, name), getattr(ref, name), rtol=0, atol=1e-9,
                                    err_msg=name)  # fmt: skip
     assert fast.reached_at_s == pytest.approx(ref.reached_at_s, abs=1e-12)
     assert fast.min_clearance_m == pytest.approx(ref.min_clearance_m, abs=1e-9)
+    assert fast.miss_distance_m == pytest.approx(ref.miss_distance_m, abs=1e-9)
+    assert fast.peak_accel_m_s2 == pytest.approx(ref.peak_accel_m_s2, rel=1e-12)
+    assert fast.flight_time_s == ref.flight_time_s
     assert fast.final_heading_error_rad == pytest.approx(ref.final_heading_error_rad, abs=1e-9)
     assert fast.final_pitch_error_rad == pytest.approx(ref.final_pitch_error_rad, abs=1e-9)
 

@@ -103,7 +103,7 @@ class FlyOutCheck:
         waypoint index), each leg against the obstacles near it."""
         self.flights += 1
         pos, vel = self.start, self.velocity
-        positions, legs = [], []
+        positions, legs, clears, whiches = [], [], [], []
         flight = None
         for k, wp in enumerate(wps):
             subset = self.near_leg(np.asarray(pos), np.asarray(wp.position_m))
@@ -121,6 +121,8 @@ class FlyOutCheck:
                 break
             positions.append(flight.position_m)
             legs.append(np.full(len(flight.position_m), k))
+            clears.append(clear_k)
+            whiches.append(which_k)
             bad = np.nonzero(clear_k <= self.margin)[0]
             if bad.size or not flight.complete:
                 break
@@ -128,7 +130,9 @@ class FlyOutCheck:
             vel = tuple(float(x) for x in flight.velocity_m_s[-1])
         path = np.concatenate(positions)
         leg_of = np.concatenate(legs)
-        clear, which = self.index.clearance(path)
+        # each leg's clearance was taken against every obstacle (the index), so the path's is
+        # theirs joined
+        clear, which = np.concatenate(clears), np.concatenate(whiches)
         bad = np.nonzero(clear <= self.margin)[0]
         min_clear = float(clear.min()) if len(clear) else math.inf
         if bad.size:
