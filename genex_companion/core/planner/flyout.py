@@ -84,10 +84,10 @@ class FlyOutCheck:
         length = float(np.linalg.norm(p1 - p0))
         m = max(1, math.ceil(length / CORRIDOR_M))
         reach = 0.5 * length / m + CORRIDOR_M + float(self.zone_m.max())
-        found: set[int] = set()
-        for s in np.linspace(0.0, 1.0, m + 1):
-            found.update(self.index.near(p0 + s * (p1 - p0), reach).tolist())
-        return np.array(sorted(found), dtype=int)
+        points = p0 + np.linspace(0.0, 1.0, m + 1)[:, None] * (p1 - p0)
+        # ObstacleIndex.near for every point in one k-d tree call
+        found = self.index.tree.query_ball_point(points, reach + self.index.r_max)
+        return np.array(sorted(set().union(*found)), dtype=int)
 
     def fly(self, wps: Sequence[Waypoint]) -> FlyOut:
         """Fly at the check's step and, when that passes, again at the verification step (a
