@@ -38,6 +38,10 @@ P_COUNT = 20
 # Flight rows written by fly_loop: t, position x y z, velocity x y z, command x y z,
 # GENEX part x y z, barrier part x y z.
 ROW_T, ROW_P, ROW_V, ROW_A, ROW_G, ROW_B, ROW_COLS = 0, 1, 4, 7, 10, 13, 16
+# fly_loop cuts the barrier table to the obstacles within reach above this many, every
+# CULL_TRAVEL_M of path [m].
+CULL_MIN_OBSTACLES = 16
+CULL_TRAVEL_M = 1.0
 
 
 def _cache_usable() -> bool:
@@ -375,6 +379,16 @@ def fly_loop(px, py, pz, ux, uy, uz, speed, dim, wp, bar, prm, dt, n_steps):
     """
     cap = n_steps + 1 if n_steps + 1 < 4096 else 4096
     rows = np.empty((cap, ROW_COLS))
+    # Many obstacles: every `every` steps the barrier table is cut to those whose zone can be
+    # reached before the next cut (the path is at most `reach` long meanwhile); the others
+    # push exactly 0 until then, so the flight is the same, bit for bit.
+    n_bar = len(bar)
+    cull = n_bar > CULL_MIN_OBSTACLES
+    every = max(1, int(CULL_TRAVEL_M / (speed * dt)))
+    reach = every * speed * dt + 1e-9
+    near = np.empty((n_bar if cull else 0, 7))
+    n_near = 0
+    next_cut = 0
     idxs = np.empty(cap, dtype=np.int64)
     reached = np.full(len(wp), np.nan)
     heading = math.atan2(uy, ux)
@@ -388,7 +402,21 @@ def fly_loop(px, py, pz, ux, uy, uz, speed, dim, wp, bar, prm, dt, n_steps):
         else:
             vx, vy, vz = speed * ux, speed * uy, speed * uz
         prev = idx
-        r = step(px, py, pz, vx, vy, vz, idx, wp, bar, prm)
+        if cull:
+            if k >= next_cut:
+                n_near = 0
+                for i in range(n_bar):
+                    o = bar[i]
+                    dz = (pz - o[2]) * o[3]
+                    dist = math.sqrt((px - o[0]) ** 2 + (py - o[1]) ** 2 + dz * dz)
+                    if dist - o[4] - o[5] < reach:
+                        for j in range(7):
+                            near[n_near, j] = o[j]
+                        n_near += 1
+                next_cut = k + every
+            r = step(px, py, pz, vx, vy, vz, idx, wp, near[:n_near], prm)
+        else:
+            r = step(px, py, pz, vx, vy, vz, idx, wp, bar, prm)
         idx = r[0]
         if r[1]:
             for i in range(prev, min(idx, len(wp))):
@@ -423,27 +451,76 @@ def fly_loop(px, py, pz, ux, uy, uz, speed, dim, wp, bar, prm, dt, n_steps):
     return rows[: k + 1], idxs[: k + 1], reached, complete
 
 
+@_jit("Tuple((float64[::1], int64[::1]))(float64[:, :], float64[:, ::1], float64)")
+def path_clearance(points, obs, step_m):
+    """Per point of a sampled path (N, 3): the distance to the nearest obstacle surface [m]
+    (negative inside; inf without obstacles) and that obstacle's index (-1 without).
+    obs (k, 5): centre x, y, z, z_on (0: vertical cylinder), radius [m]; step_m: the most the
+    path advances between two points [m]. Exact: every `every` points (at most `span` metres
+    of path) the surface distances are taken once, and an obstacle farther than the nearest
+    by more than 2 span cannot become the nearest before the next refresh."""
+    n = points.shape[0]
+    n_obs = obs.shape[0]
+    clear = np.full(n, np.inf)
+    which = np.full(n, -1, dtype=np.int64)
+    if n_obs == 0:
+        return clear, which
+    every = max(1, int(CULL_TRAVEL_M / step_m)) if step_m > 0.0 else 1
+    span = every * step_m + 1e-9
+    dist = np.empty(n_obs)
+    cand = np.empty(n_obs, dtype=np.int64)
+    n_cand = 0
+    for k in range(n):
+        px, py, pz = points[k, 0], points[k, 1], points[k, 2]
+        if k % every == 0:
+            best = math.inf
+            for i in range(n_obs):
+                o = obs[i]
+                dz = (pz - o[2]) * o[3]
+                dist[i] = math.sqrt((px - o[0]) ** 2 + (py - o[1]) ** 2 + dz * dz) - o[4]
+                if dist[i] < best:
+                    best = dist[i]
+            n_cand = 0
+            for i in range(n_obs):
+                if dist[i] < best + 2.0 * span:
+                    cand[n_cand] = i
+                    n_cand += 1
+        for j in range(n_cand):
+            o = obs[cand[j]]
+            dz = (pz - o[2]) * o[3]
+            c = math.sqrt((px - o[0]) ** 2 + (py - o[1]) ** 2 + dz * dz) - o[4]
+            if c < clear[k]:
+                clear[k] = c
+                which[k] = cand[j]
+    return clear, which
+
+
 _SUMMARY_SIG = (
     "Tuple((float64[:, ::1], float64, float64, float64))"
-    "(float64[:, ::1], int64[::1], int64, int64, float64, float64, float64, float64[:, ::1])"
+    "(float64[:, ::1], int64[::1], int64, int64, float64, float64, float64, float64[:, ::1], "
+    "float64)"
 )
 
 
 @_jit(_SUMMARY_SIG)
-def flight_summary(rows, idxs, dim, n_wp, dest_x, dest_y, dest_z, obs):
+def flight_summary(rows, idxs, dim, n_wp, dest_x, dest_y, dest_z, obs, step_m):
     """What core/simulator.Flight reports about the rows of fly_loop (simulator.normal_components,
     _min_distance_to_polyline and min_clearance_along are the numpy reference forms).
 
-    obs (k, 5): centre x, y, z, z_on, radius [m] of every obstacle. Returns (per row: heading,
-    pitch [rad], u_h = a·e_ψ, u_v = a·e_γ [m/s²] as (N, 4); miss distance to the destination on
-    the last leg [m]; min clearance [m] (inf without obstacles); peak |command| [m/s²]).
+    obs (k, 5): see path_clearance; step_m: the most the path advances from one row to the
+    next [m] (V dt). Returns (per row: heading, pitch [rad], u_h = a·e_ψ, u_v = a·e_γ [m/s²]
+    as (N, 4); miss distance to the destination on the last leg [m]; min clearance [m] (inf
+    without obstacles); peak |command| [m/s²]).
     """
     n = rows.shape[0]
     out = np.empty((n, 4))
     peak = 0.0
-    clear = math.inf
     first = -1
+    clear_k, _ = path_clearance(rows[:, 1:4], obs, step_m)
+    clear = math.inf
     for k in range(n):
+        if clear_k[k] < clear:
+            clear = clear_k[k]
         r = rows[k]
         vx, vy, vz = r[4], r[5], r[6]
         ax, ay, az = r[7], r[8], r[9]
@@ -462,13 +539,6 @@ def flight_summary(rows, idxs, dim, n_wp, dest_x, dest_y, dest_z, obs):
         m = math.sqrt(ax * ax + ay * ay + az * az)
         if m > peak:
             peak = m
-        px, py, pz = r[1], r[2], r[3]
-        for i in range(obs.shape[0]):
-            o = obs[i]
-            dz = (pz - o[2]) * o[3]
-            c = math.sqrt((px - o[0]) ** 2 + (py - o[1]) ** 2 + dz * dz) - o[4]
-            if c < clear:
-                clear = c
         if first < 0 and idxs[k] >= n_wp - 1:
             first = k
     if first < 0:

@@ -104,8 +104,9 @@ def fly(
     idxs = np.asarray(idxs)
     wps = guidance.waypoints
     dest = [float(x) for x in wps[-1].position_m] + [0.0] * (3 - dim)
-    angles, miss, min_clear, peak = flight_summary(rows, idxs, dim, len(wps), *dest,
-                                                   _obstacle_table(obstacles))  # fmt: skip
+    angles, miss, min_clear, peak = flight_summary(
+        rows, idxs, dim, len(wps), *dest, _obstacle_table(obstacles), speed * dt_s
+    )
 
     def cols(c: int) -> np.ndarray:
         return np.ascontiguousarray(rows[:, c:c + dim])

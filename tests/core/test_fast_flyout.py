@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from genex_companion.core import kernel
+from genex_companion.core.geometry import Obstacle
 from genex_companion.core.guidance import GuidanceParams, Waypoint
 from genex_companion.core.planner import NoRouteError, plan_route
 from genex_companion.core.scenarios import MapSpec, draw_scenario
@@ -84,9 +85,34 @@ def test_compiled_flyout_with_saturation_literal_barrier_and_timeout():
     assert fast.flight_time_s == pytest.approx(2.0) and not fast.complete
 
 
+@pytest.mark.parametrize("dim", [2, 3])
+def test_compiled_flyout_among_many_obstacles_is_the_stepwise_flight(dim):
+    # GIVEN 300 obstacles scattered round a straight 120 m leg, many of them met on the way
+    # (the compiled loop then keeps only the obstacles within reach in its barrier loop and
+    # its clearance, core/kernel.py)
+    rng = np.random.default_rng(11 + dim)
+    obstacles = []
+    for _ in range(300):
+        c = rng.uniform(-20.0, 20.0, dim)
+        c[0] = rng.uniform(5.0, 115.0)
+        obstacles.append(Obstacle(tuple(float(x) for x in c), float(rng.uniform(0.3, 1.5))))
+    dest = (120.0,) + (0.0,) * (dim - 1)
+    wps = (Waypoint(dest, (1.0,) + (0.0,) * (dim - 1)),)
+    velocity = (10.0,) + (0.0,) * (dim - 1)
+    params = GuidanceParams(accel_limit_m_s2=40.0)
+    start = (0.0,) * dim
+    # WHEN flown both ways
+    fast = fly(start, velocity, wps, obstacles, params, dt_s=0.005)
+    ref = fly_stepwise(start, velocity, wps, obstacles, params, dt_s=0.005)
+    # THEN the same flight, and the barrier did act (the cut table is not empty on the way)
+    _assert_same_flight(fast, ref)
+    assert (np.abs(fast.barrier_accel_m_s2).max(axis=1) > 0.0).sum() > 20
+
+
 _PLAIN_PYTHON = """
 import json, math, sys
 from genex_companion.core import kernel
+from genex_companion.core.geometry import Obstacle
 from genex_companion.core.guidance import GuidanceParams
 from genex_companion.core.scenarios import MapSpec, draw_scenario
 from genex_companion.core.guidance import Waypoint
