@@ -41,7 +41,7 @@ ROW_T, ROW_P, ROW_V, ROW_A, ROW_G, ROW_B, ROW_COLS = 0, 1, 4, 7, 10, 13, 16
 # fly_loop cuts the barrier table to the obstacles within reach above this many, every
 # CULL_TRAVEL_M of path [m].
 CULL_MIN_OBSTACLES = 16
-CULL_TRAVEL_M = 1.0
+CULL_TRAVEL_M = 4.0
 
 
 def _cache_usable() -> bool:
