@@ -25,6 +25,15 @@ def ned_to_enu(vec_ned: np.ndarray) -> np.ndarray:
     return np.asarray(vec_ned, dtype=float) @ _SWAP.T
 
 
+def enu_to_ned_xyz(x: float, y: float, z: float) -> tuple[float, float, float]:
+    """One ENU vector to NED as plain floats (the per-sample path, where a numpy call on three
+    numbers costs more than the swap; 0.0 - z, as the matrix product gives, not -0.0)."""
+    return (float(y), float(x), 0.0 - float(z))
+
+
+ned_to_enu_xyz = enu_to_ned_xyz  # the same swap
+
+
 def heading_enu_rad_to_yaw_ned_rad(heading_enu_rad: float) -> float:
     """Math heading (from east, counter-clockwise) to compass yaw (from north, clockwise)."""
     return float(np.arctan2(np.cos(heading_enu_rad), np.sin(heading_enu_rad)))

@@ -24,6 +24,8 @@ from genex_companion.core.geometry import Obstacle, surface_distance_m
 from genex_companion.core.reference import ReferencePath
 
 TRACKING, CLEARANCE = "tracking", "clearance"
+# the smallest ball the nearest-obstacle candidates are kept for [m] (see FlightMonitor._near)
+NEAR_RADIUS_M = 4.0
 
 
 @dataclass(frozen=True)
@@ -84,7 +86,11 @@ class FlightMonitor:
         self.path_distance_m = math.nan
         self.s_m = 0.0  # the vehicle's foot point on the path (arc length)
         self.peak_achieved_accel_m_s2 = 0.0
+        self.clearance_m = math.inf  # the clearance of the last update
         self.tripped: Trip | None = None
+        self._near_obstacles: list[tuple[int, Obstacle]] = []  # (1-based index, obstacle)
+        self._near_center: tuple[float, ...] | None = None
+        self._near_radius_m = 0.0
         self._velocities: deque[tuple[float, tuple[float, ...]]] = deque()
         self._last_sample_s: float | None = None
         self._off_path_since_s: float | None = None
@@ -125,13 +131,16 @@ class FlightMonitor:
             self._last_sample_s = sample_time_s
             self._achieved(sample_time_s, v)
         trip: Trip | None = None
+        a = tuple(accel_cmd_m_s2[:d]) if accel_cmd_m_s2 is not None else (0.0,) * d
+        h = lim.horizon_s
+        self._near(p, math.hypot(*v) * h + 0.5 * math.hypot(*a) * h * h)
         clear, k = self._clearance(p)
+        self.clearance_m = clear
         if clear < self.closest.clearance_m:
             self.closest = Closest(clear, k, p, t_s)
         if clear < lim.min_clearance_m:
             trip = Trip(CLEARANCE, f"the vehicle is {self.clearance_line()}, inside the flight's "
                         f"margin of {lim.min_clearance_m:g} m", t_s)  # fmt: skip
-        a = tuple(accel_cmd_m_s2[:d]) if accel_cmd_m_s2 is not None else (0.0,) * d
         pred, kp, tau = self._predicted(p, v, a)
         self.min_predicted_clearance_m = min(self.min_predicted_clearance_m, pred)
         if trip is None and pred < lim.min_predicted_clearance_m:
@@ -159,12 +168,34 @@ class FlightMonitor:
         return None
 
     def _clearance(self, p: tuple[float, ...]) -> tuple[float, int | None]:
+        """The nearest obstacle surface from p, among the candidates of `_near`."""
         best, k = math.inf, None
-        for i, ob in enumerate(self.obstacles):
+        for i, ob in self._near_obstacles:
             c = surface_distance_m(p, ob)
             if c < best:
-                best, k = c, i + 1
+                best, k = c, i
         return best, k
+
+    def _near(self, p: tuple[float, ...], reach_m: float) -> None:
+        """Keep the obstacles that can be the nearest one from any point within reach_m of p.
+
+        Built at a centre c for a ball of radius R: with D the clearance at c, an obstacle
+        further than D + 2R from c is, from any point of the ball, further than the obstacle
+        nearest c (surface distance changes at most as fast as the point moves), so it cannot
+        be the nearest. The set is rebuilt (one pass over all obstacles) only when the points
+        asked for leave the ball: every update measures a few obstacles, not all of them.
+        """
+        c = self._near_center
+        if c is not None and math.dist(p, c) + reach_m <= self._near_radius_m:
+            return
+        radius = max(NEAR_RADIUS_M, 2.0 * reach_m)
+        dist = [surface_distance_m(p, ob) for ob in self.obstacles]
+        bound = min(dist, default=math.inf) + 2.0 * radius
+        self._near_obstacles = [
+            (i + 1, ob) for i, (ob, d) in enumerate(zip(self.obstacles, dist, strict=True))
+            if d <= bound
+        ]  # fmt: skip
+        self._near_center, self._near_radius_m = p, radius
 
     def _predicted(self, p, v, a) -> tuple[float, int | None, float]:
         """Smallest clearance over the next horizon_s at p + v τ + a τ²/2 (5 points)."""

@@ -17,13 +17,14 @@ The curve, in the mission's math frame (x east, y north, z up; 2 or 3 components
 from __future__ import annotations
 
 import math
+from bisect import bisect_left, bisect_right
 from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class PathPoint:
     """The curve at arc length s_m: position_m, unit tangent, curvature vector [1/m] (normal
     acceleration per speed², a⊥ = V² κ), the waypoint index being flown to there."""
@@ -35,7 +36,7 @@ class PathPoint:
     waypoint_index: int
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class Projection:
     """The vehicle's foot point on the curve: arc length s_m and its distance distance_m [m]."""
 
@@ -44,7 +45,12 @@ class Projection:
 
 
 class ReferencePath:
-    """A sampled curve with arc length. Build it with `build_reference`."""
+    """A sampled curve with arc length. Build it with `build_reference`.
+
+    The arrays are kept for checks and plots; `at` and `project` run on every telemetry sample
+    and read plain float lists instead (a numpy call on 2-3 components costs more than the
+    arithmetic it does).
+    """
 
     def __init__(
         self,
@@ -66,25 +72,53 @@ class ReferencePath:
         self.s_handover_m = s_handover_m
         self.s_destination_m = s_destination_m
         self.dim = position_m.shape[1]
+        self._s = [float(x) for x in s_m]
+        self._p = [tuple(map(float, r)) for r in position_m]
+        self._t = [tuple(map(float, r)) for r in tangent]
+        self._c = [tuple(map(float, r)) for r in curvature_1_m]
+        self._w = [int(x) for x in waypoint_index]
+        # 3D copies (z = 0 for a 2D path) and the polyline's cumulative chord length: a vertex
+        # k is never further than chord[k] - chord[j] from vertex j, which bounds the search
+        pad = (0.0,) * (3 - self.dim)
+        self._xyz = [r + pad for r in self._p]
+        chord = [0.0]
+        for a, b in zip(self._xyz, self._xyz[1:], strict=False):
+            chord.append(chord[-1] + math.dist(a, b))
+        self._chord = chord
 
     @property
     def s_end_m(self) -> float:
-        return float(self.s_m[-1])
+        return self._s[-1]
 
     def at(self, s_m: float) -> PathPoint:
         """The curve at arc length s_m (clamped to [0, s_end]), linearly interpolated."""
-        s = min(max(s_m, 0.0), self.s_end_m)
-        k = int(np.searchsorted(self.s_m, s, side="right")) - 1
-        k = min(max(k, 0), len(self.s_m) - 2)
-        w = (s - self.s_m[k]) / (self.s_m[k + 1] - self.s_m[k])
-        p = (1.0 - w) * self.position_m[k] + w * self.position_m[k + 1]
-        t = (1.0 - w) * self.tangent[k] + w * self.tangent[k + 1]
-        t = t / max(float(np.linalg.norm(t)), 1e-12)
-        c = (1.0 - w) * self.curvature_1_m[k] + w * self.curvature_1_m[k + 1]
+        S = self._s
+        s = min(max(s_m, 0.0), S[-1])
+        k = min(max(bisect_right(S, s) - 1, 0), len(S) - 2)
+        w = (s - S[k]) / (S[k + 1] - S[k])
+        u = 1.0 - w
+        p0, p1 = self._p[k], self._p[k + 1]
+        t0, t1 = self._t[k], self._t[k + 1]
+        c0, c1 = self._c[k], self._c[k + 1]
+        if self.dim == 2:
+            tx, ty = u * t0[0] + w * t1[0], u * t0[1] + w * t1[1]
+            n = max(math.sqrt(tx * tx + ty * ty), 1e-12)
+            return PathPoint(
+                s,
+                (u * p0[0] + w * p1[0], u * p0[1] + w * p1[1]),
+                (tx / n, ty / n),
+                (u * c0[0] + w * c1[0], u * c0[1] + w * c1[1]),
+                self._w[k + (w >= 0.5)],
+            )
+        tx, ty, tz = u * t0[0] + w * t1[0], u * t0[1] + w * t1[1], u * t0[2] + w * t1[2]
+        n = max(math.sqrt(tx * tx + ty * ty + tz * tz), 1e-12)
         return PathPoint(
-            s, tuple(map(float, p)), tuple(map(float, t)), tuple(map(float, c)),
-            int(self.waypoint_index[k + (w >= 0.5)]),
-        )  # fmt: skip
+            s,
+            (u * p0[0] + w * p1[0], u * p0[1] + w * p1[1], u * p0[2] + w * p1[2]),
+            (tx / n, ty / n, tz / n),
+            (u * c0[0] + w * c1[0], u * c0[1] + w * c1[1], u * c0[2] + w * c1[2]),
+            self._w[k + (w >= 0.5)],
+        )
 
     def project(
         self, position_m: Sequence[float], s_hint_m: float, back_m: float, ahead_m: float
@@ -94,23 +128,48 @@ class ReferencePath:
         The window keeps the foot point local (a curve that comes back near itself, as around a
         gate, must not make the reference jump to a later or earlier pass). Beyond the ends the
         foot point is the end point.
+
+        Exact, without measuring every segment of the window: the segment at the hint gives a
+        first distance, and a segment whose chord-length bound from an already measured vertex
+        is beyond the best distance so far is skipped (searched from the last foot point, a
+        step costs a few segments, not the window's hundred).
         """
-        p = np.asarray(position_m[: self.dim], dtype=float)
-        lo = int(np.searchsorted(self.s_m, s_hint_m - back_m, side="left")) - 1
-        hi = int(np.searchsorted(self.s_m, s_hint_m + ahead_m, side="right")) + 1
-        lo, hi = max(lo, 0), min(hi, len(self.s_m) - 1)
+        S, P, chord = self._s, self._xyz, self._chord
+        px, py = float(position_m[0]), float(position_m[1])
+        pz = float(position_m[2]) if self.dim == 3 else 0.0
+        lo = bisect_left(S, s_hint_m - back_m) - 1
+        hi = bisect_right(S, s_hint_m + ahead_m) + 1
+        lo, hi = max(lo, 0), min(hi, len(S) - 1)
         if hi <= lo:
             lo, hi = max(0, hi - 1), max(hi, 1)
-        a = self.position_m[lo:hi]
-        b = self.position_m[lo + 1 : hi + 1]
-        ab = b - a
-        den = np.einsum("ij,ij->i", ab, ab)
-        w = np.clip(np.einsum("ij,ij->i", p - a, ab) / np.where(den > 0, den, 1.0), 0.0, 1.0)
-        foot = a + w[:, None] * ab
-        d = np.linalg.norm(foot - p, axis=1)
-        j = int(np.argmin(d))
-        s = float(self.s_m[lo + j] + w[j] * (self.s_m[lo + j + 1] - self.s_m[lo + j]))
-        return Projection(s, float(d[j]))
+
+        def segment(k: int) -> tuple[float, float]:
+            ax, ay, az = P[k]
+            bx, by, bz = P[k + 1]
+            abx, aby, abz = bx - ax, by - ay, bz - az
+            den = abx * abx + aby * aby + abz * abz
+            w = ((px - ax) * abx + (py - ay) * aby + (pz - az) * abz) / (den if den > 0 else 1.0)
+            w = 0.0 if w < 0.0 else (1.0 if w > 1.0 else w)
+            dx, dy, dz = ax + w * abx - px, ay + w * aby - py, az + w * abz - pz
+            return math.sqrt(dx * dx + dy * dy + dz * dz), w
+
+        k0 = min(max(bisect_right(S, s_hint_m) - 1, lo), hi - 1)
+        best, bw = segment(k0)
+        bk = k0
+        k = lo
+        while k < hi:
+            ax, ay, az = P[k]
+            dv = math.sqrt((px - ax) ** 2 + (py - ay) ** 2 + (pz - az) ** 2)
+            # segments i >= k with chord[i + 1] < chord[k] + dv - best are all further than best
+            skip_to = bisect_left(chord, chord[k] + dv - best, k + 1, hi + 1) - 1
+            if skip_to > k:
+                k = skip_to
+                continue
+            d, w = segment(k)
+            if d < best or (d == best and k < bk):
+                best, bw, bk = d, w, k
+            k += 1
+        return Projection(S[bk] + bw * (S[bk + 1] - S[bk]), best)
 
     def distance_m(self, position_m: Sequence[float]) -> float:
         """Distance from position_m to the whole curve [m] (no window; for checks and tests)."""

@@ -34,11 +34,8 @@ import math
 from collections import deque
 from dataclasses import dataclass, field
 
-import numpy as np
-
 from genex_companion import frames
 from genex_companion.core.geometry import (
-    clearance_m,
     heading_pitch_rad,
     segment_distance_m,
     wrap_angle_rad,
@@ -98,23 +95,20 @@ class Setpoint:
 
     @classmethod
     def pva_enu(cls, p_enu: Vec3, v_enu: Vec3, a_enu: Vec3) -> Setpoint:
-        n = frames.enu_to_ned(np.asarray((p_enu, v_enu, a_enu), dtype=float))
         return cls(
             "pva",
-            (float(n[0, 0]), float(n[0, 1]), float(n[0, 2])),
-            (float(n[1, 0]), float(n[1, 1]), float(n[1, 2])),
-            (float(n[2, 0]), float(n[2, 1]), float(n[2, 2])),
+            frames.enu_to_ned_xyz(*p_enu),
+            frames.enu_to_ned_xyz(*v_enu),
+            frames.enu_to_ned_xyz(*a_enu),
         )
 
     @classmethod
     def accel_enu(cls, a_enu: Vec3) -> Setpoint:
-        n = frames.enu_to_ned(np.asarray(a_enu, dtype=float))
-        return cls("accel", (float(n[0]), float(n[1]), float(n[2])))
+        return cls("accel", frames.enu_to_ned_xyz(*a_enu))
 
     @classmethod
     def velocity_enu(cls, v_enu: Vec3) -> Setpoint:
-        n = frames.enu_to_ned(np.asarray(v_enu, dtype=float))
-        return cls("velocity", (float(n[0]), float(n[1]), float(n[2])))
+        return cls("velocity", frames.enu_to_ned_xyz(*v_enu))
 
 
 HOLD_SETPOINT = Setpoint("velocity", (0.0, 0.0, 0.0))
@@ -224,6 +218,7 @@ class FlightController:
         self._drag_1_s = 0.0  # reference mode: the drag learned from the speed error
         self._xt_int: list[float] = [0.0] * plan.dim  # reference mode: cross-track integral
         self._samples: deque[tuple[float, Vec3, Vec3]] = deque()  # (sample s, position, velocity)
+        self._sample_v_sum = [0.0, 0.0, 0.0]  # the velocities in _samples, summed
         self.velocity_bias_m_s: Vec3 = (0.0, 0.0, 0.0)  # reported velocity - the track's
         self.max_velocity_bias_m_s = 0.0
         self._last_now_s: float | None = None
@@ -510,15 +505,23 @@ class FlightController:
         q = self._samples
         if q and t_s <= q[-1][0]:
             return  # not a new sample (an extrapolated state between telemetry)
-        q.append((t_s, state.position_m, state.velocity_m_s))
+        v = state.velocity_m_s
+        q.append((t_s, state.position_m, v))
+        vs = self._sample_v_sum
+        vs[0] += v[0]
+        vs[1] += v[1]
+        vs[2] += v[2]
         while len(q) > 2 and t_s - q[1][0] >= 0.4:
-            q.popleft()
+            old = q.popleft()[2]
+            vs[0] -= old[0]
+            vs[1] -= old[1]
+            vs[2] -= old[2]
         t0, p0, _ = q[0]
         span = t_s - t0
         if span < 0.4 or span > 1.0 or tr.velocity_bias_tau_s <= 0.0:
             return
         n = len(q)
-        mean_v = [sum(x[2][i] for x in q) / n for i in range(3)]
+        mean_v = [vs[0] / n, vs[1] / n, vs[2] / n]
         track_v = [(state.position_m[i] - p0[i]) / span for i in range(3)]
         k = min(1.0, (t_s - q[-2][0]) / tr.velocity_bias_tau_s)
         b = [bi + k * ((mv - tv) - bi) for bi, mv, tv in
@@ -725,7 +728,8 @@ class FlightController:
         p = state.position_m
         pd = p[:dim]
         rec = self.record
-        rec.min_clearance_m = min(rec.min_clearance_m, clearance_m(pd, self.mission.obstacles))
+        # the monitor measured it from the same state and obstacles a moment ago
+        rec.min_clearance_m = min(rec.min_clearance_m, self.monitor.clearance_m)
         rec.last_position_m = p
         if self.mode == "reference":
             last_leg = self.plan.reference.at(self.monitor.s_m).waypoint_index >= len(

@@ -17,8 +17,6 @@ import math
 from collections import Counter
 from dataclasses import dataclass
 
-import numpy as np
-
 from genex_companion import frames
 from genex_companion.mavlink.autopilot import Autopilot, mode_name
 from genex_companion.runtime.config import TelemetryConfig
@@ -137,11 +135,11 @@ class TelemetryFilter:
         values = (*position_ned_m, *velocity_ned_m_s)
         if not all(math.isfinite(x) for x in values):
             return self._reject("not_finite")
-        pos = frames.ned_to_enu(np.asarray(position_ned_m, dtype=float))
-        vel = frames.ned_to_enu(np.asarray(velocity_ned_m_s, dtype=float))
+        px, py, pz = position_ned_m
+        vx, vy, vz = velocity_ned_m_s
         state = VehicleState(
-            (float(pos[0]), float(pos[1]), float(pos[2])),
-            (float(vel[0]), float(vel[1]), float(vel[2])),
+            frames.ned_to_enu_xyz(px, py, pz),
+            frames.ned_to_enu_xyz(vx, vy, vz),
             now_s,
             int(time_boot_ms),
         )
