@@ -11,6 +11,9 @@ and unpacks the payloads; the framing and the signature check are ours:
 * MAVLink 2 signing per the spec, which pymavlink 2.4.50 gets wrong (see `SigningState`).
 
 Junk, bad CRCs, unknown message ids and refused signatures are counted and dropped, never raised.
+A codec given `accept` unpacks only those message types: a well-formed frame of another type is
+checked (CRC, signature) like any other and then counted as ignored, without building a message
+(the daemon reads a dozen of the types an autopilot streams at it).
 """
 
 from __future__ import annotations
@@ -52,6 +55,7 @@ class CodecCounters:
     rx_bad_signature: int = 0  # signing on and the signature does not match the key
     rx_replayed: int = 0  # good signature, timestamp not newer than the stream's last
     rx_stale: int = 0  # good signature, new stream more than 1 min behind our clock
+    rx_ignored: int = 0  # good frames of a type outside `accept` (not unpacked; not rejected)
     tx_messages: int = 0
 
     def as_dict(self) -> dict[str, int]:
@@ -156,6 +160,10 @@ class MavCodec:
         Stream mode: sources whose partial frame is kept; the least recently heard is dropped.
     wall_clock:
         UNIX seconds, for signing timestamps (tests pass a fixed clock); unused with `signing`.
+    accept:
+        Message type names (``"HEARTBEAT"``, ...) to unpack; None: all. Frames of other types
+        pass the same checks, are counted in ``rx_ignored`` and handed, as bytes, to
+        `on_ignored` (the runner's tlog keeps the whole traffic).
     """
 
     def __init__(
@@ -170,8 +178,18 @@ class MavCodec:
         datagrams: bool = False,
         max_sources: int = MAX_STREAM_SOURCES,
         wall_clock: Callable[[], float] = time.time,
+        accept: frozenset[str] | None = None,
+        on_ignored: Callable[[bytes], None] | None = None,
     ) -> None:
         self.mav = mavlink2.MAVLink(None, system_id, component_id)
+        self._accept_ids: frozenset[int] | None = None
+        if accept is not None:
+            ids = {cls.msgname: i for i, cls in mavlink2.mavlink_map.items()}
+            unknown = sorted(set(accept) - set(ids))
+            if unknown:
+                raise ValueError(f"unknown MAVLink message types: {', '.join(unknown)}")
+            self._accept_ids = frozenset(ids[name] for name in accept)
+        self.on_ignored = on_ignored
         # Unpacks payloads only: signatures are checked by `self.signing` before it is called.
         self._unpacker = mavlink2.MAVLink(None, system_id, component_id)
         self.counters = CodecCounters()
@@ -290,12 +308,20 @@ class MavCodec:
                     self._junk(stream, j, j + 1)
                 i = j + 1
                 continue
-            try:
-                msg = self._unpacker.decode(frame)
-            except Exception:  # bad CRC or a payload pymavlink cannot unpack
-                self._junk(stream, j, j + 1)
-                i = j + 1
-                continue
+            accept = self._accept_ids
+            if accept is not None and msgid not in accept:
+                msg = None
+                if not _crc_ok(frame, msgid):
+                    self._junk(stream, j, j + 1)
+                    i = j + 1
+                    continue
+            else:
+                try:
+                    msg = self._unpacker.decode(frame)
+                except Exception:  # bad CRC or a payload pymavlink cannot unpack
+                    self._junk(stream, j, j + 1)
+                    i = j + 1
+                    continue
             stream.in_junk = False
             # A valid frame inside an "unknown-id frame" shows that one was a bogus header:
             # what follows is judged as junk again.
@@ -304,6 +330,11 @@ class MavCodec:
             refused, verified = self._judge(frame, msgid)
             if refused is not None:
                 setattr(self.counters, refused, getattr(self.counters, refused) + 1)
+                continue
+            if msg is None:
+                self.counters.rx_ignored += 1
+                if self.on_ignored is not None:
+                    self.on_ignored(bytes(frame))
                 continue
             msg._signed = verified  # only a signature checked against our key counts
             out.append(msg)
@@ -356,6 +387,15 @@ class MavCodec:
         raise AttributeError(name)
 
 
+def _crc_ok(frame: bytearray, msgid: int) -> bool:
+    """The frame's checksum (X.25 over the header after the start byte, the payload and the
+    type's CRC_EXTRA), as pymavlink's decode checks it, without unpacking the payload."""
+    end = len(frame) - 2 - (_SIG_LEN if frame[0] == _V2 and frame[2] & _IFLAG_SIGNED else 0)
+    crcbuf = frame[1:end]
+    crcbuf.append(mavlink2.mavlink_map[msgid].crc_extra)
+    return mavlink2.x25crc(crcbuf).crc == frame[end] | (frame[end + 1] << 8)
+
+
 def _next_start(buf: bytearray, i: int) -> int:
     """Index of the next 0xFD/0xFE at or after i (len(buf) when none)."""
     if buf[i] in (_V1, _V2):  # the usual case: frames back to back
@@ -399,7 +439,7 @@ class RejectReport:
         delta = {
             k: v - self._last.get(k, 0)
             for k, v in now.items()
-            if k not in ("rx_messages", "tx_messages") and v != self._last.get(k, 0)
+            if k not in ("rx_messages", "rx_ignored", "tx_messages") and v != self._last.get(k, 0)
         }
         if not delta:
             return None

@@ -77,6 +77,18 @@ MSG_EXTENDED_SYS_STATE = 245
 
 EXIT_OK, EXIT_FAILURE, EXIT_USAGE = 0, 1, 2
 
+# Every message type `handle` reads, itself or through planning (the origin request and the
+# fence download): the runner's codec unpacks only these. A type read anywhere in the core
+# must be listed here, or it never arrives.
+HANDLED_MESSAGES = frozenset(
+    {
+        "HEARTBEAT", "LOCAL_POSITION_NED", "COMMAND_ACK", "ATTITUDE", "EXTENDED_SYS_STATE",
+        "PARAM_VALUE", "STATUSTEXT",
+        "GPS_GLOBAL_ORIGIN", "HOME_POSITION",  # planning: the origin
+        "MISSION_COUNT", "MISSION_ITEM_INT", "MISSION_ITEM", "MISSION_ACK",  # planning: the fence
+    }
+)  # fmt: skip
+
 
 class Companion:
     """One mission flown over one MAVLink link, without I/O. `codec` is the shared MavCodec

@@ -28,7 +28,7 @@ from genex_companion.mavlink.codec import MavCodec, RejectReport
 from genex_companion.mavlink.transport import Link, open_link, parse_url
 from genex_companion.mission import Mission
 from genex_companion.runtime.clock import PhaseLock, Samples, TickSchedule
-from genex_companion.runtime.companion import Companion
+from genex_companion.runtime.companion import HANDLED_MESSAGES, Companion
 from genex_companion.runtime.config import CompanionConfig
 from genex_companion.runtime.outputs import (
     CancelPlanning,
@@ -64,13 +64,15 @@ class Daemon:
         self.log = log or structlog.get_logger("genex.daemon")
         c = cfg.connection
         self.endpoint = parse_url(c.url)
+        self.tlog = TlogWriter(tlog_path) if tlog_path else None
+        # only the types the core reads are unpacked; the tlog still gets every frame
         self.codec = MavCodec(
             c.system_id, c.component_id, signing_key=c.signing_key,
-            datagrams=self.endpoint.datagrams,
+            datagrams=self.endpoint.datagrams, accept=HANDLED_MESSAGES,
+            on_ignored=self.tlog.write if self.tlog is not None else None,
         )  # fmt: skip
         self._rejects = RejectReport()  # junk and refused frames: one log line per 5 s at most
         self.core = Companion(mission, cfg, self.codec, clock())
-        self.tlog = TlogWriter(tlog_path) if tlog_path else None
         self.notifier = Notifier.from_env()
         self.link: Link | None = None
         self.internal_error: str | None = None
