@@ -27,6 +27,7 @@ ENGAGE_MODES = ("auto", "operator")
 SPEED_POLICIES = ("fit", "refuse")
 OBSTACLES_FROM = ("mission", "fence", "both")
 SETPOINT_MODES = ("reference", "accel")
+TICK_TIMERS = ("timerfd", "sleep")
 
 
 class ConfigError(FileError):
@@ -87,13 +88,17 @@ class EngageConfig:
 
 @dataclass(frozen=True)
 class TickConfig:
-    """rate_hz: the fixed guidance tick (50 default, 200 sustainable). precise_sleep_s: asyncio
-    timers have 1 ms granularity, so the tick's asyncio sleep ends this much before the deadline
-    and one high-resolution OS sleep covers the rest (no busy-wait); 0 disables.
-    max_sleep_s: the asyncio part of the wait is cut into sleeps of at most this (each piece is
-    a wake-up: CPU; 1.0 = one per tick). status_period_s: periodic status log."""
+    """rate_hz: the fixed guidance tick (50 default, 200 sustainable). timer: timerfd (Linux: a
+    timerfd armed for each deadline wakes the event loop on the kernel's high-resolution timer;
+    falls back to sleep where there is none) or sleep (portable: the two sleeps below).
+    precise_sleep_s (sleep): asyncio timers have 1 ms granularity, so the tick's asyncio sleep
+    ends this much before the deadline and one high-resolution OS sleep covers the rest (no
+    busy-wait); 0 disables. max_sleep_s (sleep): the asyncio part of the wait is cut into
+    sleeps of at most this (each piece is a wake-up: CPU; 1.0 = one per tick).
+    status_period_s: periodic status log."""
 
     rate_hz: float = 50.0
+    timer: str = "timerfd"
     precise_sleep_s: float = 0.002
     max_sleep_s: float = 1.0
     status_period_s: float = 1.0
@@ -387,6 +392,7 @@ _RULES: dict[str, tuple[Any, str]] = {
     "engage.mode": (lambda v: v in ENGAGE_MODES, f"one of {', '.join(ENGAGE_MODES)}"),
     "engage.command_retries": (lambda v: v >= 0, "an integer >= 0"),
     "tick.rate_hz": (lambda v: 1.0 <= v <= 1000.0, "a rate between 1 and 1000 Hz"),
+    "tick.timer": (lambda v: v in TICK_TIMERS, f"one of {', '.join(TICK_TIMERS)}"),
     "tick.precise_sleep_s": (lambda v: 0.0 <= v <= 0.005, "a number between 0 and 0.005"),
     "tick.max_sleep_s": (lambda v: 0.001 <= v <= 1.0, "a number between 0.001 and 1"),
     "telemetry.rate_hz": (lambda v: 0.0 <= v <= 1000.0, "a rate between 0 and 1000 Hz"),

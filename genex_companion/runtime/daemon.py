@@ -3,8 +3,10 @@
     link task    opens the URL, reopens it after a loss (stream links) every reconnect_period_s;
                  every decoded message goes to Companion.handle the moment it arrives
     tick task    Companion.tick on absolute deadlines (clock.TickSchedule, phase-locked half a
-                 period away from the telemetry); it sleeps, never spins: an asyncio timer to
-                 within tick.precise_sleep_s of the deadline, then one high-resolution OS sleep
+                 period away from the telemetry); it sleeps, never spins: on Linux a timerfd
+                 armed for the deadline wakes the event loop's epoll on the kernel's
+                 high-resolution timer (tick.timer: timerfd); elsewhere (tick.timer: sleep) an
+                 asyncio timer to within tick.precise_sleep_s of the deadline, then one OS sleep
     planning     a forked worker process per StartPlanning job, killed on CancelPlanning or at
                  the end: a planner that never returns cannot keep the process alive
 
@@ -16,9 +18,13 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import ctypes
+import ctypes.util
 import gc
 import multiprocessing
+import os
 import signal
+import sys
 import time
 from typing import Any
 
@@ -82,6 +88,7 @@ class Daemon:
         self._link_closed = asyncio.Event()
         self._crash: BaseException | None = None
         self._sched: TickSchedule | None = None
+        self.timer_kind = "sleep"  # what the tick waits on: timerfd or sleep
         self._phase: PhaseLock | None = None
         # timing, sampled while the vehicle is commanded (what the targets are about)
         self._cpu0 = time.process_time()
@@ -275,6 +282,17 @@ class Daemon:
 
     # ===================================================================== tick
 
+    def _tick_timer(self) -> _TimerFd | None:
+        """The timerfd of tick.timer: timerfd, or None for the portable sleep scheme (asked
+        for, no timerfd on this system, or an injected clock that is not CLOCK_MONOTONIC)."""
+        if self.cfg.tick.timer != "timerfd" or self.clock is not time.monotonic:
+            return None
+        try:
+            return _TimerFd(asyncio.get_running_loop())
+        except (OSError, AttributeError) as exc:
+            self.log.warning("tick_timer_fallback", timer="sleep", reason=f"no timerfd: {exc}")
+            return None
+
     async def _tick_loop(self) -> None:
         t = self.cfg.tick
         period, precise, max_sleep = t.period_s, t.precise_sleep_s, t.max_sleep_s
@@ -282,41 +300,58 @@ class Daemon:
         sched = self._sched = TickSchedule(period, clock())
         lock = self._phase = PhaseLock(period)
         prev_start: float | None = None
-        while not self._done.is_set():
-            deadline = sched.deadline_s
-            wake_target = deadline - precise
-            delay = wake_target - clock()
-            if delay > 0.0:
-                while delay > max_sleep:
-                    await asyncio.sleep(max_sleep)
-                    delay = wake_target - clock()
-                await asyncio.sleep(max(delay, 0.0))
-                if self.core.sup.engaged:
-                    self.wake_late_s.add(clock() - wake_target)
-            # asyncio's timers wake on whole milliseconds: the last stretch is one OS sleep with
-            # a high-resolution timer (the loop waits at most precise_sleep_s, the CPU idles;
-            # the phase lock keeps the telemetry away from this moment).
-            rest = deadline - clock()
-            if rest > 0.0:
-                time.sleep(rest)
-            start = clock()
-            if self._done.is_set():
-                return
-            measure = self.core.sup.engaged
-            if measure:
-                self.lateness_s.add(start - deadline)
-                if prev_start is not None:
-                    self.period_err_s.add(abs(start - prev_start - period))
-            cpu0 = time.thread_time()
-            self._apply(self.core.tick(start))
-            if measure:
-                self.tick_cpu_s.add(time.thread_time() - cpu0)
-            self.notifier.watchdog(start)
-            missed = sched.missed
-            sched.advance(clock())
-            sched.shift(lock.slew(sched))
-            # a skipped deadline is counted in `missed`, not as a huge period error
-            prev_start = start if sched.missed == missed else None
+        timer = self._tick_timer()
+        self.timer_kind = "timerfd" if timer is not None else "sleep"
+        try:
+            while not self._done.is_set():
+                deadline = sched.deadline_s
+                if timer is not None:
+                    # epoll returns when the kernel's hrtimer fires: no millisecond rounding
+                    await timer.sleep_until(deadline)
+                    if self.core.sup.engaged:
+                        self.wake_late_s.add(clock() - deadline)
+                else:
+                    await self._sleep_until(deadline, precise, max_sleep)
+                start = clock()
+                if self._done.is_set():
+                    return
+                measure = self.core.sup.engaged
+                if measure:
+                    self.lateness_s.add(start - deadline)
+                    if prev_start is not None:
+                        self.period_err_s.add(abs(start - prev_start - period))
+                cpu0 = time.thread_time()
+                self._apply(self.core.tick(start))
+                if measure:
+                    self.tick_cpu_s.add(time.thread_time() - cpu0)
+                self.notifier.watchdog(start)
+                missed = sched.missed
+                sched.advance(clock())
+                sched.shift(lock.slew(sched))
+                # a skipped deadline is counted in `missed`, not as a huge period error
+                prev_start = start if sched.missed == missed else None
+        finally:
+            if timer is not None:
+                timer.close()
+
+    async def _sleep_until(self, deadline: float, precise: float, max_sleep: float) -> None:
+        """The portable wait: asyncio's timers wake on whole milliseconds, so the asyncio sleep
+        ends `precise` s early and one OS sleep with a high-resolution timer covers the rest
+        (the loop waits at most `precise`, the CPU idles; the phase lock keeps the telemetry
+        away from this moment)."""
+        clock = self.clock
+        wake_target = deadline - precise
+        delay = wake_target - clock()
+        if delay > 0.0:
+            while delay > max_sleep:
+                await asyncio.sleep(max_sleep)
+                delay = wake_target - clock()
+            await asyncio.sleep(max(delay, 0.0))
+            if self.core.sup.engaged:
+                self.wake_late_s.add(clock() - wake_target)
+        rest = deadline - clock()
+        if rest > 0.0:
+            time.sleep(rest)
 
     # ===================================================================== results
 
@@ -325,6 +360,7 @@ class Daemon:
         out["missed_deadlines"] = self._sched.missed if self._sched is not None else 0
         out["tick_lateness_ms"] = self.lateness_s.summary(1e3)
         out["tick_period_error_ms"] = self.period_err_s.summary(1e3)
+        out["tick_timer"] = self.timer_kind
         out["tick_wake_late_ms"] = self.wake_late_s.summary(1e3)
         out["latency_ms"] = self.latency_s.summary(1e3)
         out["latency_cpu_ms"] = self.latency_cpu_s.summary(1e3)
@@ -339,6 +375,81 @@ class Daemon:
             100.0 * self._cpu_engaged_s / max(self._wall_engaged_s, 1e-9), 2
         )
         return out
+
+
+# ========================================================================= tick timer
+
+CLOCK_MONOTONIC = 1
+TFD_NONBLOCK, TFD_CLOEXEC, TFD_TIMER_ABSTIME = os.O_NONBLOCK, os.O_CLOEXEC, 1
+
+
+class _Timespec(ctypes.Structure):
+    _fields_ = [("tv_sec", ctypes.c_long), ("tv_nsec", ctypes.c_long)]
+
+
+class _Itimerspec(ctypes.Structure):
+    _fields_ = [("it_interval", _Timespec), ("it_value", _Timespec)]
+
+
+class _TimerFd:
+    """A one-shot CLOCK_MONOTONIC timerfd (Linux) the event loop watches with add_reader.
+
+    asyncio rounds its epoll timeout to whole milliseconds and a tick woken by it is up to 1 ms
+    late; a timerfd armed for the absolute deadline makes epoll return when the kernel's
+    high-resolution timer fires. os.timerfd_* on Python >= 3.13, libc through ctypes before.
+    """
+
+    def __init__(self, loop: asyncio.AbstractEventLoop) -> None:
+        self._loop = loop
+        self._waiter: asyncio.Future | None = None
+        if hasattr(os, "timerfd_create"):
+            self._fd = os.timerfd_create(CLOCK_MONOTONIC, flags=TFD_NONBLOCK | TFD_CLOEXEC)
+            self._libc = None
+        else:
+            if not sys.platform.startswith("linux"):
+                raise OSError(f"timerfd is Linux only (this is {sys.platform})")
+            self._libc = ctypes.CDLL(ctypes.util.find_library("c"), use_errno=True)
+            self._fd = self._libc.timerfd_create(CLOCK_MONOTONIC, TFD_NONBLOCK | TFD_CLOEXEC)
+            if self._fd < 0:
+                err = ctypes.get_errno()
+                raise OSError(err, f"timerfd_create: {os.strerror(err)}")
+        self._spec = _Itimerspec()
+        loop.add_reader(self._fd, self._fired)
+
+    def _arm(self, deadline_s: float) -> None:
+        if self._libc is None:
+            os.timerfd_settime(self._fd, flags=TFD_TIMER_ABSTIME, initial=deadline_s)
+            return
+        ns = int(deadline_s * 1e9)
+        self._spec.it_value.tv_sec, self._spec.it_value.tv_nsec = divmod(ns, 1_000_000_000)
+        if self._libc.timerfd_settime(self._fd, TFD_TIMER_ABSTIME, ctypes.byref(self._spec), None):
+            err = ctypes.get_errno()
+            raise OSError(err, f"timerfd_settime: {os.strerror(err)}")
+
+    async def sleep_until(self, deadline_s: float) -> None:
+        """Return at the monotonic time deadline_s [s] (at once when it has passed)."""
+        if deadline_s <= time.monotonic():
+            return
+        self._waiter = self._loop.create_future()
+        self._arm(deadline_s)
+        try:
+            await self._waiter
+        finally:
+            self._waiter = None
+
+    def _fired(self) -> None:
+        try:
+            os.read(self._fd, 8)  # the expiry count; clears the readable state
+        except BlockingIOError:
+            return
+        if self._waiter is not None and not self._waiter.done():
+            self._waiter.set_result(None)
+
+    def close(self) -> None:
+        with contextlib.suppress(Exception):
+            self._loop.remove_reader(self._fd)
+        with contextlib.suppress(OSError):
+            os.close(self._fd)
 
 
 # ========================================================================= planning worker
