@@ -120,6 +120,13 @@ class ReferencePath:
             self._w[k + (w >= 0.5)],
         )
 
+    def waypoint_index_at(self, s_m: float) -> int:
+        """The waypoint index `at(s_m)` gives, without building the point."""
+        S = self._s
+        s = min(max(s_m, 0.0), S[-1])
+        k = min(max(bisect_right(S, s) - 1, 0), len(S) - 2)
+        return self._w[k + ((s - S[k]) / (S[k + 1] - S[k]) >= 0.5)]
+
     def project(
         self, position_m: Sequence[float], s_hint_m: float, back_m: float, ahead_m: float
     ) -> Projection:

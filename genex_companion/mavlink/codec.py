@@ -431,10 +431,16 @@ class RejectReport:
         self.period_s = period_s
         self._next_s = float("-inf")
         self._last: dict[str, int] = {}
+        self._last_total = 0  # rejected() + rx_bad_bytes at the last report
 
     def due(self, now_s: float, counters: CodecCounters) -> dict[str, int] | None:
         if now_s < self._next_s:
             return None
+        # called for every datagram: nothing new rejected is the common case, and cheap
+        total = counters.rejected() + counters.rx_bad_bytes
+        if total == self._last_total:
+            return None
+        self._last_total = total
         now = counters.as_dict()
         delta = {
             k: v - self._last.get(k, 0)

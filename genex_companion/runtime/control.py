@@ -732,7 +732,7 @@ class FlightController:
         rec.min_clearance_m = min(rec.min_clearance_m, self.monitor.clearance_m)
         rec.last_position_m = p
         if self.mode == "reference":
-            last_leg = self.plan.reference.at(self.monitor.s_m).waypoint_index >= len(
+            last_leg = self.plan.reference.waypoint_index_at(self.monitor.s_m) >= len(
                 self.plan.waypoints
             ) - 1 and self.monitor.s_m > self.plan.reference.s_handover_m
         else:

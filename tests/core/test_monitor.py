@@ -127,3 +127,77 @@ def test_the_path_bound_trips_only_once_left_for_the_confirm_time():
     # WHEN it stays off for the full second THEN it trips
     trip = mon.update(2.2, (1.2, 2.0), (0.0, 0.1))
     assert trip is not None and trip.kind == TRACKING
+
+
+def _window_foot_brute_force(path, p, hint, back, ahead):
+    """The projection as a plain reading of its definition: every segment of the window."""
+    s, pos = path.s_m, path.position_m
+    lo = max(int(np.searchsorted(s, hint - back, side="left")) - 1, 0)
+    hi = min(int(np.searchsorted(s, hint + ahead, side="right")) + 1, len(s) - 1)
+    if hi <= lo:
+        lo, hi = max(0, hi - 1), max(hi, 1)
+    best = (math.inf, 0.0)
+    for k in range(lo, hi):
+        a, b = pos[k], pos[k + 1]
+        ab = b - a
+        w = float(np.clip(np.dot(np.asarray(p) - a, ab) / np.dot(ab, ab), 0.0, 1.0))
+        d = float(np.linalg.norm(a + w * ab - p))
+        if d < best[0]:
+            best = (d, float(s[k] + w * (s[k + 1] - s[k])))
+    return best
+
+
+def test_projection_is_the_nearest_point_of_its_window_wherever_the_vehicle_is():
+    # GIVEN the quarter-turn path and 600 random vehicle positions, hints and windows (near
+    # the path, metres off it, far away; hints behind, on or ahead of the foot point)
+    path, _ = quarter_turn_path()
+    rng = np.random.default_rng(7)
+    for _ in range(600):
+        base = path.at(rng.uniform(0.0, path.s_end_m)).position_m
+        p = tuple(np.asarray(base) + rng.normal(0.0, rng.choice([0.02, 0.5, 3.0, 20.0]), 2))
+        hint = rng.uniform(-1.0, path.s_end_m + 1.0)
+        back, ahead = rng.uniform(0.0, 2.0), rng.uniform(0.0, 8.0)
+        # WHEN it is projected THEN distance and arc length are the brute-force nearest point's
+        pr = path.project(p, hint, back, ahead)
+        d, s = _window_foot_brute_force(path, p, hint, back, ahead)
+        assert pr.distance_m == pytest.approx(d, abs=1e-9)
+        assert pr.s_m == pytest.approx(s, abs=1e-6)
+    # AND the waypoint index shortcut agrees with the interpolated point everywhere
+    for s in np.linspace(-1.0, path.s_end_m + 1.0, 500):
+        assert path.waypoint_index_at(s) == path.at(s).waypoint_index
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_monitor_clearance_is_the_nearest_of_all_obstacles_along_a_long_flight(dim):
+    # GIVEN 400 random obstacles and a vehicle wandering through them for 60 s at up to 5 m/s
+    rng = np.random.default_rng(dim)
+    obs = tuple(
+        Obstacle(tuple(rng.uniform(-60.0, 60.0, dim)), float(rng.uniform(0.5, 3.0)))
+        for _ in range(400)
+    )
+    mon = FlightMonitor(None, obs, dim, limits(min_clearance_m=-math.inf,
+                                               min_predicted_clearance_m=-math.inf))  # fmt: skip
+    centres = np.array([o.center_m for o in obs])
+    radii = np.array([o.radius_m for o in obs])
+    h = mon.limits.horizon_s
+    p, v, running = np.zeros(dim), np.zeros(dim), math.inf
+    for k in range(1500):
+        a = rng.normal(0.0, 3.0, dim)
+        v = np.clip(v + a * 0.02, -5.0, 5.0)
+        p = p + v * 0.02
+        mon.update(k * 0.02, tuple(p), tuple(v), tuple(a))
+        # THEN the clearance now is the minimum over every obstacle (brute force)
+        every = np.linalg.norm(centres - p, axis=1) - radii
+        assert mon.clearance_m == pytest.approx(float(every.min()), abs=1e-9)
+        # AND the predicted clearance is the minimum over every obstacle at the 5 points
+        q = np.array([p + v * t + 0.5 * a * t * t for t in (h * j / 5.0 for j in range(1, 6))])
+        pred = (np.linalg.norm(centres[None] - q[:, None], axis=2) - radii).min()
+        running = min(running, float(pred))
+        assert mon.min_predicted_clearance_m == pytest.approx(running, abs=1e-9)
+    # AND the closest approach names the obstacle a brute-force search finds
+    c = mon.closest
+    assert c.obstacle is not None
+    d_all = [math.dist(c.position_m, o.center_m) - o.radius_m for o in obs]
+    assert c.obstacle == int(np.argmin(d_all)) + 1
+    # AND the candidate set is small: the monitor does not measure every obstacle each update
+    assert len(mon._near_obstacles) < len(obs) / 4
