@@ -17,6 +17,7 @@ from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
+from genex_companion.core.monitor import MonitorLimits
 from genex_companion.files.errors import FileError
 from genex_companion.files.fields import Fields
 from genex_companion.files.yaml12 import load_yaml
@@ -291,34 +292,27 @@ class TrackingConfig:
 
 
 @dataclass(frozen=True)
-class MonitorConfig:
+class MonitorConfig(MonitorLimits):
     """Bounds of every phase and of the flight (core/monitor.py; docs/safety.md).
 
-    max_path_distance_m: the vehicle may be this far from the planned path (speed-up and
-    GENEX phases). min_clearance_m: the flight's margin to every obstacle surface: a flight
-    that comes closer is stopped and never "complete" (the route is planned with
-    control.clearance_margin_m, larger). min_predicted_clearance_m / horizon_s: the
-    clearance predicted this far ahead from the measured state and the command.
+    The flight monitor's own bounds are MonitorLimits' fields (core/monitor.py), inherited
+    here so the core takes this section as it is: max_path_distance_m, min_clearance_m,
+    min_predicted_clearance_m, horizon_s, accel_window_s and tracking_confirm_s (the daemon
+    confirms a path bound for 1.5 s: a disarm or a take-over shows in the next 1 Hz HEARTBEAT
+    and is the better reason). The route is planned with control.clearance_margin_m, larger
+    than min_clearance_m. The phases' bounds, read by runtime/control.py:
     phase_time_factor / phase_time_margin_s: a phase may last factor × its planned time +
     margin. phase_distance_margin_m: the speed-up may run this far past its planned length,
     the GENEX phase this far past the destination. takeoff_max_drift_m: horizontal drift
     allowed while climbing; takeoff_max_overshoot_m: above the take-off altitude.
-    accel_window_s: the achieved acceleration is a velocity difference over >= this.
-    tracking_confirm_s: the path (and 2D altitude) bound trips once left this long: a disarm or
-    a take-over shows in the next 1 Hz HEARTBEAT and is the better reason (clearance: at once).
     """
 
-    max_path_distance_m: float = 1.0
-    min_clearance_m: float = 0.1
-    min_predicted_clearance_m: float = 0.0
-    horizon_s: float = 0.5
+    tracking_confirm_s: float = 1.5
     phase_time_factor: float = 2.0
     phase_time_margin_s: float = 10.0
     phase_distance_margin_m: float = 2.0
     takeoff_max_drift_m: float = 2.0
     takeoff_max_overshoot_m: float = 1.5
-    accel_window_s: float = 0.2
-    tracking_confirm_s: float = 1.5
 
 
 @dataclass(frozen=True)

@@ -41,7 +41,7 @@ from genex_companion.core.geometry import (
     wrap_angle_rad,
 )
 from genex_companion.core.guidance import Guidance, GuidanceCommand
-from genex_companion.core.monitor import TRACKING, FlightMonitor, MonitorLimits, Trip
+from genex_companion.core.monitor import TRACKING, FlightMonitor, Trip
 from genex_companion.mavlink.autopilot import (
     TYPE_MASK_ACCEL_ONLY,
     TYPE_MASK_VELOCITY_ONLY,
@@ -192,20 +192,8 @@ class FlightController:
         self.mode = cfg.tracking.setpoint_mode
         self.guidance = Guidance(plan.waypoints, mission.obstacles, plan.guidance)
         self.record = FlightRecord(reached_at_s=[None] * len(plan.waypoints))
-        m = cfg.monitor
-        self.monitor = FlightMonitor(
-            plan.reference,
-            mission.obstacles,
-            plan.dim,
-            MonitorLimits(
-                max_path_distance_m=m.max_path_distance_m,
-                min_clearance_m=m.min_clearance_m,
-                min_predicted_clearance_m=m.min_predicted_clearance_m,
-                horizon_s=m.horizon_s,
-                accel_window_s=m.accel_window_s,
-                tracking_confirm_s=m.tracking_confirm_s,
-            ),
-        )
+        # the monitor section is a MonitorLimits (runtime/config.MonitorConfig extends it)
+        self.monitor = FlightMonitor(plan.reference, mission.obstacles, plan.dim, cfg.monitor)
         d = plan.direction
         self._dir3: Vec3 = (d[0], d[1], 0.0) if plan.dim == 2 else (d[0], d[1], d[2])
         self._line_origin: Vec3 | None = None

@@ -346,3 +346,24 @@ def test_a_reported_velocity_inconsistent_with_the_positions_is_corrected():
     assert res.setpoint.kind == "pva"
     assert res.setpoint.velocity_ned[1] == pytest.approx(b[0], abs=0.05)
     assert ctrl.summary_fields()["max_velocity_bias_m_s"] > 0.3
+
+
+def test_the_monitor_takes_every_one_of_its_bounds_from_the_config_file(tmp_path):
+    # GIVEN a config file setting each of the flight monitor's bounds to an unusual value
+    from dataclasses import fields
+
+    from genex_companion.core.monitor import MonitorLimits
+    from genex_companion.runtime.config import load_config
+
+    values = {f.name: 0.25 + 0.125 * k for k, f in enumerate(fields(MonitorLimits))}
+    f = tmp_path / "c.yaml"
+    f.write_text("monitor:\n" + "".join(f"  {k}: {v}\n" for k, v in values.items()))
+    cfg = load_config(f)
+    # WHEN a controller is built from it
+    plan = prepare_flight(load_mission(f"{MISSIONS}/paper-2d-two.yaml"), (0.0, 0.0, 0.0), cfg)
+    ctrl = FlightController(load_mission(f"{MISSIONS}/paper-2d-two.yaml"), plan, cfg)
+    # THEN the monitor holds exactly those bounds (no field copied by hand, none left behind)
+    assert {k: getattr(ctrl.monitor.limits, k) for k in values} == values
+    # AND the daemon's defaults stay its own (a path bound confirmed for 1.5 s)
+    assert CompanionConfig().monitor.tracking_confirm_s == 1.5
+    assert MonitorLimits().tracking_confirm_s == 0.0
