@@ -12,6 +12,12 @@ the vehicle (arming to complete) and reports in its --summary:
 - CPU: thread CPU time of one tick's work, and the whole process's CPU time per tick while
   commanding (receive, compute, send, heartbeat, logs, the wait before each deadline).
 Targets: p99 jitter < 1 ms, p99 latency < 2 ms and < 2 % of a core at 50 Hz.
+
+`--step`: instead, the per-tick cost of FlightController.step alone (the logic the daemon runs
+for each LOCAL_POSITION_NED and the campaign for each of its 50 Hz ticks), in memory against
+the built-in vehicle's PX4 model (tools/track_compare.fly, reference setpoints, take-off to
+rest), on the shipped missions: thread CPU time of each call, so another process taking the
+core does not count.
 """
 
 from __future__ import annotations
@@ -78,6 +84,44 @@ def run_once(
     return s
 
 
+STEP_MISSIONS = ("paper-2d-two.yaml", "paper-2d-five.yaml", "paper-3d-eight.yaml")
+
+
+def bench_step(missions: tuple[str, ...] = STEP_MISSIONS) -> list[dict]:
+    """FlightController.step's thread CPU per call [us] over whole in-memory flights."""
+    from genex_companion.mavlink.autopilot import Autopilot
+    from genex_companion.runtime import control
+    from genex_companion.runtime.config import CompanionConfig
+    from tools.track_compare import MISSIONS, fly, vehicle_config
+
+    original = control.FlightController.step
+    costs: list[int] = []
+
+    def timed(self, phase, now_s, state):
+        t0 = time.thread_time_ns()
+        result = original(self, phase, now_s, state)
+        costs.append(time.thread_time_ns() - t0)
+        return result
+
+    out = []
+    control.FlightController.step = timed
+    try:
+        for name in missions:
+            costs.clear()
+            vcfg = vehicle_config(None, None, True)
+            r = fly(MISSIONS / name, Autopilot.PX4, CompanionConfig(), vcfg)
+            c = sorted(costs)
+            out.append({
+                "mission": name, "end": r["end"], "ticks": len(c),
+                "mean_us": round(sum(c) / len(c) / 1e3, 1),
+                "p50_us": round(c[len(c) // 2] / 1e3, 1),
+                "p99_us": round(c[min(len(c) - 1, int(0.99 * len(c)))] / 1e3, 1),
+            })  # fmt: skip
+    finally:
+        control.FlightController.step = original
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--rates", type=float, nargs="+", default=[50.0, 200.0])
@@ -90,11 +134,25 @@ def main(argv: list[str] | None = None) -> int:
         help="run the daemon under this command, e.g. "
         "'chrt -f 10' (real-time scheduling, needs CAP_SYS_NICE)",
     )
+    ap.add_argument(
+        "--step", action="store_true", help="only FlightController.step's cost per tick"
+    )
     args = ap.parse_args(argv)
     print(
         f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
-        f"Python {platform.python_version()}, {platform.system()} {platform.release()}"
+        f"Python {platform.python_version()}, {platform.system()} {platform.release()}, "
+        f"load average {os.getloadavg()[0]:.2f}"
     )
+    if args.step:
+        rows = bench_step()
+        for r in rows:
+            print(
+                f"FlightController.step {r['mission']:20s} ({r['end']}, {r['ticks']} ticks): "
+                f"mean {r['mean_us']} us  p50 {r['p50_us']} us  p99 {r['p99_us']} us (thread CPU)"
+            )
+        if args.json:
+            Path(args.json).write_text(json.dumps(rows, indent=2) + "\n")
+        return 0
     results = []
     status = 0
     with tempfile.TemporaryDirectory() as tmp:
@@ -107,12 +165,13 @@ def main(argv: list[str] | None = None) -> int:
             under = f" under {args.prefix}" if args.prefix else ""
             print(
                 f"{args.autopilot} {rate:5.0f} Hz{under}: exit {s['exit']} ({s['reason']}), "
-                f"ticks {pe.get('n')}, missed {s['missed_deadlines']}"
+                f"ticks {pe.get('n')}, missed {s['missed_deadlines']}, "
+                f"tick timer {s.get('tick_timer', 'sleep')}"
             )
             print(
                 f"  jitter (period error) p50 {pe.get('p50')} ms  p99 {pe.get('p99')} ms  "
                 f"max {pe.get('max')} ms; lateness p50 {la.get('p50')} p99 {la.get('p99')} ms; "
-                f"wake-up after the asyncio sleep p50 {wake.get('p50')} p99 {wake.get('p99')} ms"
+                f"wake-up after the timer's target p50 {wake.get('p50')} p99 {wake.get('p99')} ms"
             )
             print(
                 f"  latency LOCAL_POSITION_NED -> setpoint p50 {lat.get('p50')} ms  "
