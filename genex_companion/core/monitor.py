@@ -88,7 +88,8 @@ class FlightMonitor:
         self.peak_achieved_accel_m_s2 = 0.0
         self.clearance_m = math.inf  # the clearance of the last update
         self.tripped: Trip | None = None
-        self._near_obstacles: list[tuple[int, Obstacle]] = []  # (1-based index, obstacle)
+        # (1-based index, centre x, y, z or None (a circle), radius) of the candidates
+        self._near_obstacles: list[tuple[int, float, float, float | None, float]] = []
         self._near_center: tuple[float, ...] | None = None
         self._near_radius_m = 0.0
         self._velocities: deque[tuple[float, tuple[float, ...]]] = deque()
@@ -168,10 +169,17 @@ class FlightMonitor:
         return None
 
     def _clearance(self, p: tuple[float, ...]) -> tuple[float, int | None]:
-        """The nearest obstacle surface from p, among the candidates of `_near`."""
+        """The nearest obstacle surface from p, among the candidates of `_near`: surface_distance_m
+        written out for the few candidates (it runs six times per update)."""
         best, k = math.inf, None
-        for i, ob in self._near_obstacles:
-            c = surface_distance_m(p, ob)
+        hypot = math.hypot
+        x, y = p[0], p[1]
+        z = p[2] if len(p) > 2 else None
+        for i, cx, cy, cz, r in self._near_obstacles:
+            if cz is None:
+                c = hypot(x - cx, y - cy) - r
+            else:
+                c = hypot(x - cx, y - cy, (cz if z is None else z) - cz) - r
             if c < best:
                 best, k = c, i
         return best, k
@@ -192,7 +200,9 @@ class FlightMonitor:
         dist = [surface_distance_m(p, ob) for ob in self.obstacles]
         bound = min(dist, default=math.inf) + 2.0 * radius
         self._near_obstacles = [
-            (i + 1, ob) for i, (ob, d) in enumerate(zip(self.obstacles, dist, strict=True))
+            (i + 1, ob.center_m[0], ob.center_m[1],
+             ob.center_m[2] if len(ob.center_m) > 2 else None, ob.radius_m)
+            for i, (ob, d) in enumerate(zip(self.obstacles, dist, strict=True))
             if d <= bound
         ]  # fmt: skip
         self._near_center, self._near_radius_m = p, radius
@@ -201,11 +211,20 @@ class FlightMonitor:
         """Smallest clearance over the next horizon_s at p + v τ + a τ²/2 (5 points)."""
         best, k, when = math.inf, None, 0.0
         h = self.limits.horizon_s
+        three = len(p) > 2
         for j in range(1, 6):
             tau = h * j / 5.0
-            q = tuple(
-                pi + vi * tau + 0.5 * ai * tau * tau for pi, vi, ai in zip(p, v, a, strict=True)
-            )
+            if three:
+                q = (
+                    p[0] + v[0] * tau + 0.5 * a[0] * tau * tau,
+                    p[1] + v[1] * tau + 0.5 * a[1] * tau * tau,
+                    p[2] + v[2] * tau + 0.5 * a[2] * tau * tau,
+                )
+            else:
+                q = (
+                    p[0] + v[0] * tau + 0.5 * a[0] * tau * tau,
+                    p[1] + v[1] * tau + 0.5 * a[1] * tau * tau,
+                )
             c, i = self._clearance(q)
             if c < best:
                 best, k, when = c, i, tau

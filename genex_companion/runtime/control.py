@@ -274,11 +274,11 @@ class FlightController:
         """How long `phase` may last [s]: factor × its planned time + margin (inf: unbounded
         here; the take-off's time limit is takeoff.timeout_s, kept by the runtime)."""
         m = self.cfg.monitor
-        planned = {
-            State.ACCELERATING: self.plan.speedup_time_s,
-            State.GUIDING: self.plan.guided_time_s,
-        }.get(phase)
-        if planned is None:
+        if phase is State.ACCELERATING:
+            planned = self.plan.speedup_time_s
+        elif phase is State.GUIDING:
+            planned = self.plan.guided_time_s
+        else:
             return math.inf
         return m.phase_time_factor * planned + m.phase_time_margin_s
 
@@ -397,7 +397,7 @@ class FlightController:
 
     def _along(self, state: VehicleState, s_m: float) -> float:
         t = self.plan.reference.at(s_m).tangent
-        return sum(v * u for v, u in zip(state.velocity_m_s, t, strict=False))
+        return _dot(state.velocity_m_s, t)
 
     def _ref_setpoint(self, now_s: float, state: VehicleState, s_m: float) -> TickResult:
         """Position + velocity + acceleration at the vehicle's foot point on the path."""
@@ -406,7 +406,7 @@ class FlightController:
         speed = self.plan.cruise_speed_m_s
         pt = ref.at(s_m)
         t = pt.tangent
-        v_along = sum(v * u for v, u in zip(state.velocity_m_s, t, strict=False))
+        v_along = _dot(state.velocity_m_s, t)
         dt = 0.0 if self._last_now_s is None else min(max(now_s - self._last_now_s, 0.0), 0.1)
         if self._v_ref_m_s is None:
             self._v_ref_m_s = min(max(v_along, 0.0), speed)
@@ -778,6 +778,13 @@ class FlightController:
         for a, b in zip(wps[k:], wps[k + 1 :], strict=False):
             total += math.dist(a.position_m, b.position_m)
         return total
+
+
+def _dot(v, u) -> float:
+    """v · u over u's 2 or 3 components (v may be longer: a 3D state on a 2D path)."""
+    if len(u) == 2:
+        return v[0] * u[0] + v[1] * u[1]
+    return v[0] * u[0] + v[1] * u[1] + v[2] * u[2]
 
 
 def _faded(cmd: GuidanceCommand, fade_s: float) -> tuple[tuple[float, ...], bool]:
