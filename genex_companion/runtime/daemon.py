@@ -26,6 +26,7 @@ import os
 import signal
 import sys
 import time
+from collections.abc import Callable
 from typing import Any
 
 import structlog
@@ -297,42 +298,64 @@ class Daemon:
         t = self.cfg.tick
         period, precise, max_sleep = t.period_s, t.precise_sleep_s, t.max_sleep_s
         clock = self.clock
-        sched = self._sched = TickSchedule(period, clock())
-        lock = self._phase = PhaseLock(period)
-        prev_start: float | None = None
+        self._sched = TickSchedule(period, clock())
+        self._phase = PhaseLock(period)
+        self._prev_start = None
         timer = self._tick_timer()
-        self.timer_kind = "timerfd" if timer is not None else "sleep"
-        try:
-            while not self._done.is_set():
-                deadline = sched.deadline_s
-                if timer is not None:
-                    # epoll returns when the kernel's hrtimer fires: no millisecond rounding
-                    await timer.sleep_until(deadline)
-                    if self.core.sup.engaged:
-                        self.wake_late_s.add(clock() - deadline)
-                else:
-                    await self._sleep_until(deadline, precise, max_sleep)
-                start = clock()
-                if self._done.is_set():
-                    return
-                measure = self.core.sup.engaged
-                if measure:
-                    self.lateness_s.add(start - deadline)
-                    if prev_start is not None:
-                        self.period_err_s.add(abs(start - prev_start - period))
-                cpu0 = time.thread_time()
-                self._apply(self.core.tick(start))
-                if measure:
-                    self.tick_cpu_s.add(time.thread_time() - cpu0)
-                self.notifier.watchdog(start)
-                missed = sched.missed
-                sched.advance(clock())
-                sched.shift(lock.slew(sched))
-                # a skipped deadline is counted in `missed`, not as a huge period error
-                prev_start = start if sched.missed == missed else None
-        finally:
-            if timer is not None:
+        if timer is not None:
+            # The tick runs in the timerfd's reader callback, the moment epoll returns for the
+            # kernel's hrtimer: no millisecond rounding, no extra loop pass to wake a task.
+            self.timer_kind = "timerfd"
+            try:
+                timer.start(self._sched.deadline_s, self._timer_fired)
+                await self._done.wait()
+            finally:
                 timer.close()
+            return
+        while not self._done.is_set():
+            deadline = self._sched.deadline_s
+            await self._sleep_until(deadline, precise, max_sleep)
+            if self._done.is_set():
+                return
+            self._tick(deadline)
+
+    def _timer_fired(self, timer: _TimerFd) -> None:
+        try:
+            if self._done.is_set():
+                return
+            deadline = self._sched.deadline_s
+            now = self.clock()
+            if now < deadline:  # not ours yet (an expiry of a deadline moved by the phase lock)
+                timer.arm(deadline)
+                return
+            if self.core.sup.engaged:
+                self.wake_late_s.add(now - deadline)
+            self._tick(deadline)
+            if not self._done.is_set():
+                timer.arm(self._sched.deadline_s)
+        except Exception as exc:  # a bug ends the run like one in a task would
+            self._crash = self._crash or exc
+            self._done.set()
+
+    def _tick(self, deadline: float) -> None:
+        """One tick for `deadline` (now reached): the core's tick, its timing, the next one."""
+        clock, sched = self.clock, self._sched
+        start = clock()
+        measure = self.core.sup.engaged
+        if measure:
+            self.lateness_s.add(start - deadline)
+            if self._prev_start is not None:
+                self.period_err_s.add(abs(start - self._prev_start - sched.period_s))
+        cpu0 = time.thread_time()
+        self._apply(self.core.tick(start))
+        if measure:
+            self.tick_cpu_s.add(time.thread_time() - cpu0)
+        self.notifier.watchdog(start)
+        missed = sched.missed
+        sched.advance(clock())
+        sched.shift(self._phase.slew(sched))
+        # a skipped deadline is counted in `missed`, not as a huge period error
+        self._prev_start = start if sched.missed == missed else None
 
     async def _sleep_until(self, deadline: float, precise: float, max_sleep: float) -> None:
         """The portable wait: asyncio's timers wake on whole milliseconds, so the asyncio sleep
@@ -401,7 +424,6 @@ class _TimerFd:
 
     def __init__(self, loop: asyncio.AbstractEventLoop) -> None:
         self._loop = loop
-        self._waiter: asyncio.Future | None = None
         if hasattr(os, "timerfd_create"):
             self._fd = os.timerfd_create(CLOCK_MONOTONIC, flags=TFD_NONBLOCK | TFD_CLOEXEC)
             self._libc = None
@@ -414,36 +436,34 @@ class _TimerFd:
                 err = ctypes.get_errno()
                 raise OSError(err, f"timerfd_create: {os.strerror(err)}")
         self._spec = _Itimerspec()
-        loop.add_reader(self._fd, self._fired)
+        self._on_fire: Callable[[_TimerFd], None] | None = None
 
-    def _arm(self, deadline_s: float) -> None:
+    def arm(self, deadline_s: float) -> None:
+        """(Re)arm the one-shot timer for the absolute monotonic time deadline_s [s] (a
+        deadline already past fires at once)."""
         if self._libc is None:
-            os.timerfd_settime(self._fd, flags=TFD_TIMER_ABSTIME, initial=deadline_s)
+            os.timerfd_settime(self._fd, flags=TFD_TIMER_ABSTIME, initial=deadline_s + 1e-9)
             return
-        ns = int(deadline_s * 1e9)
+        ns = int(deadline_s * 1e9) + 1  # never before the float deadline
         self._spec.it_value.tv_sec, self._spec.it_value.tv_nsec = divmod(ns, 1_000_000_000)
         if self._libc.timerfd_settime(self._fd, TFD_TIMER_ABSTIME, ctypes.byref(self._spec), None):
             err = ctypes.get_errno()
             raise OSError(err, f"timerfd_settime: {os.strerror(err)}")
 
-    async def sleep_until(self, deadline_s: float) -> None:
-        """Return at the monotonic time deadline_s [s] (at once when it has passed)."""
-        if deadline_s <= time.monotonic():
-            return
-        self._waiter = self._loop.create_future()
-        self._arm(deadline_s)
-        try:
-            await self._waiter
-        finally:
-            self._waiter = None
+    def start(self, deadline_s: float, on_fire: Callable[[_TimerFd], None]) -> None:
+        """Call on_fire(self) from the loop once the monotonic time deadline_s [s] is reached
+        (at once when it has passed); on_fire re-arms with `arm` for the next deadline."""
+        self._on_fire = on_fire
+        self._loop.add_reader(self._fd, self._fired)
+        self.arm(deadline_s)
 
     def _fired(self) -> None:
         try:
             os.read(self._fd, 8)  # the expiry count; clears the readable state
         except BlockingIOError:
             return
-        if self._waiter is not None and not self._waiter.done():
-            self._waiter.set_result(None)
+        if self._on_fire is not None:
+            self._on_fire(self)
 
     def close(self) -> None:
         with contextlib.suppress(Exception):

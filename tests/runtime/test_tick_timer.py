@@ -18,26 +18,34 @@ linux = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="timerfd
 
 @linux
 def test_timerfd_wakes_the_loop_at_each_deadline_not_before():
-    # GIVEN a timerfd on a running event loop
+    # GIVEN a timerfd on a running event loop and five deadlines 3 ms apart
     async def main() -> list[float]:
-        timer = _TimerFd(asyncio.get_running_loop())
-        early = []
+        loop = asyncio.get_running_loop()
+        timer = _TimerFd(loop)
+        done = loop.create_future()
+        start = time.monotonic()
+        deadlines = [start + 0.003 * k for k in range(1, 6)] + [start - 1.0]  # one already past
+        early: list[float] = []
+
+        def fired(t: _TimerFd) -> None:
+            early.append(deadlines[len(early)] - time.monotonic())
+            if len(early) < len(deadlines):
+                t.arm(deadlines[len(early)])
+            else:
+                done.set_result(None)
+
+        # WHEN the callback re-arms the timer for each next deadline
+        timer.start(deadlines[0], fired)
         try:
-            # WHEN the tick waits for five deadlines 3 ms apart, and once for one already past
-            start = time.monotonic()
-            for k in range(1, 6):
-                deadline = start + 0.003 * k
-                await timer.sleep_until(deadline)
-                early.append(deadline - time.monotonic())
-            await timer.sleep_until(time.monotonic() - 1.0)
+            await asyncio.wait_for(done, 5.0)
         finally:
             timer.close()
         return early
 
     early = asyncio.run(main())
-    # THEN no wait returned before its deadline (the kernel timer fired, not a rounded epoll
-    # timeout ahead of it)
-    assert len(early) == 5 and max(early) <= 0.0
+    # THEN every deadline fired once and none before its time (the kernel timer, not a rounded
+    # epoll timeout ahead of it); the past one fired at once
+    assert len(early) == 6 and max(early) <= 0.0
 
 
 @linux
