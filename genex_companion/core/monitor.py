@@ -126,8 +126,8 @@ class FlightMonitor:
         one, an extrapolated state, is not used for the achieved acceleration). check_path:
         hold the vehicle to the planned path (off while taking off and braking)."""
         lim, d = self.limits, self.dim
-        p = tuple(float(x) for x in position_m[:d])
-        v = tuple(float(x) for x in velocity_m_s[:d])
+        p = tuple(map(float, position_m[:d]))
+        v = tuple(map(float, velocity_m_s[:d]))
         if sample_time_s is not None and sample_time_s != self._last_sample_s:
             self._last_sample_s = sample_time_s
             self._achieved(sample_time_s, v)

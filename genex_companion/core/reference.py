@@ -120,6 +120,34 @@ class ReferencePath:
             self._w[k + (w >= 0.5)],
         )
 
+    def _segment(self, s_m: float) -> tuple[int, float]:
+        S = self._s
+        s = min(max(s_m, 0.0), S[-1])
+        k = min(max(bisect_right(S, s) - 1, 0), len(S) - 2)
+        return k, (s - S[k]) / (S[k + 1] - S[k])
+
+    def tangent_at(self, s_m: float) -> tuple[float, ...]:
+        """`at(s_m).tangent` alone."""
+        k, w = self._segment(s_m)
+        u = 1.0 - w
+        t0, t1 = self._t[k], self._t[k + 1]
+        if self.dim == 2:
+            tx, ty = u * t0[0] + w * t1[0], u * t0[1] + w * t1[1]
+            n = max(math.sqrt(tx * tx + ty * ty), 1e-12)
+            return (tx / n, ty / n)
+        tx, ty, tz = u * t0[0] + w * t1[0], u * t0[1] + w * t1[1], u * t0[2] + w * t1[2]
+        n = max(math.sqrt(tx * tx + ty * ty + tz * tz), 1e-12)
+        return (tx / n, ty / n, tz / n)
+
+    def curvature_at(self, s_m: float) -> tuple[float, ...]:
+        """`at(s_m).curvature_1_m` alone."""
+        k, w = self._segment(s_m)
+        u = 1.0 - w
+        c0, c1 = self._c[k], self._c[k + 1]
+        if self.dim == 2:
+            return (u * c0[0] + w * c1[0], u * c0[1] + w * c1[1])
+        return (u * c0[0] + w * c1[0], u * c0[1] + w * c1[1], u * c0[2] + w * c1[2])
+
     def waypoint_index_at(self, s_m: float) -> int:
         """The waypoint index `at(s_m)` gives, without building the point."""
         S = self._s

@@ -436,10 +436,10 @@ class FlightController:
         v_cmd = min(max(v_along, 0.0), 1.5 * speed)
         a_speed = tr.speed_kp_1_s * (v_ref - v_along)
         # curvature taken lead_s ahead: the autopilot's response lags
-        ahead = ref.at(s_m + max(v_along, 0.0) * tr.feedforward_lead_s)
-        tv = ref.at(s_m + max(v_along, 0.0) * tr.velocity_lead_s).tangent
+        curv = ref.curvature_at(s_m + max(v_along, 0.0) * tr.feedforward_lead_s)
+        tv = ref.tangent_at(s_m + max(v_along, 0.0) * tr.velocity_lead_s)
         v_n = min(max(v_along, 0.0), 1.2 * speed)
-        normal = tuple(v_n * v_n * k for k in ahead.curvature_1_m)
+        normal = tuple([v_n * v_n * k for k in curv])
         normal = self._cross_track(normal, state, pt, dt)
         along = tuple((a_along + a_speed) * u for u in t)
         # k × v_ref, not × the measured speed: fed back, an over-estimate would push the speed
@@ -533,10 +533,10 @@ class FlightController:
         t = pt.tangent
         p, v = state.position_m[:dim], state.velocity_m_s[:dim]
         e = [f - x for f, x in zip(pt.position_m, p, strict=True)]
-        ve = sum(a * b for a, b in zip(v, t, strict=True))
+        ve = _dot(v, t)
         v_perp = [a - ve * b for a, b in zip(v, t, strict=True)]
         i = self._xt_int
-        along_i = sum(x * y for x, y in zip(i, t, strict=True))
+        along_i = _dot(i, t)
         i = [a - along_i * b for a, b in zip(i, t, strict=True)]
         if dt > 0.0:
             i = [a + tr.cross_track_ki_1_s3 * b * dt for a, b in zip(i, e, strict=True)]

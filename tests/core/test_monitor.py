@@ -162,9 +162,11 @@ def test_projection_is_the_nearest_point_of_its_window_wherever_the_vehicle_is()
         d, s = _window_foot_brute_force(path, p, hint, back, ahead)
         assert pr.distance_m == pytest.approx(d, abs=1e-9)
         assert pr.s_m == pytest.approx(s, abs=1e-6)
-    # AND the waypoint index shortcut agrees with the interpolated point everywhere
+    # AND the shortcuts agree with the interpolated point everywhere
     for s in np.linspace(-1.0, path.s_end_m + 1.0, 500):
-        assert path.waypoint_index_at(s) == path.at(s).waypoint_index
+        pt = path.at(s)
+        assert path.waypoint_index_at(s) == pt.waypoint_index
+        assert path.tangent_at(s) == pt.tangent and path.curvature_at(s) == pt.curvature_1_m
 
 
 @pytest.mark.parametrize("dim", [2, 3])
