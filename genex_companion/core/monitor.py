@@ -134,7 +134,8 @@ class FlightMonitor:
         trip: Trip | None = None
         a = tuple(accel_cmd_m_s2[:d]) if accel_cmd_m_s2 is not None else (0.0,) * d
         h = lim.horizon_s
-        self._near(p, math.hypot(*v) * h + 0.5 * math.hypot(*a) * h * h)
+        reach = math.hypot(*v) * h + 0.5 * math.hypot(*a) * h * h
+        self._near(p, reach)
         clear, k = self._clearance(p)
         self.clearance_m = clear
         if clear < self.closest.clearance_m:
@@ -142,7 +143,14 @@ class FlightMonitor:
         if clear < lim.min_clearance_m:
             trip = Trip(CLEARANCE, f"the vehicle is {self.clearance_line()}, inside the flight's "
                         f"margin of {lim.min_clearance_m:g} m", t_s)  # fmt: skip
-        pred, kp, tau = self._predicted(p, v, a)
+        # Every predicted point lies within `reach` of p, so its clearance is at least
+        # clear - reach: when that can neither trip nor lower the flight's minimum, the five
+        # points need not be measured (most of a flight; same minimum, same trips).
+        floor = max(self.min_predicted_clearance_m, lim.min_predicted_clearance_m)
+        if clear - reach > floor + 1e-9:
+            pred, kp, tau = math.inf, None, 0.0
+        else:
+            pred, kp, tau = self._predicted(p, v, a)
         self.min_predicted_clearance_m = min(self.min_predicted_clearance_m, pred)
         if trip is None and pred < lim.min_predicted_clearance_m:
             trip = Trip(CLEARANCE, f"clearance predicted {tau:.2f} s ahead is {pred:.2f} m from "
