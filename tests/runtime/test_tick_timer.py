@@ -12,6 +12,7 @@ import pytest
 from genex_companion.runtime.config import ConfigError, load_config
 from genex_companion.runtime.daemon import Daemon, _TimerFd
 from tests.runtime.pair import companion_config, low_mission
+from tools.loopback import free_port
 
 linux = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="timerfd is Linux only")
 
@@ -92,3 +93,28 @@ def test_an_unknown_tick_timer_is_refused_with_the_choices(tmp_path):
     # THEN loading it names the field and the choices
     with pytest.raises(ConfigError, match=r"tick\.timer: .*one of timerfd, sleep"):
         load_config(f)
+
+
+@pytest.mark.parametrize("timer", ["timerfd", "sleep"])
+def test_an_exception_in_the_tick_ends_the_run_whichever_timer_drives_it(timer):
+    async def scenario():
+        # GIVEN a running daemon whose core tick has a bug, on either tick timer
+        cfg = companion_config(tick=dict(timer=timer)).with_overrides(
+            url=f"udpin:127.0.0.1:{free_port()}"
+        )
+        d = Daemon(low_mission(), cfg)
+        calls = []
+
+        def broken(now_s):
+            calls.append(now_s)
+            if len(calls) == 5:
+                raise RuntimeError("injected tick fault")
+            return []
+
+        d.core.tick = broken
+        # WHEN it runs THEN the fifth tick's exception ends it: exit 1, the error named
+        code = await asyncio.wait_for(d.run(), 10)
+        assert code == 1 and "injected tick fault" in d.internal_error
+        assert len(calls) == 5
+
+    asyncio.run(scenario())
