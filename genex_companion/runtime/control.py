@@ -34,17 +34,14 @@ import math
 from collections import deque
 from dataclasses import dataclass, field
 
-import numpy as np
-
 from genex_companion import frames
 from genex_companion.core.geometry import (
-    clearance_m,
     heading_pitch_rad,
     segment_distance_m,
     wrap_angle_rad,
 )
 from genex_companion.core.guidance import Guidance, GuidanceCommand
-from genex_companion.core.monitor import TRACKING, FlightMonitor, MonitorLimits, Trip
+from genex_companion.core.monitor import TRACKING, FlightMonitor, Trip
 from genex_companion.mavlink.autopilot import (
     TYPE_MASK_ACCEL_ONLY,
     TYPE_MASK_VELOCITY_ONLY,
@@ -98,23 +95,20 @@ class Setpoint:
 
     @classmethod
     def pva_enu(cls, p_enu: Vec3, v_enu: Vec3, a_enu: Vec3) -> Setpoint:
-        n = frames.enu_to_ned(np.asarray((p_enu, v_enu, a_enu), dtype=float))
         return cls(
             "pva",
-            (float(n[0, 0]), float(n[0, 1]), float(n[0, 2])),
-            (float(n[1, 0]), float(n[1, 1]), float(n[1, 2])),
-            (float(n[2, 0]), float(n[2, 1]), float(n[2, 2])),
+            frames.enu_to_ned_xyz(*p_enu),
+            frames.enu_to_ned_xyz(*v_enu),
+            frames.enu_to_ned_xyz(*a_enu),
         )
 
     @classmethod
     def accel_enu(cls, a_enu: Vec3) -> Setpoint:
-        n = frames.enu_to_ned(np.asarray(a_enu, dtype=float))
-        return cls("accel", (float(n[0]), float(n[1]), float(n[2])))
+        return cls("accel", frames.enu_to_ned_xyz(*a_enu))
 
     @classmethod
     def velocity_enu(cls, v_enu: Vec3) -> Setpoint:
-        n = frames.enu_to_ned(np.asarray(v_enu, dtype=float))
-        return cls("velocity", (float(n[0]), float(n[1]), float(n[2])))
+        return cls("velocity", frames.enu_to_ned_xyz(*v_enu))
 
 
 HOLD_SETPOINT = Setpoint("velocity", (0.0, 0.0, 0.0))
@@ -198,20 +192,8 @@ class FlightController:
         self.mode = cfg.tracking.setpoint_mode
         self.guidance = Guidance(plan.waypoints, mission.obstacles, plan.guidance)
         self.record = FlightRecord(reached_at_s=[None] * len(plan.waypoints))
-        m = cfg.monitor
-        self.monitor = FlightMonitor(
-            plan.reference,
-            mission.obstacles,
-            plan.dim,
-            MonitorLimits(
-                max_path_distance_m=m.max_path_distance_m,
-                min_clearance_m=m.min_clearance_m,
-                min_predicted_clearance_m=m.min_predicted_clearance_m,
-                horizon_s=m.horizon_s,
-                accel_window_s=m.accel_window_s,
-                tracking_confirm_s=m.tracking_confirm_s,
-            ),
-        )
+        # the monitor section is a MonitorLimits (runtime/config.MonitorConfig extends it)
+        self.monitor = FlightMonitor(plan.reference, mission.obstacles, plan.dim, cfg.monitor)
         d = plan.direction
         self._dir3: Vec3 = (d[0], d[1], 0.0) if plan.dim == 2 else (d[0], d[1], d[2])
         self._line_origin: Vec3 | None = None
@@ -224,6 +206,7 @@ class FlightController:
         self._drag_1_s = 0.0  # reference mode: the drag learned from the speed error
         self._xt_int: list[float] = [0.0] * plan.dim  # reference mode: cross-track integral
         self._samples: deque[tuple[float, Vec3, Vec3]] = deque()  # (sample s, position, velocity)
+        self._sample_v_sum = [0.0, 0.0, 0.0]  # the velocities in _samples, summed
         self.velocity_bias_m_s: Vec3 = (0.0, 0.0, 0.0)  # reported velocity - the track's
         self.max_velocity_bias_m_s = 0.0
         self._last_now_s: float | None = None
@@ -291,11 +274,11 @@ class FlightController:
         """How long `phase` may last [s]: factor × its planned time + margin (inf: unbounded
         here; the take-off's time limit is takeoff.timeout_s, kept by the runtime)."""
         m = self.cfg.monitor
-        planned = {
-            State.ACCELERATING: self.plan.speedup_time_s,
-            State.GUIDING: self.plan.guided_time_s,
-        }.get(phase)
-        if planned is None:
+        if phase is State.ACCELERATING:
+            planned = self.plan.speedup_time_s
+        elif phase is State.GUIDING:
+            planned = self.plan.guided_time_s
+        else:
             return math.inf
         return m.phase_time_factor * planned + m.phase_time_margin_s
 
@@ -414,7 +397,7 @@ class FlightController:
 
     def _along(self, state: VehicleState, s_m: float) -> float:
         t = self.plan.reference.at(s_m).tangent
-        return sum(v * u for v, u in zip(state.velocity_m_s, t, strict=False))
+        return _dot(state.velocity_m_s, t)
 
     def _ref_setpoint(self, now_s: float, state: VehicleState, s_m: float) -> TickResult:
         """Position + velocity + acceleration at the vehicle's foot point on the path."""
@@ -423,7 +406,7 @@ class FlightController:
         speed = self.plan.cruise_speed_m_s
         pt = ref.at(s_m)
         t = pt.tangent
-        v_along = sum(v * u for v, u in zip(state.velocity_m_s, t, strict=False))
+        v_along = _dot(state.velocity_m_s, t)
         dt = 0.0 if self._last_now_s is None else min(max(now_s - self._last_now_s, 0.0), 0.1)
         if self._v_ref_m_s is None:
             self._v_ref_m_s = min(max(v_along, 0.0), speed)
@@ -453,10 +436,10 @@ class FlightController:
         v_cmd = min(max(v_along, 0.0), 1.5 * speed)
         a_speed = tr.speed_kp_1_s * (v_ref - v_along)
         # curvature taken lead_s ahead: the autopilot's response lags
-        ahead = ref.at(s_m + max(v_along, 0.0) * tr.feedforward_lead_s)
-        tv = ref.at(s_m + max(v_along, 0.0) * tr.velocity_lead_s).tangent
+        curv = ref.curvature_at(s_m + max(v_along, 0.0) * tr.feedforward_lead_s)
+        tv = ref.tangent_at(s_m + max(v_along, 0.0) * tr.velocity_lead_s)
         v_n = min(max(v_along, 0.0), 1.2 * speed)
-        normal = tuple(v_n * v_n * k for k in ahead.curvature_1_m)
+        normal = tuple([v_n * v_n * k for k in curv])
         normal = self._cross_track(normal, state, pt, dt)
         along = tuple((a_along + a_speed) * u for u in t)
         # k × v_ref, not × the measured speed: fed back, an over-estimate would push the speed
@@ -510,15 +493,23 @@ class FlightController:
         q = self._samples
         if q and t_s <= q[-1][0]:
             return  # not a new sample (an extrapolated state between telemetry)
-        q.append((t_s, state.position_m, state.velocity_m_s))
+        v = state.velocity_m_s
+        q.append((t_s, state.position_m, v))
+        vs = self._sample_v_sum
+        vs[0] += v[0]
+        vs[1] += v[1]
+        vs[2] += v[2]
         while len(q) > 2 and t_s - q[1][0] >= 0.4:
-            q.popleft()
+            old = q.popleft()[2]
+            vs[0] -= old[0]
+            vs[1] -= old[1]
+            vs[2] -= old[2]
         t0, p0, _ = q[0]
         span = t_s - t0
         if span < 0.4 or span > 1.0 or tr.velocity_bias_tau_s <= 0.0:
             return
         n = len(q)
-        mean_v = [sum(x[2][i] for x in q) / n for i in range(3)]
+        mean_v = [vs[0] / n, vs[1] / n, vs[2] / n]
         track_v = [(state.position_m[i] - p0[i]) / span for i in range(3)]
         k = min(1.0, (t_s - q[-2][0]) / tr.velocity_bias_tau_s)
         b = [bi + k * ((mv - tv) - bi) for bi, mv, tv in
@@ -542,10 +533,10 @@ class FlightController:
         t = pt.tangent
         p, v = state.position_m[:dim], state.velocity_m_s[:dim]
         e = [f - x for f, x in zip(pt.position_m, p, strict=True)]
-        ve = sum(a * b for a, b in zip(v, t, strict=True))
+        ve = _dot(v, t)
         v_perp = [a - ve * b for a, b in zip(v, t, strict=True)]
         i = self._xt_int
-        along_i = sum(x * y for x, y in zip(i, t, strict=True))
+        along_i = _dot(i, t)
         i = [a - along_i * b for a, b in zip(i, t, strict=True)]
         if dt > 0.0:
             i = [a + tr.cross_track_ki_1_s3 * b * dt for a, b in zip(i, e, strict=True)]
@@ -725,10 +716,11 @@ class FlightController:
         p = state.position_m
         pd = p[:dim]
         rec = self.record
-        rec.min_clearance_m = min(rec.min_clearance_m, clearance_m(pd, self.mission.obstacles))
+        # the monitor measured it from the same state and obstacles a moment ago
+        rec.min_clearance_m = min(rec.min_clearance_m, self.monitor.clearance_m)
         rec.last_position_m = p
         if self.mode == "reference":
-            last_leg = self.plan.reference.at(self.monitor.s_m).waypoint_index >= len(
+            last_leg = self.plan.reference.waypoint_index_at(self.monitor.s_m) >= len(
                 self.plan.waypoints
             ) - 1 and self.monitor.s_m > self.plan.reference.s_handover_m
         else:
@@ -786,6 +778,13 @@ class FlightController:
         for a, b in zip(wps[k:], wps[k + 1 :], strict=False):
             total += math.dist(a.position_m, b.position_m)
         return total
+
+
+def _dot(v, u) -> float:
+    """v · u over u's 2 or 3 components (v may be longer: a 3D state on a 2D path)."""
+    if len(u) == 2:
+        return v[0] * u[0] + v[1] * u[1]
+    return v[0] * u[0] + v[1] * u[1] + v[2] * u[2]
 
 
 def _faded(cmd: GuidanceCommand, fade_s: float) -> tuple[tuple[float, ...], bool]:
