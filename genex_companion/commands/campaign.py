@@ -1,15 +1,21 @@
 """Fly many seeded random maps through the daemon's planning and control path, and report.
 
 Each map (genex_companion.core.scenarios, defaults like the held-out maps of docs/planner.md) is
-written as a mission, planned with the daemon's `prepare_flight` (route, speed fit, pre-flight
-fly-out check) and flown tick by tick by the daemon's `FlightController` against a vehicle
-response model (core/response.py): the paper's kinematic model (from the handover point at the
-cruise speed), or a PX4-like / ArduPilot-like point mass from hover (the speed-up phase too),
-with optional wind and position/velocity noise on the state the controller sees. Judged on the
-true state: unsafe = inside an obstacle; refused = the plan failed; missed = flown, not arrived
-within the reach tolerance. Outputs: a summary on stdout, --json, --plot (histograms and the
-worst flights), --worst DIR (the worst maps as mission files, replayable with `simulate`).
-Runs on all cores by default (a process pool; --workers 1 runs in this process).
+built as a mission mapping and validated by the daemon's loader, planned with the daemon's
+`prepare_flight` (route, speed fit, pre-flight fly-out check) and flown tick by tick by the
+daemon's `FlightController` in its setpoint mode (`tracking.setpoint_mode`, `reference` by
+default; `--setpoint-mode accel`) against a vehicle model: the PX4-like or ArduPilot-like
+autopilot (commands/campaign_vehicles.py: the built-in vehicle's position/velocity loops and
+fitted dynamics answering those setpoints) from a settled hover at the planned start, speed-up
+included; or the paper's kinematic model (core/response.py) from the handover point at the
+cruise speed, flying the acceleration setpoints of the paper's loop (reference setpoints only
+when asked, through PX4's loops). Wind (steady + gusts) acts on the autopilot models; position/
+velocity noise on the state the controller sees. Judged on the true state: unsafe = inside an
+obstacle; refused = the plan failed; held = the daemon stopped the flight (a phase limit or the
+flight monitor) and held; missed = not arrived within the reach tolerance. Outputs: a summary
+on stdout, --json, --plot (histograms and the worst flights), --worst DIR (the worst maps as
+mission files, replayable with `simulate`). Runs on all cores by default (a process pool;
+--workers 1 runs in this process), or on a Ray cluster (--ray).
 
 Exit status: 0 no unsafe flight and no refusal on a map the enclosure check leaves open;
 1 otherwise; 2 bad options.
@@ -50,6 +56,7 @@ class CampaignOptions:
     velocity_noise_m_s: float
     altitude_m: float
     config: object = None  # runtime.config.CompanionConfig (None: the built-in defaults)
+    setpoint_mode: str | None = None  # tracking.setpoint_mode (None: the config's)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -66,6 +73,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         choices=MODELS,
         default="kinematic",
         help="vehicle response model (default kinematic)",
+    )
+    parser.add_argument(
+        "--setpoint-mode",
+        choices=("reference", "accel"),
+        help="tracking.setpoint_mode to fly (default: the config's, `reference`)",
     )
     parser.add_argument("--obstacles", type=int, nargs=2, metavar=("MIN", "MAX"), default=(3, 8))
     parser.add_argument(
@@ -160,6 +172,7 @@ def options_from_args(args: argparse.Namespace, dim: int, config=None) -> Campai
         velocity_noise_m_s=args.velocity_noise,
         altitude_m=START_ALTITUDE_M,
         config=config,
+        setpoint_mode=args.setpoint_mode,
     )
 
 
@@ -168,60 +181,75 @@ def options_from_args(args: argparse.Namespace, dim: int, config=None) -> Campai
 START_ALTITUDE_M = 30.0
 
 
-def mission_text(sc, altitude_m: float) -> str:
-    """The scenario as a mission file (ENU frame, math headings), for the daemon's loader and
-    for replaying with `simulate`."""
+def mission_mapping(sc, altitude_m: float) -> dict:
+    """The scenario as a mission mapping (ENU frame, math headings, values rounded to 1e-6 as
+    the file `mission_text` writes them: the flown mission and its replay are the same)."""
 
-    def pt(p: Sequence[float]) -> str:
-        return "[" + ", ".join(f"{x:.6f}" for x in p) + "]"
+    def pt(p: Sequence[float]) -> list[float]:
+        return [round(x, 6) for x in p]
 
-    def angles(d: Sequence[float]) -> str:
-        h = math.degrees(math.atan2(d[1], d[0]))
-        if len(d) == 2:
-            return f"heading_deg: {h:.6f}"
-        pitch = math.degrees(math.asin(max(-1.0, min(1.0, d[2]))))
-        return f"heading_deg: {h:.6f}, pitch_deg: {pitch:.6f}"
+    def angles(d: Sequence[float]) -> dict:
+        out = {"heading_deg": round(math.degrees(math.atan2(d[1], d[0])), 6)}
+        if len(d) == 3:
+            out["pitch_deg"] = round(math.degrees(math.asin(max(-1.0, min(1.0, d[2])))), 6)
+        return out
 
     shift = (0.0, 0.0, altitude_m) if sc.dim == 3 else (0.0, 0.0)
     move = lambda p: [a + b for a, b in zip(p, shift, strict=True)]  # noqa: E731
-    lines = [
-        f"name: campaign-{sc.dim}d-seed-{sc.seed}",
-        "frame: enu",
-        f"start: {{position_m: {pt(move(sc.start_m))}, speed_m_s: {sc.speed_m_s:g}, "
-        f"{angles(sc.start_dir)}}}",
-        f"destination: {{position_m: {pt(move(sc.destination_m))}, {angles(sc.destination_dir)}}}",
-    ]
+    data: dict = {
+        "name": f"campaign-{sc.dim}d-seed-{sc.seed}",
+        "frame": "enu",
+        "start": {"position_m": pt(move(sc.start_m)), "speed_m_s": sc.speed_m_s,
+                  **angles(sc.start_dir)},
+        "destination": {"position_m": pt(move(sc.destination_m)), **angles(sc.destination_dir)},
+    }
     if sc.dim == 2:
-        lines.append(f"altitude_m: {altitude_m:g}")
-    if sc.obstacles:
+        data["altitude_m"] = altitude_m
+    data["obstacles"] = [
+        {"center_m": pt(move(o.center_m)), "radius_m": round(o.radius_m, 6)} for o in sc.obstacles
+    ]
+    return data
+
+
+def mission_text(sc, altitude_m: float) -> str:
+    """The scenario as a mission file, for replaying with `simulate` (`mission_mapping`)."""
+
+    def flow(m: dict) -> str:
+        return "{" + ", ".join(f"{k}: {_yaml_value(v)}" for k, v in m.items()) + "}"
+
+    data = mission_mapping(sc, altitude_m)
+    lines = [f"name: {data['name']}", "frame: enu", f"start: {flow(data['start'])}",
+             f"destination: {flow(data['destination'])}"]  # fmt: skip
+    if "altitude_m" in data:
+        lines.append(f"altitude_m: {data['altitude_m']!r}")
+    if data["obstacles"]:
         lines.append("obstacles:")
-        lines += [
-            f"  - {{center_m: {pt(move(o.center_m))}, radius_m: {o.radius_m:.6f}}}"
-            for o in sc.obstacles
-        ]
+        lines += [f"  - {flow(o)}" for o in data["obstacles"]]
     else:
         lines.append("obstacles: []")
     return "\n".join(lines) + "\n"
 
 
+def _yaml_value(v) -> str:
+    if isinstance(v, list):
+        return "[" + ", ".join(repr(float(x)) for x in v) + "]"
+    return repr(float(v))
+
+
+# Seconds of hold flown after the daemon stops a flight (a bound tripped): the braking is
+# judged for clearance too.
+HOLD_JUDGED_S = 5.0
+# Seconds the point-mass vehicles hover at the start before the flight, holding position in the
+# wind (the autopilot's integrators settle as they would after the take-off).
+SETTLE_S = 8.0
+
+
 def fly_one(task: tuple[CampaignOptions, int]) -> dict:
     """Plan and fly one map; a JSON-ready record (the worker function)."""
-    from genex_companion.core.geometry import (
-        clearance_m,
-        heading_pitch_rad,
-        segment_distance_m,
-        wrap_angle_rad,
-    )
-    from genex_companion.core.response import (
-        Kinematic,
-        PointMass,
-        Wind,
-        WindParams,
-        ardupilot_like,
-        px4_like,
-    )
+    from genex_companion.core.geometry import heading_pitch_rad, segment_distance_m, wrap_angle_rad
+    from genex_companion.core.response import Kinematic, Wind, WindParams
     from genex_companion.core.scenarios import draw_scenario
-    from genex_companion.mission import parse_mission_text
+    from genex_companion.mission import parse_mission
     from genex_companion.runtime.config import CompanionConfig
     from genex_companion.runtime.control import FlightController
     from genex_companion.runtime.flightplan import FlightPlanError, prepare_flight
@@ -230,15 +258,18 @@ def fly_one(task: tuple[CampaignOptions, int]) -> dict:
 
     opts, seed = task
     sc = draw_scenario(opts.spec, seed)
-    text = mission_text(sc, opts.altitude_m)
-    mission = parse_mission_text(text, f"<campaign seed {seed}>")
+    mission = parse_mission(mission_mapping(sc, opts.altitude_m), f"<campaign seed {seed}>")
     cfg = opts.config if opts.config is not None else CompanionConfig()
-    # The response models take an acceleration: the campaign flies the acceleration-only
-    # setpoint mode (the daemon's default reference mode needs the autopilot's position and
-    # velocity loops, which only the built-in vehicle models).
-    accel_only = dataclasses.replace(cfg.tracking, setpoint_mode="accel")
-    cfg = dataclasses.replace(cfg, tracking=accel_only)
-    rec: dict = {"seed": seed, "dim": sc.dim, "obstacles": len(sc.obstacles), "model": opts.model}
+    mode = opts.setpoint_mode
+    if mode is None and opts.model == "kinematic":
+        mode = "accel"  # the paper's vehicle takes an acceleration; it has no position loop
+    if mode is not None:
+        cfg = dataclasses.replace(
+            cfg, tracking=dataclasses.replace(cfg.tracking, setpoint_mode=mode)
+        )
+    mode = cfg.tracking.setpoint_mode
+    rec: dict = {"seed": seed, "dim": sc.dim, "obstacles": len(sc.obstacles), "model": opts.model,
+                 "setpoint_mode": mode}  # fmt: skip
     start3 = (
         *mission.start.position_m[:2],
         opts.altitude_m if sc.dim == 2 else mission.start.position_m[2],
@@ -259,18 +290,32 @@ def fly_one(task: tuple[CampaignOptions, int]) -> dict:
     rec["cruise_speed_m_s"] = plan.cruise_speed_m_s
     ctrl = FlightController(mission, plan, cfg)
     rng = np.random.default_rng([seed, sc.dim, 7])
-    d3 = (*plan.direction, 0.0) if sc.dim == 2 else tuple(plan.direction)
+    dim = sc.dim
+    tick = 1.0 / cfg.tick.rate_hz
     if opts.model == "kinematic":
+        # the paper's vehicle from the handover point at the cruise speed; it takes the
+        # acceleration part of whatever setpoint it is sent (the normal part turns it)
+        d3 = (*plan.direction, 0.0) if dim == 2 else tuple(plan.direction)
         h = plan.handover_position_m
-        p0 = (h[0], h[1], plan.altitude_m) if sc.dim == 2 else tuple(h)
-        vehicle = Kinematic(p0, tuple(plan.cruise_speed_m_s * x for x in d3), sc.dim)
+        p0 = (h[0], h[1], plan.altitude_m) if dim == 2 else tuple(h)
+        vehicle = Kinematic(p0, tuple(plan.cruise_speed_m_s * x for x in d3), dim)
         phase = State.GUIDING
-        physics_dt = 1.0 / cfg.tick.rate_hz
+        physics_dt = tick
+        autopilot = None
+        if mode == "reference":
+            from genex_companion.commands.campaign_vehicles import KinematicUnderLoops
+
+            vehicle = KinematicUnderLoops(vehicle)
     else:
-        params = px4_like() if opts.model == "px4" else ardupilot_like()
-        vehicle = PointMass(params, plan.start_position_m, (0.0, 0.0, 0.0))
+        from genex_companion.commands.campaign_vehicles import AutopilotVehicle
+        from genex_companion.mavlink.autopilot import Autopilot
+
+        # hovering at the planned start (the take-off is the autopilot's own)
+        vehicle = AutopilotVehicle(Autopilot(opts.model), plan.start_position_m)
+        autopilot = vehicle
         phase = State.ACCELERATING
-        physics_dt = PHYSICS_DT_S
+        physics_dt = vehicle.dt_s
+    zero = (0.0, 0.0, 0.0)
     a_w = math.radians(opts.wind_dir_deg)
     wind = Wind(
         WindParams(
@@ -278,75 +323,114 @@ def fly_one(task: tuple[CampaignOptions, int]) -> dict:
         ),
         rng,
     )
-    tick = 1.0 / cfg.tick.rate_hz
     sub = max(1, round(tick / physics_dt))
+    if autopilot is not None:
+        # the take-off left the autopilot hovering in this wind: its loops have settled
+        from genex_companion.runtime.control import Setpoint
+
+        autopilot.command(Setpoint.pva_enu(plan.start_position_m, zero, zero))
+        for _ in range(round(SETTLE_S / physics_dt)):
+            autopilot.step(wind.sample(physics_dt))
     length = sum(
         math.dist(a.position_m, b.position_m)
         for a, b in zip(plan.waypoints[:-1], plan.waypoints[1:], strict=True)
     )
     length += math.dist(plan.handover_position_m, plan.waypoints[0].position_m)
+    length += math.dist(plan.start_position_m[:dim], plan.handover_position_m)
     t_max = 30.0 + 3.0 * length / plan.cruise_speed_m_s
     dest = plan.waypoints[-1].position_m
-    dim = sc.dim
+    last_wp = len(plan.waypoints) - 1
     t = 0.0
     effort = 0.0
-    min_clear = math.inf
     miss = math.inf
     arrived_v = None
+    stop = None
+    hold_until = math.inf
     guiding_s = 0.0 if phase is State.GUIDING else None
     path = []
     prev = vehicle.position_m
     sp, sv = opts.position_noise_m, opts.velocity_noise_m_s
-    while t < t_max:
+    accel = zero
+    while t < min(t_max, hold_until):
         p, v = vehicle.position_m, vehicle.velocity_m_s
         path.append(p)
-        min_clear = min(min_clear, clearance_m(p[:dim], mission.obstacles))
-        if ctrl.guidance.waypoint_index >= len(plan.waypoints) - 1:
+        if stop is None and ctrl.record.waypoint_index >= last_wp:
             miss = min(miss, segment_distance_m(dest, prev[:dim], p[:dim]))
         prev = p
         if sp or sv:
             n = rng.standard_normal(6)
             p = (p[0] + sp * n[0], p[1] + sp * n[1], p[2] + sp * n[2])
             v = (v[0] + sv * n[3], v[1] + sv * n[4], v[2] + sv * n[5])
-        res = ctrl.step(phase, t, VehicleState(p, v, t, int(t * 1000)))
-        if res.event is Event.AT_SPEED:
-            phase = State.GUIDING
-            guiding_s = t
-        elif res.event is Event.ARRIVED:
-            arrived_v = vehicle.velocity_m_s
-            break
-        if res.accel_enu_m_s2 is not None:
-            a = res.accel_enu_m_s2
-        else:  # a velocity setpoint (hold): a P loop on velocity, as the autopilot would
-            vs = res.setpoint.value_ned if res.setpoint else (0.0, 0.0, 0.0)
-            target = (vs[1], vs[0], -vs[2])
-            a = tuple(1.5 * (x - y) for x, y in zip(target, vehicle.velocity_m_s, strict=True))
-        if phase is State.GUIDING:
-            effort += (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]) * tick
-        for _ in range(sub):
-            vehicle.step(physics_dt, a, wind.sample(physics_dt))
+        if stop is None:
+            res = ctrl.step(phase, t, VehicleState(p, v, t, int(t * 1000)))
+            if res.event is Event.AT_SPEED:
+                phase = State.GUIDING
+                guiding_s = t
+            elif res.event is Event.ARRIVED:
+                arrived_v = vehicle.velocity_m_s
+                break
+            elif res.event is not None:
+                # the daemon holds (PHASE_LIMIT, TRACKING_LOST, CLEARANCE_BREACH): fly the hold
+                stop = f"{res.event.value}: {res.reason}"
+                hold_until = t + HOLD_JUDGED_S
+            setpoint = res.setpoint
+            accel = res.accel_enu_m_s2 if res.accel_enu_m_s2 is not None else zero
+        v0 = vehicle.velocity_m_s
+        if autopilot is not None:
+            if setpoint is not None:
+                autopilot.command(setpoint)
+            for _ in range(sub):
+                autopilot.step(wind.sample(physics_dt))
+        else:
+            if stop is not None:
+                break  # the constant-speed vehicle cannot hold
+            if isinstance(vehicle, Kinematic):
+                vehicle.step(physics_dt, accel)
+            else:
+                vehicle.command(setpoint)
+                vehicle.step(physics_dt)
+        if phase is State.GUIDING and stop is None:
+            # the manoeuvre flown: the true acceleration, whoever cancels the drag
+            v1 = vehicle.velocity_m_s
+            dv = (v1[0] - v0[0], v1[1] - v0[1], v1[2] - v0[2])
+            effort += (dv[0] * dv[0] + dv[1] * dv[1] + dv[2] * dv[2]) / tick
         t += tick
-    p = vehicle.position_m
-    min_clear = min(min_clear, clearance_m(p[:dim], mission.obstacles))
+    path.append(vehicle.position_m)
+    xyz = np.asarray(path)[:, :dim]
+    min_clear = _min_clearance(xyz, mission.obstacles, dim)
     rec["min_clearance_m"] = min_clear
     rec["effort_m2_s3"] = effort
     rec["path"] = _decimate(path, dim)
     rec["destination_m"] = list(dest)
     rec["obstacle_list"] = [[*o.center_m, o.radius_m] for o in mission.obstacles]
-    if arrived_v is None:
-        rec.update(status="missed", miss_m=miss, flight_time_s=t - (guiding_s or 0.0))
-    else:
+    if stop is None:
+        rec["flight_time_s"] = t - (guiding_s or 0.0)
+    if math.isfinite(miss):
+        rec["miss_m"] = miss
+    if arrived_v is not None:
         h, pch = heading_pitch_rad(arrived_v[:dim])
         fh, fp = heading_pitch_rad(mission.destination.direction)
         rec["heading_error_deg"] = math.degrees(wrap_angle_rad(h - fh))
         rec["pitch_error_deg"] = math.degrees(pch - fp) if dim == 3 else 0.0
-        rec["miss_m"] = miss
-        rec["flight_time_s"] = t - (guiding_s or 0.0)
         reached = miss <= cfg.control.reach_tolerance_m
         rec["status"] = "flown" if reached else "missed"
+    elif stop is not None:
+        rec.update(status="held", reason=stop)
+    else:
+        rec.update(status="missed", reason=f"not arrived within {t_max:.0f} s")
     if min_clear <= 0.0:
         rec["status"] = "unsafe"
     return rec
+
+
+def _min_clearance(xyz: np.ndarray, obstacles, dim: int) -> float:
+    """Least distance of the sampled path to an obstacle surface [m] (negative: inside)."""
+    if not obstacles:
+        return math.inf
+    c = np.array([o.center_m[:dim] for o in obstacles])
+    r = np.array([o.radius_m for o in obstacles])
+    d = np.linalg.norm(xyz[:, None, :] - c[None, :, :], axis=2) - r[None, :]
+    return float(d.min())
 
 
 def _walled(mission) -> bool:
@@ -406,7 +490,7 @@ class _Progress:
         self.bad = 0
 
     def update(self, n: int, rec: dict) -> None:
-        self.bad += rec["status"] in ("unsafe", "refused", "missed")
+        self.bad += rec["status"] != "flown"
         if self.enabled and (n == self.total or n % max(1, self.total // 200) == 0):
             width = 30
             full = width * n // self.total
@@ -424,7 +508,8 @@ class _Progress:
 def summarize(records: Sequence[dict], seconds: float | None = None) -> dict:
     """Counts, distributions and the worst seeds of a campaign."""
     counts = {
-        k: sum(r["status"] == k for r in records) for k in ("flown", "missed", "refused", "unsafe")
+        k: sum(r["status"] == k for r in records)
+        for k in ("flown", "missed", "held", "refused", "unsafe")
     }
     refused_open = [r for r in records if r["status"] == "refused" and not r.get("walled")]
     counts["refused_open"] = len(refused_open)
@@ -492,7 +577,8 @@ def _summary_text(s: dict, opts_text: str) -> str:
     c = s["counts"]
     lines = [
         f"campaign {opts_text}",
-        f"maps {s['maps']}: flown {c['flown']}, missed {c['missed']}, unsafe {c['unsafe']}, "
+        f"maps {s['maps']}: flown {c['flown']}, missed {c['missed']}, held {c['held']}, "
+        f"unsafe {c['unsafe']}, "
         f"refused {c['refused']} ({c['refused_open']} on maps the enclosure check leaves open)",
         f"arrived within 0.5 deg of the heading (and pitch): {s['within_0_5_deg']}/{s['arrived']}",
     ]

@@ -27,7 +27,8 @@ def test_kinematic_campaign_flies_clean_and_writes_its_outputs(tmp_path, capsys)
     s = data["summary"]
     # THEN every map is accounted for, none unsafe, every arrival within 0.5 deg
     c = s["counts"]
-    assert c["flown"] + c["missed"] + c["refused"] + c["unsafe"] == 4 == len(data["flights"])
+    assert c["flown"] + c["missed"] + c["held"] + c["refused"] + c["unsafe"] == 4
+    assert len(data["flights"]) == 4
     assert c["unsafe"] == 0
     assert s["within_0_5_deg"] == s["arrived"] == c["flown"] + c["missed"]
     assert code == (0 if c["refused_open"] == 0 else 1)
@@ -58,10 +59,54 @@ def test_point_mass_with_wind_and_noise_is_judged_on_the_true_state():
     rec = fly_one((opts, 0))
     # THEN it is planned (or refused with a reason) and, when flown, judged: a status, the
     # clearance of the true path, a control effort and a flight time
-    assert rec["status"] in ("flown", "missed", "unsafe", "refused")
-    if rec["status"] != "refused":
+    assert rec["status"] in ("flown", "missed", "held", "unsafe", "refused")
+    if rec["status"] in ("flown", "missed"):
         assert rec["min_clearance_m"] > 0.0 or rec["status"] == "unsafe"
         assert rec["effort_m2_s3"] > 0.0 and rec["flight_time_s"] > 0.0
+    if rec["status"] == "held":
+        assert rec["reason"]
+
+
+@pytest.mark.parametrize("model", ["px4", "ardupilot"])
+def test_the_autopilot_models_fly_the_daemons_reference_setpoints(model):
+    # GIVEN a calm 2D map that has a route / WHEN flown by the PX4-like or ArduPilot-like model
+    # with the daemon's default config (tracking.setpoint_mode reference), from a hover
+    opts = CampaignOptions(MapSpec(dim=2), model, 0.0, 0.0, 0.0, 0.0, 0.0, 30.0)
+    rec = fly_one((opts, 2))
+    # THEN the reference mode was flown, the destination reached, nothing touched, and the
+    # arrival heading is within the daemon's 5 deg completion bound
+    assert rec["setpoint_mode"] == "reference"
+    assert rec["status"] == "flown", rec.get("reason")
+    assert rec["miss_m"] <= 1.0 and rec["min_clearance_m"] > 0.2
+    assert abs(rec["heading_error_deg"]) < 5.0
+    assert rec["effort_m2_s3"] > 0.0
+
+
+def test_px4_like_in_accel_mode_is_held_by_the_speed_up_limit():
+    # GIVEN the PX4-like model (acceleration setpoints are feed-forward, drag uncancelled)
+    # WHEN the campaign flies the acceleration-only setpoint mode with the default config
+    opts = CampaignOptions(MapSpec(dim=2), "px4", 0.0, 0.0, 0.0, 0.0, 0.0, 30.0, None, "accel")
+    rec = fly_one((opts, 0))
+    # THEN, as on real PX4, the speed-up cannot reach the handover speed: the daemon holds and
+    # the flight is counted as held with the daemon's reason, not as flown
+    assert rec["setpoint_mode"] == "accel"
+    assert rec["status"] == "held"
+    assert rec["reason"].startswith("phase_limit: speed-up")
+    assert rec["min_clearance_m"] > 0.0
+
+
+def test_kinematic_flies_accel_by_default_and_reference_under_the_loops():
+    # GIVEN one 3D map / WHEN flown by the kinematic model by default and in reference mode
+    default = fly_one((CampaignOptions(MapSpec(dim=3), "kinematic", 0, 0, 0, 0, 0, 30.0), 1))
+    ref = fly_one(
+        (CampaignOptions(MapSpec(dim=3), "kinematic", 0, 0, 0, 0, 0, 30.0, None, "reference"), 1)
+    )
+    # THEN the default is the paper's loop (acceleration setpoints) and lands the heading
+    # exactly; the reference setpoints are flown through PX4's loops and arrive too
+    assert default["setpoint_mode"] == "accel" and ref["setpoint_mode"] == "reference"
+    assert default["status"] == "flown" and ref["status"] == "flown"
+    assert abs(default["heading_error_deg"]) <= 0.5 and abs(default["pitch_error_deg"]) <= 0.5
+    assert abs(ref["heading_error_deg"]) < 5.0 and ref["miss_m"] <= 1.0
 
 
 def test_process_pool_gives_the_same_flights_as_one_process():
@@ -80,3 +125,6 @@ def test_bad_options_exit_2(capsys):
     assert "--maps" in capsys.readouterr().err
     assert main(["campaign", "--maps", "2", "--wind", "-1"]) == 2
     assert main(["campaign", "--maps", "2", "--radius", "3", "1"]) == 2
+    with pytest.raises(SystemExit) as exc:
+        main(["campaign", "--maps", "2", "--setpoint-mode", "pva"])
+    assert exc.value.code == 2
