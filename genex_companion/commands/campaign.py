@@ -138,6 +138,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--config", metavar="FILE",
                         help="daemon config to fly with (default: the built-in defaults)")
     parser.add_argument("--workers", type=int, default=0, help="processes (default: all cores)")
+    parser.add_argument(
+        "--ray",
+        nargs="?",
+        const="auto",
+        metavar="ADDRESS",
+        help="fly on an existing Ray cluster (its address, host:port or ray://host:port; "
+        "default: auto, the one this machine belongs to); needs the ray extra",
+    )
     parser.add_argument("--json", metavar="FILE", help="write the summary and flights as JSON")
     parser.add_argument("--plot", metavar="PNG", help="write histograms and the worst flights")
     parser.add_argument("--worst", metavar="DIR", help="write the worst maps as mission files")
@@ -459,28 +467,145 @@ def _decimate(path: list, dim: int) -> list:
     return [[round(x, 3) for x in p[:dim]] for p in kept]
 
 
+class CampaignError(Exception):
+    """The campaign cannot run where it was asked to (the message says why, one line)."""
+
+
+def fly_guarded(task: tuple[CampaignOptions, int]) -> dict:
+    """fly_one, with a failure of the code recorded as an `error` flight instead of ending the
+    campaign (it is counted and exits 1)."""
+    try:
+        return fly_one(task)
+    except Exception as exc:  # a bug on one map must not lose the other flights
+        opts, seed = task
+        return {"seed": seed, "dim": opts.spec.dim, "model": opts.model, "status": "error",
+                "reason": f"{type(exc).__name__}: {exc}"}  # fmt: skip
+
+
+# Each worker process holds the campaign's options once (sent at the pool's start, inherited
+# with fork); a task is then two integers.
+_WORKER_OPTIONS: list[CampaignOptions] = []
+
+
+def _init_worker(options: list[CampaignOptions]) -> None:
+    _WORKER_OPTIONS[:] = options
+
+
+def _fly_indexed(task: tuple[int, int]) -> dict:
+    return fly_guarded((_WORKER_OPTIONS[task[0]], task[1]))
+
+
+def _fly_batch(options: list[CampaignOptions], batch: list[tuple[int, int]]) -> list[dict]:
+    """A Ray task: several flights (fewer round trips to the scheduler)."""
+    return [fly_guarded((options[i], seed)) for i, seed in batch]
+
+
+def _warm_imports() -> None:
+    """Import what a flight needs once, before the workers fork (they inherit it)."""
+    import genex_companion.commands.campaign_vehicles
+    import genex_companion.core.response
+    import genex_companion.runtime.control
+    import genex_companion.runtime.flightplan  # noqa: F401
+
+
 def run_campaign(
-    tasks: Sequence[tuple[CampaignOptions, int]], workers: int, progress: bool
+    tasks: Sequence[tuple[CampaignOptions, int]],
+    workers: int,
+    progress: bool,
+    ray_address: str | None = None,
 ) -> list[dict]:
-    """Fly every task, on `workers` processes (1: here), with a progress bar on stderr."""
+    """Fly every task, on `workers` processes (1: here) or on the Ray cluster at
+    `ray_address` ("auto": the one this machine belongs to), with a progress bar on stderr.
+    Raises CampaignError when Ray is not installed or the cluster cannot be reached."""
+    options: list[CampaignOptions] = []
+    work: list[tuple[int, int]] = []
+    for opts, seed in tasks:
+        if opts not in options:
+            options.append(opts)
+        work.append((options.index(opts), seed))
     out: list[dict] = []
     start = time.perf_counter()
     bar = _Progress(len(tasks), progress)
-    if workers <= 1:
-        for task in tasks:
-            out.append(fly_one(task))
+    if ray_address is not None:
+        for rec in _run_on_ray(options, work, ray_address):
+            out.append(rec)
+            bar.update(len(out), rec)
+    elif workers <= 1:
+        for i, seed in work:
+            out.append(fly_guarded((options[i], seed)))
             bar.update(len(out), out[-1])
     else:
         import multiprocessing
 
+        _warm_imports()
         ctx = multiprocessing.get_context("spawn" if sys.platform == "darwin" else "fork")
-        with ctx.Pool(workers) as pool:
-            for rec in pool.imap_unordered(fly_one, tasks, chunksize=2):
+        chunk = max(1, min(8, len(work) // (4 * workers)))
+        with ctx.Pool(workers, initializer=_init_worker, initargs=(options,)) as pool:
+            for rec in pool.imap_unordered(_fly_indexed, work, chunksize=chunk):
                 out.append(rec)
                 bar.update(len(out), rec)
     bar.done(time.perf_counter() - start)
     out.sort(key=lambda r: (r["dim"], r["seed"]))
     return out
+
+
+def _check_reachable(address: str, timeout_s: float = 5.0) -> None:
+    """A host:port (or ray://host:port) address must accept a TCP connection: ray.init waits
+    for an absent cluster without end."""
+    if address in ("auto", "local"):
+        return
+    import socket
+
+    hostport = address.split("://", 1)[-1]
+    host, _, port = hostport.rpartition(":")
+    if not host or not port.isdigit():
+        raise CampaignError(f"--ray {address}: expected auto, HOST:PORT or ray://HOST:PORT")
+    try:
+        socket.create_connection((host.strip("[]"), int(port)), timeout=timeout_s).close()
+    except OSError as exc:
+        raise CampaignError(f"--ray {address}: no Ray cluster answers there ({exc})") from None
+
+
+# Flights per Ray task.
+RAY_BATCH = 8
+
+
+def _run_on_ray(options: list[CampaignOptions], work: list[tuple[int, int]], address: str):
+    """Yield the records of `work` flown as Ray tasks on the cluster at `address`."""
+    try:
+        import ray
+    except ImportError:
+        raise CampaignError(
+            "--ray needs Ray: pip install 'genex-companion[ray]'"
+        ) from None
+    started = False
+    if not ray.is_initialized():
+        _check_reachable(address)
+        try:
+            ray.init(address=address, log_to_driver=False, configure_logging=False)
+        except Exception as exc:  # ConnectionError, a version mismatch, a bad address...
+            raise CampaignError(f"--ray {address}: cannot join the cluster: {exc}") from None
+        started = True
+    try:
+        remote = ray.remote(_fly_batch)
+        shared = ray.put(options)
+        pending = [
+            remote.remote(shared, work[k : k + RAY_BATCH]) for k in range(0, len(work), RAY_BATCH)
+        ]
+        while pending:
+            done, pending = ray.wait(pending, num_returns=1)
+            try:
+                batch = ray.get(done[0])
+            except Exception as exc:  # a worker that cannot import or run the campaign
+                first = str(exc).strip().splitlines()
+                raise CampaignError(
+                    f"--ray {address}: a flight task failed on the cluster (is genex-companion "
+                    f"installed on its nodes?): {first[-1] if first else type(exc).__name__}"
+                ) from None
+            yield from batch
+    finally:
+        if started:
+            ray.shutdown()
 
 
 class _Progress:
@@ -509,7 +634,7 @@ def summarize(records: Sequence[dict], seconds: float | None = None) -> dict:
     """Counts, distributions and the worst seeds of a campaign."""
     counts = {
         k: sum(r["status"] == k for r in records)
-        for k in ("flown", "missed", "held", "refused", "unsafe")
+        for k in ("flown", "missed", "held", "refused", "unsafe", "error")
     }
     refused_open = [r for r in records if r["status"] == "refused" and not r.get("walled")]
     counts["refused_open"] = len(refused_open)
@@ -578,8 +703,8 @@ def _summary_text(s: dict, opts_text: str) -> str:
     lines = [
         f"campaign {opts_text}",
         f"maps {s['maps']}: flown {c['flown']}, missed {c['missed']}, held {c['held']}, "
-        f"unsafe {c['unsafe']}, "
-        f"refused {c['refused']} ({c['refused_open']} on maps the enclosure check leaves open)",
+        f"unsafe {c['unsafe']}, refused {c['refused']} ({c['refused_open']} on maps the "
+        f"enclosure check leaves open)" + (f", errors {c['error']}" if c["error"] else ""),
         f"arrived within 0.5 deg of the heading (and pitch): {s['within_0_5_deg']}/{s['arrived']}",
     ]
     for key, d in s["distributions"].items():
@@ -653,7 +778,11 @@ def run(args: argparse.Namespace) -> int:
         tasks += [(opts_by_dim[d], args.first_seed + k) for k in range(count)]
     workers = args.workers or os.cpu_count() or 1
     t0 = time.perf_counter()
-    records = run_campaign(tasks, workers, not args.no_progress)
+    try:
+        records = run_campaign(tasks, workers, not args.no_progress, args.ray)
+    except CampaignError as exc:
+        print(f"{PROG}: {exc}", file=sys.stderr)
+        return 1
     summary = summarize(records, time.perf_counter() - t0)
     opts_text = (
         f"model {args.model}, {args.dim}D, wind {args.wind:g} m/s gusts {args.gust:g}, "
@@ -681,7 +810,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"{PROG}: cannot write output: {exc}", file=sys.stderr)
         return 1
     c = summary["counts"]
-    return 0 if c["unsafe"] == 0 and c["refused_open"] == 0 else 1
+    return 0 if c["unsafe"] == 0 and c["refused_open"] == 0 and c["error"] == 0 else 1
 
 
 def _split(total: int, parts: int) -> list[int]:
