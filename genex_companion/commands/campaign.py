@@ -293,7 +293,8 @@ def fly_one(task: tuple[CampaignOptions, int]) -> dict:
             plan_s=time.perf_counter() - t0,
         )
         return rec
-    rec["plan_s"] = time.perf_counter() - t0
+    t1 = time.perf_counter()
+    rec["plan_s"] = t1 - t0
     rec["waypoints"] = len(plan.waypoints)
     rec["cruise_speed_m_s"] = plan.cruise_speed_m_s
     ctrl = FlightController(mission, plan, cfg)
@@ -404,6 +405,7 @@ def fly_one(task: tuple[CampaignOptions, int]) -> dict:
             effort += (dv[0] * dv[0] + dv[1] * dv[1] + dv[2] * dv[2]) / tick
         t += tick
     path.append(vehicle.position_m)
+    rec["fly_s"] = time.perf_counter() - t1
     xyz = np.asarray(path)[:, :dim]
     min_clear = _min_clearance(xyz, mission.obstacles, dim)
     rec["min_clearance_m"] = min_clear
@@ -784,8 +786,11 @@ def run(args: argparse.Namespace) -> int:
         print(f"{PROG}: {exc}", file=sys.stderr)
         return 1
     summary = summarize(records, time.perf_counter() - t0)
+    modes = sorted({r["setpoint_mode"] for r in records if "setpoint_mode" in r})
+    dim_text = "2D+3D" if args.dim == "both" else f"{args.dim}D"
     opts_text = (
-        f"model {args.model}, {args.dim}D, wind {args.wind:g} m/s gusts {args.gust:g}, "
+        f"model {args.model}, {'/'.join(modes) or '-'} setpoints, {dim_text}, "
+        f"wind {args.wind:g} m/s toward {args.wind_dir:g} deg, gusts {args.gust:g}, "
         f"noise {args.position_noise:g} m / {args.velocity_noise:g} m/s"
     )
     summary["options"] = opts_text
@@ -834,7 +839,7 @@ def plot_campaign(records: Iterable[dict], summary: dict, path: str) -> None:
         ("pitch_error_deg", "|pitch error| [deg]"),
         ("miss_m", "miss [m]"),
         ("min_clearance_m", "min clearance [m]"),
-        ("effort_m2_s3", "∫|u|² dt [m²/s³]"),
+        ("effort_m2_s3", "∫|a|² dt, true acceleration [m²/s³]"),
         ("flight_time_s", "flight time [s]"),
     ]
     fig, axes = plt.subplots(3, 4, figsize=(16, 11))
@@ -857,7 +862,7 @@ def plot_campaign(records: Iterable[dict], summary: dict, path: str) -> None:
         0.0,
         0.9,
         f"{summary['options']}\nmaps {summary['maps']}: flown {c['flown']}, "
-        f"missed {c['missed']}\nunsafe {c['unsafe']}, refused {c['refused']} "
+        f"missed {c['missed']}, held {c['held']}\nunsafe {c['unsafe']}, refused {c['refused']} "
         f"({c['refused_open']} open)\nwithin 0.5°: {summary['within_0_5_deg']}/"
         f"{summary['arrived']}",
         va="top",

@@ -116,8 +116,9 @@ def test_process_pool_gives_the_same_flights_as_one_process():
     pooled = run_campaign(tasks, workers=2, progress=False)
     here = run_campaign(tasks, workers=1, progress=False)
     # THEN the records are the same (seeded maps and noise, deterministic flights)
-    strip = [{k: v for k, v in r.items() if k != "plan_s"} for r in pooled]
-    assert strip == [{k: v for k, v in r.items() if k != "plan_s"} for r in here]
+    clocks = ("plan_s", "fly_s")
+    strip = [{k: v for k, v in r.items() if k not in clocks} for r in pooled]
+    assert strip == [{k: v for k, v in r.items() if k not in clocks} for r in here]
 
 
 def test_bad_options_exit_2(capsys):

@@ -7,6 +7,7 @@ process group and removes it after.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import shutil
@@ -40,11 +41,12 @@ def ray_head(tmp_path_factory):
     # Ray's session directory holds unix sockets, whose paths must stay under 107 bytes
     temp = Path("/tmp") / f"genex-ray-{os.getpid()}"
     log = tmp_path_factory.mktemp("ray") / "head.log"
+    cmd = [str(RAY), "start", "--head", f"--port={port}", "--node-ip-address=127.0.0.1",
+           "--num-cpus=2", "--include-dashboard=false", "--disable-usage-stats",
+           f"--temp-dir={temp}", "--block"]  # fmt: skip
     with log.open("wb") as out:
         proc = subprocess.Popen(
-            [str(RAY), "start", "--head", f"--port={port}", "--node-ip-address=127.0.0.1",
-             "--num-cpus=2", "--include-dashboard=false", "--disable-usage-stats",
-             f"--temp-dir={temp}", "--block"],  # fmt: skip
+            cmd,
             stdout=out,
             stderr=subprocess.STDOUT,
             start_new_session=True,
@@ -67,10 +69,8 @@ def ray_head(tmp_path_factory):
                 time.sleep(1.0)  # its children leave with it
             except subprocess.TimeoutExpired:
                 continue
-        try:
+        with contextlib.suppress(ProcessLookupError):
             os.killpg(proc.pid, signal.SIGKILL)  # raylet and gcs ignore SIGTERM for a while
-        except ProcessLookupError:
-            pass
         shutil.rmtree(temp, ignore_errors=True)
 
 
@@ -88,9 +88,9 @@ def test_campaign_on_a_ray_cluster_gives_the_flights_of_one_process(ray_head, tm
         for d in (2, 3)
     }
     here = run_campaign([(opts[2], 0), (opts[2], 1), (opts[3], 0), (opts[3], 1)], 1, False)
-    drop = ("plan_s", "path", "obstacle_list")
+    drop = ("plan_s", "fly_s", "path", "obstacle_list")
     assert [{k: v for k, v in r.items() if k not in drop} for r in here] == [
-        {k: v for k, v in r.items() if k != "plan_s"} for r in flights
+        {k: v for k, v in r.items() if k not in drop} for r in flights
     ]
     c = json.loads(js.read_text())["summary"]["counts"]
     assert code == (0 if c["unsafe"] == 0 and c["refused_open"] == 0 else 1)
