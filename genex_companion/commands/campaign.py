@@ -29,6 +29,7 @@ import json
 import math
 import os
 import sys
+import textwrap
 import time
 from collections.abc import Iterable, Sequence
 from pathlib import Path
@@ -860,8 +861,8 @@ def plot_campaign(records: Iterable[dict], summary: dict, path: str) -> None:
     flat[6].axis("off")
     flat[6].text(
         0.0,
-        0.9,
-        f"{summary['options']}\nmaps {summary['maps']}: flown {c['flown']}, "
+        0.95,
+        f"{textwrap.fill(summary['options'], 46)}\nmaps {summary['maps']}: flown {c['flown']}, "
         f"missed {c['missed']}, held {c['held']}\nunsafe {c['unsafe']}, refused {c['refused']} "
         f"({c['refused_open']} open)\nwithin 0.5°: {summary['within_0_5_deg']}/"
         f"{summary['arrived']}",
@@ -870,15 +871,17 @@ def plot_campaign(records: Iterable[dict], summary: dict, path: str) -> None:
     )
     flat[7].axis("off")
     flown = [r for r in records if "path" in r]
+    bad = sorted((r for r in flown if r["status"] != "flown"), key=lambda r: r["min_clearance_m"])
     by_heading = sorted(flown, key=lambda r: -abs(r.get("heading_error_deg", 0.0)))[:3]
     by_clear = sorted(flown, key=lambda r: r["min_clearance_m"])[:2]
-    for ax, r in zip(flat[8:], (*by_heading, *by_clear)[:4], strict=False):
+    drawn = list({(r["dim"], r["seed"]): r for r in (*bad, *by_heading, *by_clear)}.values())
+    for ax, r in zip(flat[8:], drawn[:4], strict=False):
         for *c_xy, rad in r["obstacle_list"]:
             ax.add_patch(plt.Circle((c_xy[0], c_xy[1]), rad, color="0.6", alpha=0.6))
         xy = np.array(r["path"])
         ax.plot(xy[:, 0], xy[:, 1], "-", color="tab:red", lw=1.2)
         ax.plot(*r["destination_m"][:2], "k*", ms=10)
-        ax.set_aspect("equal", adjustable="datalim")
+        ax.set_aspect("equal", adjustable="box")
         he = r.get("heading_error_deg", math.nan)
         ax.set_title(
             f"{r['dim']}D seed {r['seed']}: {r['status']}, heading err {he:.2f}°,\n"
