@@ -540,11 +540,15 @@ def run_campaign(
     else:
         import multiprocessing
 
+        # The first map is flown here before the workers fork: every lazy import, compiled
+        # kernel and cache a flight touches is then loaded once and inherited.
         _warm_imports()
+        out.append(fly_guarded((options[work[0][0]], work[0][1])))
+        bar.update(len(out), out[-1])
         ctx = multiprocessing.get_context("spawn" if sys.platform == "darwin" else "fork")
-        chunk = max(1, min(8, len(work) // (4 * workers)))
         with ctx.Pool(workers, initializer=_init_worker, initargs=(options,)) as pool:
-            for rec in pool.imap_unordered(_fly_indexed, work, chunksize=chunk):
+            # one map per task: flights differ by 10x in cost, and a task is two integers
+            for rec in pool.imap_unordered(_fly_indexed, work[1:], chunksize=1):
                 out.append(rec)
                 bar.update(len(out), rec)
     bar.done(time.perf_counter() - start)
