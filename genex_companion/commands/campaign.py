@@ -78,7 +78,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--setpoint-mode",
         choices=("reference", "accel"),
-        help="tracking.setpoint_mode to fly (default: the config's, `reference`)",
+        help="tracking.setpoint_mode to fly (default: the config's, `reference`; with the "
+        "kinematic model `accel`, the paper's loop)",
     )
     parser.add_argument("--obstacles", type=int, nargs=2, metavar=("MIN", "MAX"), default=(3, 8))
     parser.add_argument(
