@@ -364,6 +364,7 @@ def fly_one(task: tuple[CampaignOptions, int]) -> dict:
     accel = zero
     while t < min(t_max, hold_until):
         p, v = vehicle.position_m, vehicle.velocity_m_s
+        v0 = v  # the true velocity (the controller may see a noisy one)
         path.append(p)
         if stop is None and ctrl.record.waypoint_index >= last_wp:
             miss = min(miss, segment_distance_m(dest, prev[:dim], p[:dim]))
@@ -386,7 +387,6 @@ def fly_one(task: tuple[CampaignOptions, int]) -> dict:
                 hold_until = t + HOLD_JUDGED_S
             setpoint = res.setpoint
             accel = res.accel_enu_m_s2 if res.accel_enu_m_s2 is not None else zero
-        v0 = vehicle.velocity_m_s
         if autopilot is not None:
             if setpoint is not None:
                 autopilot.command(setpoint)
