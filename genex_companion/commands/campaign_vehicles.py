@@ -16,6 +16,9 @@ built-in vehicle moves the campaign with it.
   limited acceleration targets, over the closed-loop multirotor (`genex_sitl.dynamics.
   Multirotor`: drag learned and cancelled after 0.1 s, ANGLE_MAX, tilt-rate limit).
 
+`KinematicUnderLoops` puts the paper's constant-speed vehicle under PX4's loops, for flying the
+reference setpoints on the kinematic model (`--model kinematic --setpoint-mode reference`).
+
 This mirrors `genex_sitl.setpoints.Setpoints._setpoint_demand` and `genex_sitl.modes.Modes.
 _physics` for the setpoint controller; tests/core/test_response.py flies both on one setpoint
 stream and checks that they agree. Math frame outside (x east, y north, z up), NED inside.
