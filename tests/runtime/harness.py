@@ -65,6 +65,7 @@ class Relay(threading.Thread):
         self.drop_position = False
         self.dropped = 0
         self.last_position: bytes | None = None
+        self.daemon_heard = threading.Event()  # a datagram came from the daemon: it is up
         self._halt = threading.Event()
         self._lock = threading.Lock()
 
@@ -85,9 +86,11 @@ class Relay(threading.Thread):
                             self.dropped += 1
                             continue
                     self._to_daemon(data)
-                elif self.vehicle_addr is not None:
-                    with contextlib.suppress(OSError):
-                        self.vehicle_side.sendto(data, self.vehicle_addr)
+                else:
+                    self.daemon_heard.set()
+                    if self.vehicle_addr is not None:
+                        with contextlib.suppress(OSError):
+                            self.vehicle_side.sendto(data, self.vehicle_addr)
 
     def _to_daemon(self, data: bytes) -> None:
         with self._lock, contextlib.suppress(OSError):

@@ -241,7 +241,9 @@ def test_a_forged_far_future_signed_frame_does_not_block_the_genuine_link(flight
     f.start_daemon(extra=_signed_config(f))
     relay = f.relay
     assert relay is not None
-    assert wait_for(lambda: relay.vehicle_addr is not None, 10.0)
+    # (both sides up: the daemon answered the vehicle through the relay, so its socket is
+    # open and every forged frame from now on reaches it)
+    assert wait_for(lambda: relay.vehicle_addr is not None and relay.daemon_heard.is_set(), 30.0)
     # WHEN frames signed with a wrong key and stamped ten years ahead arrive, from the
     # autopilot's own address at the daemon (as the vehicle, system 1/1, link id 0) and at
     # the vehicle as the daemon (1/191, link id 0): once before the flight, then every 0.5 s
@@ -274,7 +276,7 @@ def test_a_forged_far_future_signed_frame_does_not_block_the_genuine_link(flight
     finally:
         forger.stop()
     # (the forged force-disarm at the vehicle would have ended the flight had it been obeyed)
-    # (minus the rounds sent before the daemon's socket was open, or while it was exiting)
+    # (minus the rounds sent while it was exiting)
     assert f.summary()["codec"]["rx_bad_signature"] >= 2 * (forger.count - 2)
     assert f.summary()["codec"]["rx_replayed"] == 0
 
@@ -305,6 +307,17 @@ class SignedGcs:
                     return int(m.result)
         return None
 
+    def wait_until_answered(self, timeout_s: float = 30.0) -> bool:
+        """Ask REQUEST_AUTOPILOT_CAPABILITIES (a command nothing below sends) until the vehicle
+        answers: its links are open, however long its start-up takes on a loaded machine."""
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            self.send_raw(self.codec.encode(self.codec.command_long_encode(1, 1, 520, 0, 1,
+                                                                           *(0,) * 6)))  # fmt: skip
+            if self.ack(520, 0.5) is not None:
+                return True
+        return False
+
     def close(self) -> None:
         self.sock.close()
 
@@ -320,7 +333,8 @@ def test_a_signed_arm_replayed_from_a_new_port_is_refused_by_the_vehicle(tmp_pat
         procs.start("sitl", args, stdout=log, stderr=subprocess.STDOUT)
         codec = MavCodec(255, 190, signing_key=KEY)
         gcs = SignedGcs(p1, codec)
-        time.sleep(2.0)  # the position estimate is ready after 1 s
+        assert gcs.wait_until_answered()
+        time.sleep(1.0)  # the position estimate is ready 1 s after boot (before it answered)
         nan = (math.nan,) * 5
         arm = codec.encode(codec.command_long_encode(1, 1, 400, 0, 1, 0, *nan))
         gcs.send_raw(arm)
@@ -361,7 +375,7 @@ def test_junk_from_a_port_does_not_swallow_that_ports_next_command_at_the_vehicl
         codec = MavCodec(255, 190)
         gcs = SignedGcs(port, codec)
         gcs.rx = MavCodec(255, 190, datagrams=True)
-        time.sleep(1.5)
+        assert gcs.wait_until_answered()
         answered = 0
         for k in range(20):
             # WHEN every command comes right after a datagram holding half a frame (the case
