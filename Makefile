@@ -9,10 +9,12 @@ STAMP := $(VENV)/.installed-stamp
 
 .PHONY: demo test lint bench clean
 
+# Python >= 3.11's own pip installs the editable project (PEP 660): no pip upgrade (a download).
+# --no-compile: Python compiles a module the first time it is imported, so the hundreds of
+# modules never imported (scipy's, matplotlib's) cost nothing (half the install's CPU time).
 $(STAMP): pyproject.toml
 	python3 -m venv $(VENV)
-	$(VENV)/bin/pip install --quiet --upgrade pip
-	$(VENV)/bin/pip install --quiet -e '.[test]'
+	$(VENV)/bin/pip install --quiet --no-compile -e '.[test]'
 	touch $(STAMP)
 
 # The daemon flies the default mission against the built-in vehicle (two processes over
