@@ -86,6 +86,9 @@ def test_six_junk_bytes_every_10_ms_and_half_frames_do_not_end_a_px4_flight(flig
     f.start_daemon()
     relay = f.relay
     assert relay is not None
+    # (both sides up, before the flight: the daemon's socket is open, so every datagram from
+    # now on reaches it)
+    assert wait_for(lambda: relay.vehicle_addr is not None and relay.daemon_heard.is_set(), 30.0)
     # WHEN, from the vehicle's own address, six bytes (a truncated MAVLink 1 header) arrive
     # every 10 ms and half a LOCAL_POSITION_NED frame every 20 ms, for the whole flight
     v1_header = bytes([0xFE, 0x1C, 0x00, 0x01, 0x01, 0x20])
