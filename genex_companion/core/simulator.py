@@ -298,6 +298,14 @@ def min_clearance_along(path_m: np.ndarray, obstacles: Sequence[Obstacle]) -> fl
     return float(np.min(clearance_along(path_m, obstacles)))
 
 
+def scaled_speed_m_s(speed_m_s: float, peak_m_s2: float, limit_m_s2: float) -> float:
+    """The speed [m/s] at which a fly-out that peaked at peak_m_s2 at speed_m_s peaks at
+    limit_m_s2 (the unsaturated command scales with V²); inf when nothing is commanded."""
+    if not peak_m_s2 > 0.0:
+        return math.inf
+    return speed_m_s * math.sqrt(limit_m_s2 / peak_m_s2)
+
+
 def speed_for_accel_limit(
     start_position_m: Sequence[float],
     start_velocity_m_s: Sequence[float],
@@ -340,7 +348,7 @@ def speed_for_accel_limit(
             best_fit = max(best_fit, speed)
         if peak <= 0.0:
             return math.inf
-        nxt = speed * math.sqrt(limit / peak)
+        nxt = scaled_speed_m_s(speed, peak, limit)
         if abs(nxt - speed) <= 1e-3 * speed and best_fit > 0.0:
             break
         speed = nxt

@@ -24,7 +24,7 @@ from genex_companion.core.geometry import Obstacle, clearance_m
 from genex_companion.core.guidance import GuidanceParams, Waypoint
 from genex_companion.core.planner import NoRouteError, plan_route
 from genex_companion.core.reference import ReferencePath, build_reference
-from genex_companion.core.simulator import fly
+from genex_companion.core.simulator import fly, scaled_speed_m_s
 from genex_companion.mission import Mission
 from genex_companion.runtime.config import CompanionConfig
 
@@ -186,7 +186,7 @@ def prepare_flight(
         # budget at V sqrt(budget / peak). It is flown at the pre-flight check's 2 cm step, so
         # the flight of the last pass, at the speed flown, is that check.
         check = _fly_check(handover, speed, d, waypoints, mission.obstacles, unsat)
-        fitted = _fitted_speed(speed, check.peak_accel_m_s2, budget)
+        fitted = scaled_speed_m_s(speed, check.peak_accel_m_s2, budget)
         if speed <= fitted * FIT_TOLERANCE:
             if it:
                 break
@@ -206,7 +206,7 @@ def prepare_flight(
         # and once more lower if that still does not fit
         for _ in range(2):
             check = _fly_check(handover, speed, d, waypoints, mission.obstacles, unsat)
-            fitted = _fitted_speed(speed, check.peak_accel_m_s2, budget)
+            fitted = scaled_speed_m_s(speed, check.peak_accel_m_s2, budget)
             if speed <= fitted * FIT_TOLERANCE:
                 break
             speed = fitted * FIT_AIM
@@ -291,14 +291,6 @@ def _fly_check(handover, speed, direction, waypoints, obstacles, unsat):
     """The pre-flight fly-out: the route at `speed` [m/s], unsaturated, at 2 cm steps."""
     return fly(handover, tuple(speed * u for u in direction), waypoints, obstacles, unsat,
                dt_s=0.02 / max(speed, 1.0))  # fmt: skip
-
-
-def _fitted_speed(speed: float, peak_m_s2: float, budget_m_s2: float) -> float:
-    """The speed [m/s] at which a fly-out that peaked at peak_m_s2 at `speed` peaks at the
-    budget (command ∝ V²); inf when nothing is commanded."""
-    if not peak_m_s2 > 0.0:
-        return math.inf
-    return speed * math.sqrt(budget_m_s2 / peak_m_s2)
 
 
 def _check_line(a: Sequence[float], b: Sequence[float], mission: Mission, margin: float) -> None:
