@@ -362,15 +362,16 @@ def fly_one(task: tuple[CampaignOptions, int]) -> dict:
     prev = vehicle.position_m
     sp, sv = opts.position_noise_m, opts.velocity_noise_m_s
     accel = zero
+    v1 = vehicle.velocity_m_s
     while t < min(t_max, hold_until):
-        p, v = vehicle.position_m, vehicle.velocity_m_s
+        p, v = vehicle.position_m, v1
         v0 = v  # the true velocity (the controller may see a noisy one)
         path.append(p)
         if stop is None and ctrl.record.waypoint_index >= last_wp:
             miss = min(miss, segment_distance_m(dest, prev[:dim], p[:dim]))
         prev = p
         if sp or sv:
-            n = rng.standard_normal(6)
+            n = rng.standard_normal(6).tolist()  # floats: numpy scalars are slow in the loop
             p = (p[0] + sp * n[0], p[1] + sp * n[1], p[2] + sp * n[2])
             v = (v[0] + sv * n[3], v[1] + sv * n[4], v[2] + sv * n[5])
         if stop is None:
@@ -400,9 +401,9 @@ def fly_one(task: tuple[CampaignOptions, int]) -> dict:
             else:
                 vehicle.command(setpoint)
                 vehicle.step(physics_dt)
+        v1 = vehicle.velocity_m_s
         if phase is State.GUIDING and stop is None:
             # the manoeuvre flown: the true acceleration, whoever cancels the drag
-            v1 = vehicle.velocity_m_s
             dv = (v1[0] - v0[0], v1[1] - v0[1], v1[2] - v0[2])
             effort += (dv[0] * dv[0] + dv[1] * dv[1] + dv[2] * dv[2]) / tick
         t += tick

@@ -126,15 +126,20 @@ class FlightMonitor:
         one, an extrapolated state, is not used for the achieved acceleration). check_path:
         hold the vehicle to the planned path (off while taking off and braking)."""
         lim, d = self.limits, self.dim
-        p = tuple(map(float, position_m[:d]))
-        v = tuple(map(float, velocity_m_s[:d]))
+        if d == 2:
+            p = (float(position_m[0]), float(position_m[1]))
+            v = (float(velocity_m_s[0]), float(velocity_m_s[1]))
+        else:
+            p = (float(position_m[0]), float(position_m[1]), float(position_m[2]))
+            v = (float(velocity_m_s[0]), float(velocity_m_s[1]), float(velocity_m_s[2]))
         if sample_time_s is not None and sample_time_s != self._last_sample_s:
             self._last_sample_s = sample_time_s
             self._achieved(sample_time_s, v)
         trip: Trip | None = None
         a = tuple(accel_cmd_m_s2[:d]) if accel_cmd_m_s2 is not None else (0.0,) * d
         h = lim.horizon_s
-        reach = math.hypot(*v) * h + 0.5 * math.hypot(*a) * h * h
+        speed = math.hypot(*v)
+        reach = speed * h + 0.5 * math.hypot(*a) * h * h
         self._near(p, reach)
         clear, k = self._clearance(p)
         self.clearance_m = clear
@@ -155,9 +160,8 @@ class FlightMonitor:
         if trip is None and pred < lim.min_predicted_clearance_m:
             trip = Trip(CLEARANCE, f"clearance predicted {tau:.2f} s ahead is {pred:.2f} m from "
                         f"obstacle {kp} (bound {lim.min_predicted_clearance_m:g} m) at "
-                        f"{math.hypot(*v):.2f} m/s", t_s)  # fmt: skip
+                        f"{speed:.2f} m/s", t_s)  # fmt: skip
         if check_path and self.path is not None:
-            speed = math.hypot(*v)
             pr = self.path.project(p, self.s_m, 1.0, 1.0 + 2.0 * speed)
             self.s_m, self.path_distance_m = pr.s_m, pr.distance_m
             self.max_path_distance_m = max(self.max_path_distance_m, pr.distance_m)

@@ -17,11 +17,13 @@ The curve, in the mission's math frame (x east, y north, z up; 2 or 3 components
 from __future__ import annotations
 
 import math
-from bisect import bisect_left, bisect_right
+from bisect import bisect_right
 from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+
+from genex_companion.core.kernel import _jit
 
 
 @dataclass(frozen=True, slots=True)
@@ -72,11 +74,12 @@ class ReferencePath:
         self.s_handover_m = s_handover_m
         self.s_destination_m = s_destination_m
         self.dim = position_m.shape[1]
-        self._s = [float(x) for x in s_m]
-        self._p = [tuple(map(float, r)) for r in position_m]
-        self._t = [tuple(map(float, r)) for r in tangent]
-        self._c = [tuple(map(float, r)) for r in curvature_1_m]
-        self._w = [int(x) for x in waypoint_index]
+        # tolist: the same values as Python floats and ints, converted in C
+        self._s = np.asarray(s_m, dtype=float).tolist()
+        self._p = [tuple(r) for r in np.asarray(position_m, dtype=float).tolist()]
+        self._t = [tuple(r) for r in np.asarray(tangent, dtype=float).tolist()]
+        self._c = [tuple(r) for r in np.asarray(curvature_1_m, dtype=float).tolist()]
+        self._w = np.asarray(waypoint_index).astype(int).tolist()
         # 3D copies (z = 0 for a 2D path) and the polyline's cumulative chord length: a vertex
         # k is never further than chord[k] - chord[j] from vertex j, which bounds the search
         pad = (0.0,) * (3 - self.dim)
@@ -85,6 +88,10 @@ class ReferencePath:
         for a, b in zip(self._xyz, self._xyz[1:], strict=False):
             chord.append(chord[-1] + math.dist(a, b))
         self._chord = chord
+        # the same, as the contiguous arrays the compiled projection reads
+        self._s_arr = np.ascontiguousarray(self._s, dtype=float)
+        self._xyz_arr = np.ascontiguousarray(self._xyz, dtype=float).reshape(len(self._s), 3)
+        self._chord_arr = np.ascontiguousarray(chord, dtype=float)
 
     @property
     def s_end_m(self) -> float:
@@ -169,42 +176,13 @@ class ReferencePath:
         is beyond the best distance so far is skipped (searched from the last foot point, a
         step costs a few segments, not the window's hundred).
         """
-        S, P, chord = self._s, self._xyz, self._chord
-        px, py = float(position_m[0]), float(position_m[1])
-        pz = float(position_m[2]) if self.dim == 3 else 0.0
-        lo = bisect_left(S, s_hint_m - back_m) - 1
-        hi = bisect_right(S, s_hint_m + ahead_m) + 1
-        lo, hi = max(lo, 0), min(hi, len(S) - 1)
-        if hi <= lo:
-            lo, hi = max(0, hi - 1), max(hi, 1)
-
-        def segment(k: int) -> tuple[float, float]:
-            ax, ay, az = P[k]
-            bx, by, bz = P[k + 1]
-            abx, aby, abz = bx - ax, by - ay, bz - az
-            den = abx * abx + aby * aby + abz * abz
-            w = ((px - ax) * abx + (py - ay) * aby + (pz - az) * abz) / (den if den > 0 else 1.0)
-            w = 0.0 if w < 0.0 else (1.0 if w > 1.0 else w)
-            dx, dy, dz = ax + w * abx - px, ay + w * aby - py, az + w * abz - pz
-            return math.sqrt(dx * dx + dy * dy + dz * dz), w
-
-        k0 = min(max(bisect_right(S, s_hint_m) - 1, lo), hi - 1)
-        best, bw = segment(k0)
-        bk = k0
-        k = lo
-        while k < hi:
-            ax, ay, az = P[k]
-            dv = math.sqrt((px - ax) ** 2 + (py - ay) ** 2 + (pz - az) ** 2)
-            # segments i >= k with chord[i + 1] < chord[k] + dv - best are all further than best
-            skip_to = bisect_left(chord, chord[k] + dv - best, k + 1, hi + 1) - 1
-            if skip_to > k:
-                k = skip_to
-                continue
-            d, w = segment(k)
-            if d < best or (d == best and k < bk):
-                best, bw, bk = d, w, k
-            k += 1
-        return Projection(S[bk] + bw * (S[bk + 1] - S[bk]), best)
+        s, d = _project(
+            self._s_arr, self._xyz_arr, self._chord_arr,
+            float(position_m[0]), float(position_m[1]),
+            float(position_m[2]) if self.dim == 3 else 0.0,
+            float(s_hint_m), float(back_m), float(ahead_m),
+        )  # fmt: skip
+        return Projection(s, d)
 
     def distance_m(self, position_m: Sequence[float]) -> float:
         """Distance from position_m to the whole curve [m] (no window; for checks and tests)."""
@@ -267,3 +245,48 @@ def build_reference(
     return ReferencePath(
         s_all, pos, tan[keep_inc], cur[keep_inc], wi[keep_inc], line, float(s_all[k])
     )
+
+
+
+@_jit("UniTuple(float64, 2)(float64[:, ::1], int64, float64, float64, float64)")
+def _segment_foot(P, k, px, py, pz):
+    """(distance, fraction along) of the nearest point of segment P[k]-P[k+1] to p."""
+    ax, ay, az = P[k, 0], P[k, 1], P[k, 2]
+    abx, aby, abz = P[k + 1, 0] - ax, P[k + 1, 1] - ay, P[k + 1, 2] - az
+    den = abx * abx + aby * aby + abz * abz
+    w = ((px - ax) * abx + (py - ay) * aby + (pz - az) * abz) / (den if den > 0 else 1.0)
+    w = 0.0 if w < 0.0 else (1.0 if w > 1.0 else w)
+    dx, dy, dz = ax + w * abx - px, ay + w * aby - py, az + w * abz - pz
+    return math.sqrt(dx * dx + dy * dy + dz * dz), w
+
+
+@_jit("UniTuple(float64, 2)(float64[::1], float64[:, ::1], float64[::1], float64, float64, "
+      "float64, float64, float64, float64)")  # fmt: skip
+def _project(S, P, chord, px, py, pz, s_hint_m, back_m, ahead_m):
+    """ReferencePath.project on the arrays: (arc length, distance) of the nearest point of the
+    polyline P (rows x, y, z; arc lengths S, cumulative chord lengths `chord`) to (px, py, pz)
+    within [s_hint - back, s_hint + ahead]. Compiled (core/kernel._jit): it runs on every
+    telemetry sample, and as a Python loop it was most of the flight monitor's time."""
+    n = len(S)
+    lo = np.searchsorted(S, s_hint_m - back_m, side="left") - 1
+    hi = np.searchsorted(S, s_hint_m + ahead_m, side="right") + 1
+    lo, hi = max(lo, 0), min(hi, n - 1)
+    if hi <= lo:
+        lo, hi = max(0, hi - 1), max(hi, 1)
+    k0 = min(max(np.searchsorted(S, s_hint_m, side="right") - 1, lo), hi - 1)
+    best, bw = _segment_foot(P, k0, px, py, pz)
+    bk = k0
+    k = lo
+    while k < hi:
+        ax, ay, az = P[k, 0], P[k, 1], P[k, 2]
+        dv = math.sqrt((px - ax) ** 2 + (py - ay) ** 2 + (pz - az) ** 2)
+        # segments i >= k with chord[i + 1] < chord[k] + dv - best are all further than best
+        skip_to = k + np.searchsorted(chord[k + 1 : hi + 1], chord[k] + dv - best, side="left")
+        if skip_to > k:
+            k = skip_to
+            continue
+        d, w = _segment_foot(P, k, px, py, pz)
+        if d < best or (d == best and k < bk):
+            best, bw, bk = d, w, k
+        k += 1
+    return S[bk] + bw * (S[bk + 1] - S[bk]), best

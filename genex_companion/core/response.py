@@ -86,9 +86,9 @@ class Wind:
         if p.gust_sigma_m_s > 0.0:
             phi = math.exp(-dt_s / p.gust_time_s)
             k = math.sqrt(1.0 - phi * phi)
-            n = self.rng.standard_normal(3)
+            n = self.rng.standard_normal(3).tolist()
             sig = (p.gust_sigma_m_s, p.gust_sigma_m_s, p.gust_sigma_m_s / 3.0)
             for i in range(3):
-                self._g[i] = phi * self._g[i] + sig[i] * k * float(n[i])
+                self._g[i] = phi * self._g[i] + sig[i] * k * n[i]
         s = p.steady_m_s
         return (s[0] + self._g[0], s[1] + self._g[1], s[2] + self._g[2])

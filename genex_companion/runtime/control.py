@@ -79,7 +79,10 @@ class Setpoint:
         # The last gate before the wire: a NaN/inf (a guidance singularity, a bad state) raises
         # here, inside the per-tick step, so the runtime holds instead of sending it.
         parts = [self.value_ned, self.velocity_ned or (), self.accel_ned or ()]
-        if not all(math.isfinite(x) for part in parts for x in part):
+        # a finite sum has no inf or NaN term: one test on every tick, the full one when it fails
+        if not math.isfinite(sum(map(sum, parts))) and not all(
+            math.isfinite(x) for part in parts for x in part
+        ):
             raise ValueError(
                 f"non-finite {self.kind} setpoint {self.value_ned} {self.velocity_ned or ''} "
                 f"{self.accel_ned or ''} (NED)"
@@ -508,16 +511,19 @@ class FlightController:
         span = t_s - t0
         if span < 0.4 or span > 1.0 or tr.velocity_bias_tau_s <= 0.0:
             return
+        # plain floats (this runs on every sample): the bias moves toward mean - track velocity
         n = len(q)
-        mean_v = [vs[0] / n, vs[1] / n, vs[2] / n]
-        track_v = [(state.position_m[i] - p0[i]) / span for i in range(3)]
+        p = state.position_m
         k = min(1.0, (t_s - q[-2][0]) / tr.velocity_bias_tau_s)
-        b = [bi + k * ((mv - tv) - bi) for bi, mv, tv in
-             zip(self.velocity_bias_m_s, mean_v, track_v, strict=True)]  # fmt: skip
-        norm = math.sqrt(sum(x * x for x in b))
+        b0, b1, b2 = self.velocity_bias_m_s
+        b0 += k * ((vs[0] / n - (p[0] - p0[0]) / span) - b0)
+        b1 += k * ((vs[1] / n - (p[1] - p0[1]) / span) - b1)
+        b2 += k * ((vs[2] / n - (p[2] - p0[2]) / span) - b2)
+        norm = math.sqrt(b0 * b0 + b1 * b1 + b2 * b2)
         if norm > tr.max_velocity_bias_m_s:
-            b = [x * tr.max_velocity_bias_m_s / norm for x in b]
-        self.velocity_bias_m_s = (b[0], b[1], b[2])
+            f = tr.max_velocity_bias_m_s
+            b0, b1, b2 = b0 * f / norm, b1 * f / norm, b2 * f / norm
+        self.velocity_bias_m_s = (b0, b1, b2)
         self.max_velocity_bias_m_s = max(self.max_velocity_bias_m_s, min(norm, 1e9))
 
     def _cross_track(self, normal, state: VehicleState, pt, dt: float) -> tuple:

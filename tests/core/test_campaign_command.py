@@ -121,6 +121,50 @@ def test_process_pool_gives_the_same_flights_as_one_process():
     assert strip == [{k: v for k, v in r.items() if k not in clocks} for r in here]
 
 
+
+def _flown_setpoints(monkeypatch, opts, seed):
+    """fly_one's record and every TickResult the daemon's FlightController gave on the way."""
+    from genex_companion.runtime.control import FlightController
+
+    results = []
+    step = FlightController.step
+
+    def recording(self, phase, now_s, state):
+        res = step(self, phase, now_s, state)
+        results.append((phase, now_s, res))
+        return res
+
+    monkeypatch.setattr(FlightController, "step", recording)
+    rec = fly_one((opts, seed))
+    monkeypatch.undo()
+    return {k: v for k, v in rec.items() if k not in ("plan_s", "fly_s")}, results
+
+
+@pytest.mark.parametrize(
+    "opts, seed",
+    [
+        (CampaignOptions(MapSpec(dim=2), "kinematic", 0.0, 0.0, 0.0, 0.0, 0.0, 30.0), 1),
+        (CampaignOptions(MapSpec(dim=3), "px4", 2.0, 30.0, 0.5, 0.05, 0.05, 30.0), 2),
+    ],
+    ids=["kinematic-accel-2d", "px4-reference-3d-wind-noise"],
+)
+def test_the_compiled_path_projection_leaves_every_setpoint_unchanged(monkeypatch, opts, seed):
+    # GIVEN a kinematic flight (acceleration setpoints) and a PX4-like one in wind with noise
+    # (reference setpoints), the monitor's path projection compiled (core/reference._project)
+    from genex_companion.core import kernel, reference
+
+    if not kernel.JIT:
+        pytest.skip("numba is off: the projection runs as its Python source already")
+    compiled_rec, compiled = _flown_setpoints(monkeypatch, opts, seed)
+    # WHEN the same map is flown with the projection as its plain Python source
+    monkeypatch.setattr(reference, "_project", reference._project.py_func)
+    plain_rec, plain = _flown_setpoints(monkeypatch, opts, seed)
+    # THEN every tick gave the same setpoint, event and command, and the flight is the same
+    assert len(compiled) > 500
+    assert compiled == plain
+    assert compiled_rec == plain_rec
+
+
 def test_bad_options_exit_2(capsys):
     assert main(["campaign", "--maps", "0"]) == 2
     assert "--maps" in capsys.readouterr().err

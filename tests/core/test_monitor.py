@@ -203,3 +203,22 @@ def test_monitor_clearance_is_the_nearest_of_all_obstacles_along_a_long_flight(d
     assert c.obstacle == int(np.argmin(d_all)) + 1
     # AND the candidate set is small: the monitor does not measure every obstacle each update
     assert len(mon._near_obstacles) < len(obs) / 4
+
+
+def test_the_compiled_projection_is_its_python_source_bit_for_bit():
+    # GIVEN the quarter-turn path and 600 random positions, hints and windows
+    from genex_companion.core import kernel, reference
+
+    if not kernel.JIT:
+        pytest.skip("numba is off: the projection runs as its Python source already")
+    path, _ = quarter_turn_path()
+    rng = np.random.default_rng(11)
+    arrays = (path._s_arr, path._xyz_arr, path._chord_arr)
+    for _ in range(600):
+        base = path.at(rng.uniform(0.0, path.s_end_m)).position_m
+        p = np.asarray(base) + rng.normal(0.0, rng.choice([0.02, 0.5, 3.0]), 2)
+        args = (float(p[0]), float(p[1]), 0.0, float(rng.uniform(-1.0, path.s_end_m + 1.0)),
+                float(rng.uniform(0.0, 2.0)), float(rng.uniform(0.0, 8.0)))  # fmt: skip
+        # WHEN projected by the compiled kernel and by the same function as plain Python
+        # THEN arc length and distance are the same floats
+        assert reference._project(*arrays, *args) == reference._project.py_func(*arrays, *args)
