@@ -9,7 +9,9 @@ as a mission, `prepare_flight` (route, speed fit, pre-flight fly-out), then fly 
 through the daemon's FlightController against the response model. Prints the flights per
 second, the per-flight medians of planning and flying (measured inside the workers), the
 campaign's own overhead (wall time x workers - the workers' planning and flying: pool start,
-pickling, scheduling, idle tail) and the `sum(range(100))` reference (the machine is shared).
+pickling, scheduling, idle tail), the CPU time per flight (this process and its workers, from
+os.times: what 2 idle cores would turn into 2 / that flights per second) and the
+`sum(range(100))` reference (the machine is shared).
 """
 
 from __future__ import annotations
@@ -44,9 +46,13 @@ def main(argv: list[str] | None = None) -> int:
     )  # fmt: skip
     tasks = [(opts, seed) for seed in range(args.maps)]
     load = os.getloadavg()[0]
+    cpu0 = os.times()
     t0 = time.perf_counter()
     records = run_campaign(tasks, args.workers, progress=False, ray_address=args.ray)
     seconds = time.perf_counter() - t0
+    cpu1 = os.times()  # the pool's workers have been joined: their CPU is in children_*
+    cpu_s = sum(getattr(cpu1, f) - getattr(cpu0, f)
+                for f in ("user", "system", "children_user", "children_system"))  # fmt: skip
     plan_s = [r["plan_s"] for r in records if "plan_s" in r]
     fly_s = [r["fly_s"] for r in records if "fly_s" in r]
     busy = sum(plan_s) + sum(fly_s)
@@ -60,7 +66,9 @@ def main(argv: list[str] | None = None) -> int:
         f"maps on {args.workers} workers: {args.maps / seconds:.2f} flights/s ({seconds:.1f} s); "
         f"per flight median: prepare_flight {statistics.median(plan_s) * 1e3:.0f} ms, flight "
         f"{statistics.median(fly_s) * 1e3:.0f} ms; overhead "
-        f"{(seconds * args.workers - busy) / args.maps * 1e3:.0f} ms per map; {statuses}; "
+        f"{(seconds * args.workers - busy) / args.maps * 1e3:.0f} ms per map; CPU "
+        f"{cpu_s / args.maps * 1e3:.0f} ms per flight (2 idle cores: "
+        f"{2.0 * args.maps / cpu_s:.1f} flights/s); {statuses}; "
         f"load average {load:.2f} at the start; reference sum(range(100)): "
         f"{_reference_us():.2f} us"
     )
