@@ -89,9 +89,10 @@ class ReferencePath:
             chord.append(chord[-1] + math.dist(a, b))
         self._chord = chord
         # the same, as the contiguous arrays the compiled projection reads
-        self._s_arr = np.ascontiguousarray(self._s, dtype=float)
-        self._xyz_arr = np.ascontiguousarray(self._xyz, dtype=float).reshape(len(self._s), 3)
-        self._chord_arr = np.ascontiguousarray(chord, dtype=float)
+        self._s_arr = np.ascontiguousarray(s_m, dtype=float)
+        self._xyz_arr = np.zeros((len(self._s), 3))
+        self._xyz_arr[:, : self.dim] = position_m
+        self._chord_arr = np.array(chord, dtype=float)
 
     @property
     def s_end_m(self) -> float:
