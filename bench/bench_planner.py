@@ -199,6 +199,71 @@ def accuracy(count: int, maps: int, fine_dt_s: float, options: dict) -> None:
     )
 
 
+def campaign_map(seed: int, dim: int):
+    """(start, start_dir, speed, destination, destination_dir, obstacles, min_gap, margin,
+    params) of the campaign's default map `seed`, as `prepare_flight` plans it first."""
+    import dataclasses
+
+    from genex_companion.commands.campaign import START_ALTITUDE_M, mission_text
+    from genex_companion.core.scenarios import MapSpec, draw_scenario
+    from genex_companion.mission import parse_mission_text
+    from genex_companion.runtime.config import CompanionConfig
+
+    cfg = CompanionConfig()
+    m = parse_mission_text(mission_text(draw_scenario(MapSpec(dim=dim), seed), START_ALTITUDE_M),
+                           f"<campaign {dim}D seed {seed}>")  # fmt: skip
+    params = dataclasses.replace(m.guidance, accel_limit_m_s2=math.inf)
+    speed = min(m.start.speed_m_s, cfg.vehicle.max_speed_m_s)
+    return (m.start.position_m, m.start.direction, speed, m.destination.position_m,
+            m.destination.direction, list(m.obstacles), m.vehicle.min_gap_m,
+            cfg.control.clearance_margin_m, params)  # fmt: skip
+
+
+def agreement(maps: int, dim: int, counts: list[int], options: dict) -> None:
+    """How far the planner's fly-out (its acceptance step) is from flights of the accepted route
+    at 5 cm and 2 cm steps (what a single acceptance flight must allow for): the clearance and
+    arrival-error differences, on the bench maps of each count and on the campaign's maps
+    (count 0: campaign seeds 0..maps-1)."""
+    from genex_companion.core.simulator import fly
+
+    for count in counts:
+        d_clear, d_err, worst_fine = [], [], (math.inf, None)
+        refused = 0
+        for seed in range(maps):
+            if count == 0:
+                start, sdir, speed, dest, ddir, obstacles, gap, margin, params = campaign_map(
+                    seed, dim
+                )
+                kw = {"min_gap_m": gap, "clearance_margin_m": margin}
+            else:
+                start, sdir, dest, ddir, obstacles = random_map(count, seed, dim)
+                speed, params, kw = SPEED_M_S, GuidanceParams(), {}
+            try:
+                report = plan(start, sdir, dest, ddir, obstacles, params, speed_m_s=speed,
+                              **kw, **options)  # fmt: skip
+            except NoRouteError:
+                refused += 1
+                continue
+            velocity = tuple(speed * d for d in sdir)
+            for step in (0.05, 0.02):
+                f = fly(start, velocity, report.waypoints, obstacles, params, step / speed)
+                err = math.degrees(max(abs(f.final_heading_error_rad),
+                                       abs(f.final_pitch_error_rad)))  # fmt: skip
+                d_clear.append(abs(f.min_clearance_m - report.min_clearance_m))
+                d_err.append(abs(err - report.final_direction_error_deg))
+                if f.min_clearance_m < worst_fine[0]:
+                    worst_fine = (f.min_clearance_m, seed)
+        name = "campaign maps" if count == 0 else f"{count} obstacles"
+        print(
+            f"{dim}D {name}, {maps} maps ({refused} refused): fine-step flights differ from the "
+            f"acceptance flight by at most {max(d_clear, default=math.nan):.4f} m of clearance "
+            f"and {max(d_err, default=math.nan):.4f} deg of arrival error (medians "
+            f"{statistics.median(d_clear) if d_clear else math.nan:.4f} m, "
+            f"{statistics.median(d_err) if d_err else math.nan:.4f} deg); smallest fine-step "
+            f"clearance {worst_fine[0]:.3f} m (seed {worst_fine[1]})"
+        )
+
+
 def _reference_us() -> float:
     """A fixed CPU reference (as bench_core prints) to compare runs on a shared machine."""
     import timeit
@@ -216,6 +281,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--accuracy", action="store_true", help="planner vs fine-step clearance instead"
     )
+    parser.add_argument(
+        "--agreement", action="store_true",
+        help="acceptance flight vs 5 cm / 2 cm flights of the accepted routes instead "
+        "(--counts 0: the campaign's maps)",
+    )
     parser.add_argument("--step", type=float, help="flyout_step_m (default: the planner's)")
     parser.add_argument(
         "--verify-step", help="verify_step_m, or 'none' to skip (default: the planner's)"
@@ -229,6 +299,9 @@ def main(argv: list[str] | None = None) -> int:
         options["verify_step_m"] = None if vs.lower() == "none" else float(vs)
     if args.paper:
         paper(args.repeats, options)
+        return 0
+    if args.agreement:
+        agreement(args.maps, args.dim, args.counts, options)
         return 0
     if args.accuracy:
         for count in args.counts:

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 from genex_companion.core.gates import gate_final_direction
 from genex_companion.core.geometry import Obstacle, clearance_m
 from genex_companion.core.guidance import GuidanceParams, Waypoint
-from genex_companion.core.planner import NoRouteError, plan_route
+from genex_companion.core.planner import NoRouteError, plan
 from genex_companion.core.reference import ReferencePath, build_reference
 from genex_companion.core.simulator import fly, speed_for_accel_limit
 from genex_companion.mission import Mission
@@ -157,6 +157,7 @@ def prepare_flight(
     fitted = math.inf
     waypoints: tuple[Waypoint, ...] = ()
     handover: tuple[float, ...] = ()
+    route_speed = math.inf
     for it in range(5):
         # First pass from p0 itself: a speed guess that keeps the speed-up short.
         s = handover_distance_m(speed, cfg) if it else 0.0
@@ -166,7 +167,7 @@ def prepare_flight(
             if mission.route is not None:
                 waypoints = _forced_waypoints(mission, handover)
             else:
-                waypoints = plan_route(
+                report = plan(
                     handover,
                     d,
                     mission.destination.position_m,
@@ -176,7 +177,11 @@ def prepare_flight(
                     speed_m_s=speed,
                     min_gap_m=mission.vehicle.min_gap_m,
                     clearance_margin_m=margin,
+                    slower_ok=True,
                 )
+                waypoints = report.waypoints
+                # a route whose end-game the planner could fly exactly only slower
+                route_speed = report.flyout_speed_m_s
         except NoRouteError as exc:
             raise FlightPlanError(f"no route from the vehicle's position: {exc}") from None
         fitted = speed_for_accel_limit(
@@ -187,6 +192,7 @@ def prepare_flight(
             params,
             accel_limit_m_s2=budget,
         )
+        fitted = min(fitted, route_speed)
         if it and speed <= fitted * 1.001:
             break
         if speed <= fitted * 1.001:

@@ -72,6 +72,8 @@ START_CONE_DEG = 45.0
 DIRECT_CONE_DEG = 15.0
 # Straight final approach: at least this long [m], and several tightest turn radii.
 MIN_APPROACH_M = 10.0
+# The speed ladder (see `plan`) halves the fly-out speed down to this [m/s].
+MIN_LADDER_SPEED_M_S = 1.0
 
 
 def plan_route(
@@ -110,6 +112,7 @@ def plan(
     verify_step_m: float | None = 0.05,
     neighbours: int | None = None,
     final_direction_tolerance_deg: float = FINAL_DIRECTION_TOLERANCE_DEG,
+    slower_ok: bool = False,
 ) -> PlanReport:
     """Plan a route and report how (see the module docstring and docs/planner.md).
 
@@ -124,6 +127,9 @@ def plan(
     2D, 96 in 3D; the sector rule keeps at most one edge per direction sector among them).
     final_direction_tolerance_deg: the accepted fly-out's heading and pitch errors at arrival
     are within this [deg].
+    slower_ok: a route may be accepted on a fly-out at half, a quarter ... of speed_m_s (down
+    to MIN_LADDER_SPEED_M_S) when no route passes at speed_m_s (the speed ladder, see below);
+    report.flyout_speed_m_s says which, and the caller must not fly it faster.
     Raises NoRouteError (with .report) when there is no route.
     """
     start = inputs.vector("start_position_m", start_position_m)
@@ -157,14 +163,29 @@ def plan(
         start_cone_deg=START_CONE_DEG, entry_cone_deg=ENTRY_CONE_DEG,
         direct_cone_deg=DIRECT_CONE_DEG,
         neighbours=int(neighbours) if neighbours else CANDIDATES * (1 if dim == 2 else 3),
-        max_gap_m=max(4.0 * standoff, 2.0 * min_gap),
+        max_gap_m=max(4.0 * standoff, 2.0 * min_gap), arcs=bool(slower_ok),
     )  # fmt: skip
     tolerance = math.radians(final_direction_tolerance_deg)
-    check = FlyOutCheck(start, start_dir, obstacles, index, params, speed_m_s=float(speed_m_s),
-                        step_m=float(flyout_step_m), margin_m=margin,
-                        verify_step_m=None if verify_step_m is None else float(verify_step_m),
-                        tolerance_rad=tolerance)  # fmt: skip
-    result = search(start, start_dir, dest, dest_dir, obstacles, index, params, check, settings)
+    # The speed ladder: GENEX's time-to-go floor (GuidanceParams.t_go_floor_s, seconds) is a
+    # distance floor of V x that, so a tight end-game (an obstacle just behind the destination)
+    # is flown exactly only slower. A route that arrives off the destination's direction is
+    # flown again at half, a quarter ... of the speed; the daemon's speed fit flies such a route
+    # slower anyway (its tight turn needs it), and its pre-flight check flies it at that speed.
+    speeds = [float(speed_m_s)]
+    while slower_ok and speeds[-1] / 2.0 >= MIN_LADDER_SPEED_M_S:
+        speeds.append(speeds[-1] / 2.0)
+    checks = [
+        FlyOutCheck(start, start_dir, obstacles, index, params, speed_m_s=speed,
+                    step_m=float(flyout_step_m), margin_m=margin,
+                    verify_step_m=None if verify_step_m is None else float(verify_step_m),
+                    tolerance_rad=tolerance)
+        for speed in speeds
+    ]  # fmt: skip
+    result = search(start, start_dir, dest, dest_dir, obstacles, index, params, checks, settings)
+    flights = sum(c.flights for c in checks)
+    candidates = result.candidates
+    expanded = result.roadmap_nodes
+    speed = result.speed_m_s
     wall: tuple[int, ...] = ()
     if result.waypoints is None:
         wall = enclosure(index, start, dest, min_gap) or ()
@@ -172,15 +193,16 @@ def plan(
     report = PlanReport(
         waypoints=result.waypoints or (),
         gates=tuple(w.gate for w in result.waypoints or () if w.gate is not None),
-        roadmap_nodes=result.roadmap_nodes,
-        candidates=tuple(result.candidates),
-        flyouts=check.flights,
+        roadmap_nodes=expanded,
+        candidates=tuple(candidates),
+        flyouts=flights,
         min_gap_m=min_gap,
         min_clearance_m=result.flyout.min_clearance_m if accepted else math.nan,
         final_direction_error_deg=(
             math.degrees(result.flyout.end_error_rad) if accepted else math.nan
         ),
         wall=wall,
+        flyout_speed_m_s=speed if accepted else math.nan,
     )  # fmt: skip
     if not accepted:
         message = no_route_message(report, obstacles)

@@ -65,6 +65,9 @@ class PlanReport:
     fly-out [m] (nan when it failed). final_direction_error_deg: its arrival error [deg].
     wall: when the enclosure check proves the start and the destination separated (no passage
     wider than min_gap_m), the obstacles that separate them (0-based); else empty.
+    flyout_speed_m_s: the speed the accepted route was flown at [m/s]: the requested one, or a
+    lower one of the speed ladder (docs/planner.md) when the route's end-game is exact only
+    slower; nan on failure.
     """
 
     waypoints: tuple[Waypoint, ...]
@@ -76,6 +79,7 @@ class PlanReport:
     min_clearance_m: float
     final_direction_error_deg: float = float("nan")
     wall: tuple[int, ...] = ()
+    flyout_speed_m_s: float = float("nan")
 
 
 def fmt_point(point: Sequence[float]) -> str:

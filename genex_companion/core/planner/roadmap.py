@@ -1,12 +1,15 @@
-"""A roadmap of the free space and a shortest-path search over it (A*, edges checked lazily).
+"""A roadmap of the free space and a shortest-path search over it (Dijkstra on a sparse graph).
 
 Nodes: points beside every obstacle (`standoff` beyond its surface in 8 directions in 2D, 26 in
 3D) that are free, the GMPs of the gates (narrow passages where the points beside the obstacles
 do not fit), lead-out points ahead of the start, and the destination with its approach point
-and the points round it. An edge joins a node to its nearest nodes when the straight segment
-between them keeps more than `need_m` (half the passability threshold: the vehicle fits) from
-every surface. Only the nodes the search expands get their edges checked, so a query costs what
-the route needs, and memory is linear in the obstacle count (a k-d tree of the nodes).
+and the points round it. An edge joins a node to the nearest node in each direction sector
+(among its `neighbours` nearest) whose straight segment keeps more than `need_m` from every
+surface. All the edges of a roadmap are checked at once (one k-d tree query and one array
+operation for every segment, `ObstacleIndex.segments_clearance`) and the shortest path comes
+from scipy's compiled Dijkstra: a few dozen numpy calls per query, however many nodes, where a
+node-by-node search paid a dozen per expanded node (docs/planner.md). Memory is linear in the
+obstacle count (nodes, `neighbours` candidate edges per node, no n x n matrix).
 
 Direction rules that GENEX needs: the first segment leaves the start within `start_cone_deg` of
 the start direction, and the last one enters the destination (or its approach point, which
@@ -15,22 +18,24 @@ then flies straight in along the destination's direction) within `entry_cone_deg
 
 from __future__ import annotations
 
-import heapq
+import itertools
 import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import dijkstra
 from scipy.spatial import cKDTree
 
 from genex_companion.core.gates import Gate
 from genex_companion.core.planner.obstacle_index import ObstacleIndex
 
-# Nodes looked at per expansion (nearest first; 3x in 3D), edges kept per direction sector; the
-# heuristic weight > 1 trades a little path length (the shortcut takes it back) for far fewer
-# expansions (docs/planner.md).
-HEURISTIC_WEIGHT = 1.5
+# Nearest nodes looked at per node (3x in 3D), edges kept per direction sector, and the nearest
+# nodes (besides the start) given an edge into the destination / each approach point when the
+# entry rules allow it.
 CANDIDATES = 32
 PER_SECTOR = 1
+ENTRY_CANDIDATES = 64
 
 
 class NodeKind:
@@ -47,14 +52,63 @@ class NodeKind:
 
 @dataclass(frozen=True, slots=True)
 class Node:
-    """A roadmap node: position [m], kind, the obstacle(s) it belongs to (-1: none), and for a
-    GMP its gate."""
+    """A roadmap node: position [m], kind, the obstacle(s) it belongs to (-1: none), for a GMP
+    its gate; for an approach point its direction (None: the destination's, a straight
+    approach; else the tangent of its arc into the destination)."""
 
     position_m: np.ndarray
     kind: str
     i: int = -1
     j: int = -1
     gate: Gate | None = None
+    direction: np.ndarray | None = None
+
+
+class NodeList:
+    """The roadmap's nodes by id: the explicit ones (start, destination, approach and lead-out
+    points, extra GMPs) first, then the generated ones (points beside the obstacles, crossing
+    points of the triangulation) made on access from arrays: thousands of them, few ever
+    looked at."""
+
+    def __init__(
+        self,
+        explicit: list[Node],
+        points: np.ndarray,
+        owner_i: np.ndarray,
+        kinds: np.ndarray | None = None,
+        owner_j: np.ndarray | None = None,
+        gate=None,
+    ) -> None:  # fmt: skip
+        self.explicit = explicit
+        self.points = points
+        self.owner_i = owner_i
+        self.kinds = kinds
+        self.owner_j = owner_j
+        self.gate = gate
+
+    def __len__(self) -> int:
+        return len(self.points)
+
+    def __getitem__(self, k: int) -> Node:
+        k = int(k)
+        if k < 0:
+            k += len(self.points)
+        if k < len(self.explicit):
+            return self.explicit[k]
+        g = k - len(self.explicit)
+        i = int(self.owner_i[g])
+        if self.kinds is None:
+            return Node(self.points[k], NodeKind.BESIDE, i)
+        kind, j = self.kinds[g], int(self.owner_j[g])
+        if kind == NodeKind.GMP:
+            gate = self.gate(i, j) if self.gate is not None else None
+            if gate is None:
+                return Node(self.points[k], NodeKind.OPEN, i, j)
+            return Node(self.points[k], kind, i, j, gate)
+        return Node(self.points[k], kind, i, j)
+
+    def __iter__(self):
+        return (self[k] for k in range(len(self.points)))
 
 
 def unit_directions(dim: int) -> np.ndarray:
@@ -81,7 +135,7 @@ class Roadmap:
     """The node set and the search. Build with `build_roadmap`."""
 
     index: ObstacleIndex
-    nodes: list[Node]
+    nodes: NodeList
     points: np.ndarray
     tree: cKDTree
     start: int
@@ -99,7 +153,18 @@ class Roadmap:
     approach_ring: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
     blocked: set[tuple[int, int]] = field(default_factory=set)
     expanded: int = 0
+    end_clearance: dict[int, float] = field(default_factory=dict)
     _edge: dict[tuple[int, int], bool] = field(default_factory=dict)
+    # the directed edges (from, to, length + approach penalty), built on the first search
+    _graph: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+    # undirected candidate segments given by the builder (None: the nearest-nodes sector rule)
+    _pairs: np.ndarray | None = None
+
+    def set_candidate_pairs(self, pairs: np.ndarray) -> None:
+        """Use these (m, 2) node-id pairs, both ways, as the candidate edges (their segments
+        are checked on the first search) instead of the sector rule."""
+        self._pairs = np.asarray(pairs, dtype=int).reshape(-1, 2)
+        self._graph = None
 
     def _approach_length(self, node: int) -> float:
         return float(np.linalg.norm(self.points[self.destination] - self.points[node]))
@@ -114,13 +179,26 @@ class Roadmap:
         the approach point within entry_cone_rad of the destination's direction, straight into
         the destination within direct_cone_rad (from the approach point: always)."""
         if b in self.approaches:
-            return angle_rad(self.dest_dir, chord) <= self.entry_cone_rad
+            return angle_rad(self.approach_dir(b), chord) <= self.entry_cone_rad
         if b == self.destination:
             if a is not None and a in self.approaches:
                 return True
             cone = self.direct_cone_rad if self.approaches else self.entry_cone_rad
             return angle_rad(self.dest_dir, chord) <= cone
         return True
+
+    def approach_dir(self, t: int) -> np.ndarray:
+        """The direction the vehicle flies through approach point t (unit)."""
+        d = self.nodes[t].direction
+        return self.dest_dir if d is None else d
+
+    def _need(self, a: int, b: int) -> float:
+        need = self.need_m
+        for end in (a, b):
+            if end in self.end_clearance:
+                # the ends may sit closer than need (the margin is checked on them)
+                need = min(need, self.end_clearance[end] * 0.999)
+        return need
 
     def edge_ok(self, a: int, b: int) -> bool:
         """The straight segment a -> b is free (and meets the start/entry direction rules)."""
@@ -145,80 +223,171 @@ class Roadmap:
         key = (min(a, b), max(a, b))
         ok = self._edge.get(key)
         if ok is None:
-            need = self.need_m
-            for end in (a, b):
-                if self.nodes[end].kind in (NodeKind.START, NodeKind.DESTINATION):
-                    # the ends may sit closer than need (the margin is checked on them)
-                    need = min(need, self.end_clearance[end] * 0.999)
+            need = self._need(a, b)
             ok = self.index.segment_clearance(pa, pb, need) > need
             self._edge[key] = ok
         return ok
 
-    def search(self) -> list[int] | None:
-        """Shortest path of node ids start -> destination (A*, Euclidean heuristic), or None."""
-        goal = self.points[self.destination]
-        h = np.linalg.norm(self.points - goal, axis=1)
-        best = {self.start: 0.0}
-        parent: dict[int, int] = {}
-        heap = [(float(h[self.start]), 0.0, self.start)]
-        done: set[int] = set()
-        k = min(self.neighbours, len(self.points))
-        while heap:
-            _, g, u = heapq.heappop(heap)
-            if u in done:
-                continue
-            if u == self.destination:
-                path = [u]
-                while path[-1] != self.start:
-                    path.append(parent[path[-1]])
-                return path[::-1]
-            done.add(u)
-            self.expanded += 1
-            for v in self.neighbours_of(u, k):
-                if v in done:
-                    continue
-                cost = g + float(np.linalg.norm(self.points[v] - self.points[u]))
-                if v in self.approaches:
-                    # the longest straight approach first: a shorter one costs its shortfall
-                    # twice (its last leg turns harder)
-                    cost += 2.0 * (self.approach_m - self._approach_length(v))
-                if cost >= best.get(v, math.inf):
-                    continue
-                best[v] = cost
-                parent[v] = u
-                heapq.heappush(heap, (cost + HEURISTIC_WEIGHT * float(h[v]), cost, v))
-        return None
-
-    end_clearance: dict[int, float] = field(default_factory=dict)
-
-    def neighbours_of(self, u: int, k: int) -> list[int]:
-        """The free edges out of u: in each direction sector (8 in 2D, 26 in 3D) the nearest
-        PER_SECTOR nodes joined to u by a free segment (among u's k nearest), and the
-        destination and its approach point when they can be entered from u. Sectors keep the
-        graph connected where the nearest nodes all lie on one side (a ring beside one
-        obstacle)."""
-        if u in self.approaches:
-            return [self.destination] if self.edge_ok(u, self.destination) else []
-        dist, near = self.tree.query(self.points[u], k=k)
-        dist, near = np.atleast_1d(dist), np.atleast_1d(near)
-        ok = (near != u) & (near < len(self.points)) & (dist > 0.0)
-        near = near[ok]
-        out = [v for v in (self.destination, *self.approaches) if self.edge_ok(u, v)]
-        # the points round the approach point, which the entry rule makes the way in
-        ring = self.approach_ring
-        order = np.argsort(np.linalg.norm(self.points[ring] - self.points[u], axis=1))
-        for v in ring[order][:3].tolist():
-            if v != u and self.edge_ok(u, v):
-                out.append(v)
-        sector = np.argmax((self.points[near] - self.points[u]) @ self.sectors.T, axis=1)
-        taken = np.zeros(len(self.sectors), dtype=int)
-        for v, sec in zip(near.tolist(), sector.tolist(), strict=True):
-            if taken[sec] >= PER_SECTOR or v == self.destination or v in self.approaches:
-                continue
-            if self.edge_ok(u, v):
-                taken[sec] += 1
-                out.append(v)
+    def visible(self, a: int, bs: np.ndarray) -> np.ndarray:
+        """edge_ok(a, b) for every b in bs, the plain ones in one fan query."""
+        bs = np.asarray(bs, dtype=int)
+        out = np.zeros(len(bs), dtype=bool)
+        special = np.isin(bs, (self.destination, *self.approaches)) | (bs == self.start)
+        if a == self.destination or a in self.approaches:
+            special[:] = True
+        for n in np.nonzero(special)[0].tolist():
+            out[n] = self.edge_ok(a, int(bs[n]))
+        plain = np.nonzero(~special & (bs != a))[0]
+        if plain.size:
+            ends = self.points[bs[plain]]
+            pa = self.points[a]
+            ok = np.array([(a, int(b)) not in self.blocked for b in bs[plain]], dtype=bool)
+            if a == self.start:
+                chord = ends - pa
+                cos = chord @ self.start_dir / np.maximum(np.linalg.norm(chord, axis=1), 1e-12)
+                ok &= cos >= math.cos(self.start_cone_rad) - 1e-12
+            need = self._need(a, -1)
+            ok &= self.index.fan_clearance(pa, ends, need) > need
+            out[plain] = ok
         return out
+
+    def search(self) -> list[int] | None:
+        """Shortest path of node ids start -> destination, or None (segments in `blocked`
+        are left out)."""
+        if self._graph is None:
+            self._graph = self._edges()
+        src, dst, w = self._graph
+        n = len(self.points)
+        if self.blocked:
+            codes = src.astype(np.int64) * n + dst
+            gone = np.array([a * n + b for a, b in self.blocked], dtype=np.int64)
+            keep = ~np.isin(codes, gone)
+            src, dst, w = src[keep], dst[keep], w[keep]
+        graph = csr_matrix((w, (src, dst)), shape=(n, n))
+        dist, pred = dijkstra(graph, directed=True, indices=self.start, return_predecessors=True)
+        self.expanded += int(np.isfinite(dist).sum())
+        if not math.isfinite(float(dist[self.destination])):
+            return None
+        path = [self.destination]
+        while path[-1] != self.start:
+            path.append(int(pred[path[-1]]))
+        return path[::-1]
+
+    def _edges(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Every directed edge of the roadmap, its segment checked (see the module docstring)."""
+        pts = self.points
+        n = len(pts)
+        special = np.zeros(n, dtype=bool)
+        special[[self.destination, *self.approaches]] = True
+        k = min(self.neighbours, n - 1)
+        parts_src, parts_dst = [], []
+        if self._pairs is not None:
+            p = self._pairs
+            p = p[~special[p[:, 0]] & ~special[p[:, 1]]]
+            free = self._free_pairs(p[:, 0], p[:, 1])
+            p = p[free]
+            parts_src += [p[:, 0], p[:, 1]]
+            parts_dst += [p[:, 1], p[:, 0]]
+        elif k > 0:
+            dist, near = self.tree.query(pts, k=k + 1)
+            rows = np.repeat(np.arange(n), k + 1)
+            cols, d = near.reshape(-1), dist.reshape(-1)
+            ok = (cols < n) & (d > 0.0) & (cols != rows)
+            rows, cols = rows[ok], cols[ok]
+            ok = ~special[rows] & ~special[cols]
+            rows, cols = rows[ok], cols[ok]
+            free = self._free_pairs(rows, cols)
+            rows, cols = rows[free], cols[free]
+            # the first PER_SECTOR free nodes of each direction sector (rows are nearest first)
+            sector = np.argmax((pts[cols] - pts[rows]) @ self.sectors.T, axis=1)
+            key = rows * len(self.sectors) + sector
+            order = np.argsort(key, kind="stable")
+            ks = key[order]
+            first = np.r_[0, np.nonzero(np.diff(ks))[0] + 1] if ks.size else np.zeros(0, int)
+            counts = np.diff(np.r_[first, ks.size])
+            rank = np.arange(ks.size) - np.repeat(first, counts)
+            pick = order[rank < PER_SECTOR]
+            parts_src.append(rows[pick])
+            parts_dst.append(cols[pick])
+        ring = self.approach_ring
+        if ring.size and self._pairs is None:
+            # the 3 points round the approach point nearest each node: the entry rule makes
+            # them the way in
+            m = min(3, ring.size)
+            _, near = cKDTree(pts[ring]).query(pts, k=m)
+            rows = np.repeat(np.arange(n), m)
+            cols = ring[near.reshape(-1)]
+            ok = (rows != cols) & ~special[rows]
+            rows, cols = rows[ok], cols[ok]
+            free = self._free_pairs(rows, cols)
+            parts_src.append(rows[free])
+            parts_dst.append(cols[free])
+        for t in (self.destination, *self.approaches):
+            src = self._entry_sources(t, special)
+            if src.size:
+                parts_src.append(src)
+                parts_dst.append(np.full(src.size, t))
+        src = np.concatenate(parts_src) if parts_src else np.zeros(0, dtype=int)
+        dst = np.concatenate(parts_dst) if parts_dst else np.zeros(0, dtype=int)
+        if self.start is not None and src.size:
+            # the first segment leaves the start within the start cone
+            out = src == self.start
+            if out.any():
+                chord = pts[dst[out]] - pts[self.start]
+                cos = chord @ self.start_dir / np.maximum(np.linalg.norm(chord, axis=1), 1e-12)
+                keep = np.ones(src.size, dtype=bool)
+                keep[np.nonzero(out)[0]] = cos >= math.cos(self.start_cone_rad) - 1e-12
+                src, dst = src[keep], dst[keep]
+        codes = np.unique(src.astype(np.int64) * n + dst)
+        src, dst = (codes // n).astype(int), (codes % n).astype(int)
+        w = np.linalg.norm(pts[dst] - pts[src], axis=1)
+        for t in self.approaches:
+            # the longest straight approach first: a shorter one costs its shortfall twice
+            # (its last leg turns harder), an arc one approach length more (it turns hardest)
+            if self.nodes[t].direction is not None:
+                w[dst == t] += self.approach_m
+            else:
+                w[dst == t] += 2.0 * max(0.0, self.approach_m - self._approach_length(t))
+        return src, dst, np.maximum(w, 1e-9)
+
+    def _free_pairs(self, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+        """The segments rows[k] -> cols[k] keep more than the need (each checked once)."""
+        if not rows.size:
+            return np.zeros(0, dtype=bool)
+        n = len(self.points)
+        lo, hi = np.minimum(rows, cols), np.maximum(rows, cols)
+        codes, inverse = np.unique(lo.astype(np.int64) * n + hi, return_inverse=True)
+        a, b = (codes // n).astype(int), (codes % n).astype(int)
+        need = np.full(codes.size, self.need_m)
+        for end, clear in self.end_clearance.items():
+            need[(a == end) | (b == end)] = min(self.need_m, clear * 0.999)
+        clear = self.index.segments_clearance(self.points[a], self.points[b], self.need_m)
+        return (clear > need)[inverse.reshape(-1)]
+
+    def _entry_sources(self, t: int, special: np.ndarray) -> np.ndarray:
+        """The nodes with an edge into t (the destination or an approach point): the entry
+        rules hold and the segment is free; the ENTRY_CANDIDATES nearest that may, and the
+        start."""
+        pts = self.points
+        chord = pts[t] - pts
+        length = np.linalg.norm(chord, axis=1)
+        cos = np.einsum("ij,j->i", chord, self.approach_dir(t)) / np.maximum(length, 1e-12)
+        if t == self.destination:
+            cone = self.direct_cone_rad if self.approaches else self.entry_cone_rad
+            may = (cos >= math.cos(cone) - 1e-12) & (length >= self.approach_m)
+            may[self.start] = cos[self.start] >= math.cos(cone) - 1e-12
+            may[list(self.approaches)] = False
+        else:
+            may = cos >= math.cos(self.entry_cone_rad) - 1e-12
+        may &= ~special
+        cand = np.nonzero(may)[0]
+        if cand.size > ENTRY_CANDIDATES:
+            nearest = cand[np.argsort(length[cand])[:ENTRY_CANDIDATES]]
+            cand = np.union1d(nearest, np.intersect1d(cand, [self.start]))
+        out = list(cand[self._free_pairs(cand, np.full(cand.size, t))].tolist())
+        if t == self.destination:
+            out += [a for a in self.approaches]  # their straight approach was checked free
+        return np.array(sorted(out), dtype=int)
 
 
 def build_roadmap(
@@ -237,6 +406,7 @@ def build_roadmap(
     direct_cone_deg: float,
     neighbours: int,
     extra: list[Node] | None = None,
+    arcs: bool = False,
 ) -> Roadmap:
     """The roadmap for one query (see the module docstring).
 
@@ -247,52 +417,143 @@ def build_roadmap(
     dim = start.size
     need = max(need_m, 0.5 * min_gap_m)
     dirs = unit_directions(dim)
-    nodes: list[Node] = [Node(start, NodeKind.START), Node(dest, NodeKind.DESTINATION)]
-    # straight approaches of approach_m, /2, /4 where free (an obstacle may be behind the
-    # destination, or its way in blocked at one length and not another); each has its ring
-    rings: list[Node] = []
-    for length in (approach_m, 0.5 * approach_m, 0.25 * approach_m):
-        if length < 2.0 * need:
-            break
-        a_point = dest - length * dest_dir
-        if index.clearance(a_point[None])[0][0] > need and (
-            index.segment_clearance(a_point, dest, need) > min(need, _clear(index, dest) * 0.999)
-        ):
-            nodes.append(Node(a_point, NodeKind.APPROACH))
-            rings += [Node(a_point + length * u, NodeKind.APPROACH_RING) for u in dirs]
-    approaches = tuple(range(2, len(nodes)))
-    nodes += rings
-    for u in dirs:
-        if angle_rad(u, start_dir) <= math.radians(start_cone_deg) + 1e-9:
-            nodes.append(Node(start + max(approach_m, 2.0 * need) * u, NodeKind.OPEN))
-    nodes.append(Node(start + max(approach_m, 2.0 * need) * start_dir, NodeKind.OPEN))
+    nodes, approaches = special_nodes(
+        index, start, start_dir, dest, dest_dir, need=need, approach_m=approach_m,
+        start_cone_deg=start_cone_deg, arcs=arcs,
+    )  # fmt: skip
+    nodes.extend(extra or [])
+    explicit = np.array([n.position_m for n in nodes], dtype=float).reshape(-1, dim)
     if index.n:
-        ring = (
+        beside = (
             index.centres[:, None, :] + (index.radii + standoff_m)[:, None, None] * dirs[None, :, :]
         ).reshape(-1, dim)
         owner = np.repeat(np.arange(index.n), len(dirs))
-        nodes.extend(Node(p, NodeKind.BESIDE, int(k)) for p, k in zip(ring, owner, strict=True))
-    nodes.extend(extra or [])
-    points = np.array([n.position_m for n in nodes], dtype=float)
+    else:
+        beside, owner = np.zeros((0, dim)), np.zeros(0, dtype=int)
+    points = np.concatenate([explicit, beside])
     clear, _ = index.clearance(points)
     keep = clear > need
     keep[: 2 + len(approaches)] = True
     # renumber the kept nodes (start 0, destination 1, the approaches 2.. stay where they are)
     kept = np.nonzero(keep)[0]
-    nodes = [nodes[k] for k in kept.tolist()]
+    n_explicit = len(nodes)
+    kept_explicit = kept[kept < n_explicit]
+    node_list = NodeList([nodes[k] for k in kept_explicit.tolist()], points[kept],
+                         owner[kept[kept >= n_explicit] - n_explicit])  # fmt: skip
     points = points[kept]
     rm = Roadmap(
-        index=index, nodes=nodes, points=points, tree=cKDTree(points), start=0, destination=1,
-        approaches=approaches, start_dir=start_dir, dest_dir=dest_dir, need_m=need,
-        start_cone_rad=math.radians(start_cone_deg), entry_cone_rad=math.radians(entry_cone_deg),
-        neighbours=neighbours, sectors=unit_directions(dim), approach_m=approach_m,
+        index=index, nodes=node_list, points=points, tree=cKDTree(points), start=0,
+        destination=1, approaches=approaches, start_dir=start_dir, dest_dir=dest_dir,
+        need_m=need, start_cone_rad=math.radians(start_cone_deg),
+        entry_cone_rad=math.radians(entry_cone_deg), neighbours=neighbours,
+        sectors=unit_directions(dim), approach_m=approach_m,
         direct_cone_rad=math.radians(direct_cone_deg),
     )  # fmt: skip
     rm.end_clearance = {0: float(clear[0]), 1: float(clear[1])}
     rm.approach_ring = np.array(
-        [k for k, n in enumerate(nodes) if n.kind == NodeKind.APPROACH_RING], dtype=int
+        [k for k, n in enumerate(node_list.explicit) if n.kind == NodeKind.APPROACH_RING],
+        dtype=int,
     )
     return rm
+
+
+def special_nodes(
+    index: ObstacleIndex,
+    start: np.ndarray,
+    start_dir: np.ndarray,
+    dest: np.ndarray,
+    dest_dir: np.ndarray,
+    *,
+    need: float,
+    approach_m: float,
+    start_cone_deg: float,
+    arcs: bool = False,
+) -> tuple[list[Node], tuple[int, ...]]:
+    """The start (id 0), the destination (1), its approach points (2..: straight, and with
+    `arcs` the arc ones where no full straight one fits) and the points round them, and the
+    lead-out points ahead of the start; and the approach points' ids."""
+    dirs = unit_directions(start.size)
+    nodes: list[Node] = [Node(start, NodeKind.START), Node(dest, NodeKind.DESTINATION)]
+    # straight approaches of approach_m, /2, /4 where free (an obstacle may be behind the
+    # destination, or its way in blocked at one length and not another); each has its ring
+    rings: list[Node] = []
+    dest_clear = _clear(index, dest)
+    for length in (approach_m, 0.5 * approach_m, 0.25 * approach_m):
+        if length < 2.0 * need:
+            break
+        a_point = dest - length * dest_dir
+        if _clear(index, a_point) > need and (
+            index.segment_clearance(a_point, dest, need) > min(need, dest_clear * 0.999)
+        ):
+            nodes.append(Node(a_point, NodeKind.APPROACH))
+            rings += [Node(a_point + length * u, NodeKind.APPROACH_RING) for u in dirs]
+    # arcs only where the full straight approach does not fit (they turn harder, and GENEX
+    # lands their short leg exactly only at lower speeds: the planner's speed ladder)
+    first = nodes[2].position_m if len(nodes) > 2 else dest
+    full = float(np.linalg.norm(first - dest)) >= 0.999 * approach_m
+    arc_nodes = [] if full or not arcs else arc_approaches(
+        index, dest, dest_dir, need=need, approach_m=approach_m, dest_clear=dest_clear
+    )
+    for node in arc_nodes:
+        nodes.append(node)
+        reach = max(float(np.linalg.norm(node.position_m - dest)), 2.0 * need)
+        rings += [Node(node.position_m + reach * u, NodeKind.APPROACH_RING) for u in dirs]
+    approaches = tuple(range(2, len(nodes)))
+    nodes += rings
+    lead = max(approach_m, 2.0 * need)
+    for u in dirs:
+        if angle_rad(u, start_dir) <= math.radians(start_cone_deg) + 1e-9:
+            nodes.append(Node(start + lead * u, NodeKind.OPEN))
+    nodes.append(Node(start + lead * start_dir, NodeKind.OPEN))
+    return nodes, approaches
+
+
+# Arc approaches: radii (fractions of the approach length), how far round (deg), waypoints on
+# the arc every ARC_STEP_DEG.
+ARC_RADII = (1.0, 0.5, 0.25, 0.125)
+ARC_SWEEPS_DEG = (90.0, 60.0, 45.0)
+
+
+def arc_approaches(
+    index: ObstacleIndex,
+    dest: np.ndarray,
+    dest_dir: np.ndarray,
+    *,
+    need: float,
+    approach_m: float,
+    dest_clear: float,
+) -> list[Node]:
+    """Approach points at the start of circular arcs that end at the destination along its
+    direction (turning either way; in 3D in the horizontal and the vertical plane), where the
+    whole arc keeps more than `need` from every surface, each with the arc's tangent as its
+    direction. For a destination with an obstacle a few metres behind it, where no straight
+    approach fits: the leg from the point to the destination has its chord half the sweep off
+    both ends, which GENEX flies as about that arc, turning onto the destination's direction
+    in the room there is."""
+    dim = dest.size
+    if dim == 2:
+        normals = [np.array([-dest_dir[1], dest_dir[0]])]
+    else:
+        h = np.array([-dest_dir[1], dest_dir[0], 0.0])
+        if float(np.linalg.norm(h)) < 1e-6:
+            return []
+        h /= np.linalg.norm(h)
+        normals = [h, np.cross(dest_dir, h)]
+    out = []
+    for frac, sweep_deg, n, side in itertools.product(ARC_RADII, ARC_SWEEPS_DEG, normals, (1, -1)):
+        rho = frac * approach_m
+        if rho < 2.0 * need:
+            continue
+        phi = np.linspace(0.0, math.radians(sweep_deg), 31)[:, None]
+        # the arc ending at the destination along its direction, centre dest + side rho n
+        pos = dest - rho * np.sin(phi) * dest_dir + side * rho * (1.0 - np.cos(phi)) * n
+        clear, _ = index.clearance(pos)
+        near_dest = phi[:, 0] < 2.0 * need / rho
+        if not np.where(near_dest, clear > min(need, dest_clear * 0.999), clear > need).all():
+            continue
+        tangent = math.cos(phi[-1, 0]) * dest_dir - side * math.sin(phi[-1, 0]) * n
+        out.append(Node(pos[-1], NodeKind.APPROACH, direction=tangent))
+    return out
 
 
 def _clear(index: ObstacleIndex, point: np.ndarray) -> float:

@@ -21,6 +21,7 @@ import numpy as np
 import genex_companion.core.planner.shaping as shaping
 from genex_companion.core.geometry import Obstacle
 from genex_companion.core.guidance import GuidanceParams, Waypoint
+from genex_companion.core.planner.dualmap import build_dual_roadmap
 from genex_companion.core.planner.flyout import FlyOut, FlyOutCheck
 from genex_companion.core.planner.gategraph import GateFinder
 from genex_companion.core.planner.obstacle_index import ObstacleIndex
@@ -34,6 +35,8 @@ from genex_companion.core.planner.report import (
 from genex_companion.core.planner.roadmap import Node, NodeKind, Roadmap, build_roadmap
 
 MAX_SPLITS = 6
+# Rounds still searched for a route that passes at the requested speed once one passed slower.
+FALLBACK_ROUNDS = 3
 MAX_ROUNDS = 200
 # The first roadmap's segments keep this fraction of the standoff from every surface.
 COMFORT = 0.8
@@ -52,6 +55,7 @@ class SearchSettings:
     direct_cone_deg: float
     neighbours: int
     max_gap_m: float
+    arcs: bool = False
 
 
 @dataclass
@@ -61,6 +65,7 @@ class SearchResult:
     candidates: list[Candidate]
     roadmap_nodes: int
     exhausted: bool
+    speed_m_s: float = math.nan
 
 
 def narrow_gap_nodes(
@@ -94,55 +99,113 @@ def search(
     obstacles: Sequence[Obstacle],
     index: ObstacleIndex,
     params: GuidanceParams,
-    check: FlyOutCheck,
+    checks: Sequence[FlyOutCheck],
     settings: SearchSettings,
 ) -> SearchResult:
+    """The search (module docstring): checks[0] flies at the requested speed, checks[1:] are
+    the speed ladder."""
     s = settings
+    fallback: list[_Fallback] = []
     finder = GateFinder(obstacles, index, s.min_gap_m, s.max_gap_m)
-    narrow = narrow_gap_nodes(index, finder, s.min_gap_m, 2.0 * s.standoff_m + s.min_gap_m)
+    narrow: list[Node] | None = None
     candidates: list[Candidate] = []
     expanded = 0
     exhausted = False
-    # First a roadmap whose segments keep COMFORT of the standoff from every surface (GENEX's
-    # curves between the waypoints then stay clear without refinement), then the one that only
-    # asks for the passability threshold (narrow passages).
+    # First roadmaps whose segments keep COMFORT of the standoff from every surface (GENEX's
+    # curves between the waypoints then stay clear without refinement), then ones that only
+    # ask for the passability threshold (narrow passages). Each time the triangulation's dual
+    # first (2D: built in a few array operations), then the sector roadmap of the points beside
+    # every obstacle (3D, and what the dual's paths missed).
     for need in (COMFORT * s.standoff_m, 0.5 * s.min_gap_m):
-        rm: Roadmap = build_roadmap(
-            index, start, start_dir, dest, dest_dir,
-            min_gap_m=s.min_gap_m, need_m=need, standoff_m=np.full(index.n, s.standoff_m),
-            approach_m=s.approach_m, start_cone_deg=s.start_cone_deg,
-            entry_cone_deg=s.entry_cone_deg, direct_cone_deg=s.direct_cone_deg,
-            neighbours=s.neighbours, extra=narrow,
-        )  # fmt: skip
-        wps, result, exhausted = _rounds(rm, start, finder, check, candidates)
-        expanded += rm.expanded
-        if wps is not None:
-            return SearchResult(wps, result, candidates, expanded, False)
+        for kind in ("dual", "sector"):
+            if kind == "dual":
+                rm = build_dual_roadmap(
+                    index, finder, start, start_dir, dest, dest_dir,
+                    min_gap_m=s.min_gap_m, need_m=need, standoff_m=s.standoff_m,
+                    approach_m=s.approach_m, start_cone_deg=s.start_cone_deg,
+                    entry_cone_deg=s.entry_cone_deg, direct_cone_deg=s.direct_cone_deg,
+                    arcs=s.arcs,
+                )  # fmt: skip
+                if rm is None:
+                    continue
+            else:
+                if narrow is None:
+                    narrow = narrow_gap_nodes(
+                        index, finder, s.min_gap_m, 2.0 * s.standoff_m + s.min_gap_m
+                    )
+                rm = build_roadmap(
+                    index, start, start_dir, dest, dest_dir,
+                    min_gap_m=s.min_gap_m, need_m=need, standoff_m=np.full(index.n, s.standoff_m),
+                    approach_m=s.approach_m, start_cone_deg=s.start_cone_deg,
+                    entry_cone_deg=s.entry_cone_deg, direct_cone_deg=s.direct_cone_deg,
+                    neighbours=s.neighbours, extra=narrow, arcs=s.arcs,
+                )  # fmt: skip
+            wps, result, exhausted = _rounds(rm, start, finder, checks, candidates, fallback)
+            expanded += rm.expanded
+            if wps is not None:
+                return SearchResult(wps, result, candidates, expanded, False, checks[0].speed)
+            if fallback and fallback[0].rounds_left <= 0:
+                break
+        if fallback and fallback[0].rounds_left <= 0:
+            break
+    if fallback:
+        f = fallback[0]
+        return SearchResult(f.waypoints, f.flyout, candidates, expanded, False, f.speed_m_s)
     return SearchResult(None, None, candidates, expanded, exhausted)
+
+
+@dataclass
+class _Fallback:
+    """A route that passed only at a lower speed of the ladder, and the rounds left to find one
+    that passes at the requested speed."""
+
+    waypoints: tuple[Waypoint, ...]
+    flyout: FlyOut
+    speed_m_s: float
+    rounds_left: int = FALLBACK_ROUNDS
 
 
 def _rounds(
     rm: Roadmap,
     start: np.ndarray,
     finder: GateFinder,
-    check: FlyOutCheck,
+    checks: Sequence[FlyOutCheck],
     candidates: list[Candidate],
+    fallback: list[_Fallback],
 ) -> tuple[tuple[Waypoint, ...] | None, FlyOut | None, bool]:
-    """Fly roadmap paths until one passes: (waypoints, fly-out, budget exhausted)."""
+    """Fly roadmap paths until one passes at checks[0]'s speed: (waypoints, fly-out, budget
+    exhausted). A route that reaches the destination clear but off its direction is flown again
+    at the ladder's lower speeds (checks[1:]); the first that passes becomes the fallback, which
+    `search` returns when FALLBACK_ROUNDS more rounds find nothing at the full speed."""
+    check = checks[0]
     for _ in range(MAX_ROUNDS):
+        if fallback and fallback[0].rounds_left <= 0:
+            return None, None, False
+        if fallback:
+            fallback[0].rounds_left -= 1
         path = rm.search()
         if path is None:
             return None, None, False
         pts = shaping.route_points(rm, shaping.shortcut(rm, path), finder)
         pts = shaping.simplify(rm, pts, start)
+        culprit: tuple[int, int] | None = None
         for _split in range(MAX_SPLITS + 1):
             wps = shaping.waypoints(pts, start)
             result = check.fly(wps)
             candidates.append(_candidate(pts, start, result))
             if result.ok:
                 return wps, result, False
+            if result.reached and result.hit_obstacle is None and not fallback:
+                for slower in checks[1:]:
+                    again = slower.fly(wps)
+                    if again.ok:
+                        candidates.append(_candidate(pts, start, again))
+                        fallback.append(_Fallback(wps, again, slower.speed))
+                        break
             if result.hit_leg is None:
                 break
+            if culprit is None:
+                culprit = pts[min(result.hit_leg, len(pts) - 1)].segment
             finer = shaping.split_leg(pts, start, result.hit_leg)
             if finer is None:
                 break
@@ -154,7 +217,10 @@ def _rounds(
             pts[leg].segment[1] == rm.destination
         ):
             leg -= 1
-        a, b = pts[leg].segment
+        # a leg that lost clearance and was split is the culprit even when the split route
+        # then fails otherwise (off the direction at arrival): blocking the way into the
+        # approach would fly the same first legs again
+        a, b = pts[leg].segment if culprit is None else culprit
         if (a, b) in rm.blocked:
             return None, None, False  # nothing new to try (defensive: cannot happen)
         rm.blocked.update({(a, b), (b, a)})

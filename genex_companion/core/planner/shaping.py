@@ -43,9 +43,8 @@ def shortcut(rm: Roadmap, path: list[int]) -> list[int]:
     out = [path[0]]
     i = 0
     while i < len(path) - 1:
-        j = len(path) - 1
-        while j > i + 1 and not rm.edge_ok(path[i], path[j]):
-            j -= 1
+        seen = np.nonzero(rm.visible(path[i], np.asarray(path[i + 2 :], dtype=int)))[0]
+        j = i + 2 + int(seen[-1]) if seen.size else i + 1
         out.append(path[j])
         i = j
     return out
@@ -76,7 +75,10 @@ def route_points(rm: Roadmap, path: list[int], finder: GateFinder) -> list[Route
             pts.append(RoutePoint(gmp, NodeKind.GMP, (a, b), gate, gate.i))
             prev = gmp
         node = rm.nodes[b]
-        fixed = rm.dest_dir if node.kind in (NodeKind.APPROACH, NodeKind.DESTINATION) else None
+        fixed = (
+            rm.approach_dir(b) if node.kind == NodeKind.APPROACH
+            else rm.dest_dir if node.kind == NodeKind.DESTINATION else None
+        )  # fmt: skip
         if node.gate is not None and not any(p.gate is node.gate for p in pts):
             pts.append(RoutePoint(rm.points[b], node.kind, (a, b), node.gate, node.i))
             continue

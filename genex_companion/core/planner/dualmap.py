@@ -1,0 +1,197 @@
+"""The 2D roadmap from the Delaunay triangulation of the obstacle centres (its dual graph).
+
+Neighbouring obstacles are the Delaunay edges between their centres, so the free space between
+them is a set of triangles and a route is a sequence of triangles crossed through their sides:
+the side between obstacles i and j through its gap middle point (the paper's GMP, when the gap
+is wider than the vehicle), a side with a frame point (virtual points round everything, so that
+the outside of the obstacles' hull is triangulated too) beside the obstacle. Nodes: those
+crossing points, a point inside every triangle (the mean of its sides' crossing points), and
+the start, lead-out, approach and destination points of `roadmap.special_nodes`; edges: within
+each triangle between its crossing points and its inside point, from each special point to the
+nodes of the triangle it lies in and to its nearest special points, and the entry edges of
+`Roadmap.entry_sources`. About 10 nodes and 16 candidate segments per obstacle, all built and
+checked in a few array operations (one `segments_clearance` call), so a query costs about the
+same at 10 and at 1000 obstacles per obstacle, with no per-node Python loop (docs/planner.md).
+The search and the rules are `Roadmap`'s. None when the triangulation fails (degenerate input):
+the caller falls back to the sector roadmap.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.spatial import Delaunay, QhullError, cKDTree
+
+from genex_companion.core.planner.gategraph import GateFinder
+from genex_companion.core.planner.obstacle_index import ObstacleIndex
+from genex_companion.core.planner.roadmap import (
+    Node,
+    NodeKind,
+    NodeList,
+    Roadmap,
+    special_nodes,
+    unit_directions,
+)
+
+# Frame points: this far beyond everything [m] (and at least two approach lengths), about this
+# many along each side.
+FRAME_PAD_M = 10.0
+FRAME_PER_SIDE = 6
+# Special points are joined to this many nearest special points.
+SPECIAL_NEIGHBOURS = 8
+
+
+def build_dual_roadmap(
+    index: ObstacleIndex,
+    finder: GateFinder,
+    start: np.ndarray,
+    start_dir: np.ndarray,
+    dest: np.ndarray,
+    dest_dir: np.ndarray,
+    *,
+    min_gap_m: float,
+    need_m: float,
+    standoff_m: float,
+    approach_m: float,
+    start_cone_deg: float,
+    entry_cone_deg: float,
+    direct_cone_deg: float,
+    arcs: bool = False,
+) -> Roadmap | None:
+    """The dual roadmap of one 2D query (see the module docstring), or None."""
+    if start.size != 2:
+        return None
+    need = max(need_m, 0.5 * min_gap_m)
+    nodes, approaches = special_nodes(
+        index, start, start_dir, dest, dest_dir, need=need, approach_m=approach_m,
+        start_cone_deg=start_cone_deg, arcs=arcs,
+    )  # fmt: skip
+    special = np.array([n.position_m for n in nodes], dtype=float)
+    n_obs = index.n
+    centres, radii = index.centres, index.radii
+    lo = np.minimum(special.min(axis=0), (centres - radii[:, None]).min(axis=0, initial=np.inf))
+    hi = np.maximum(special.max(axis=0), (centres + radii[:, None]).max(axis=0, initial=-np.inf))
+    pad = max(FRAME_PAD_M, 2.0 * approach_m)
+    lo, hi = lo - pad, hi + pad
+    frame = _frame(lo, hi)
+    verts = np.concatenate([centres, frame])
+    real = np.arange(len(verts)) < n_obs
+    vr = np.concatenate([radii, np.zeros(len(frame))])
+    try:
+        tri = Delaunay(verts)
+    except (QhullError, ValueError):
+        return None
+    simp = tri.simplices
+    n_tri = len(simp)
+    # sides: side k of a triangle is opposite its vertex k
+    sides = np.sort(np.stack([simp[:, [1, 2]], simp[:, [0, 2]], simp[:, [0, 1]]], axis=1), axis=2)
+    nv = len(verts)
+    codes, side_of = np.unique(sides[:, :, 0].astype(np.int64) * nv + sides[:, :, 1],
+                               return_inverse=True)  # fmt: skip
+    side_of = side_of.reshape(n_tri, 3)
+    si, sj = (codes // nv).astype(int), (codes % nv).astype(int)
+    # make i the real one when only one is
+    swap = ~real[si] & real[sj]
+    si, sj = np.where(swap, sj, si), np.where(swap, si, sj)
+    ci, cj = verts[si], verts[sj]
+    delta = cj - ci
+    dist = np.maximum(np.linalg.norm(delta, axis=1), 1e-12)
+    axis = delta / dist[:, None]
+    both = real[si] & real[sj]
+    one = real[si] & ~real[sj]
+    gap = dist - vr[si] - vr[sj]
+    # where a side is crossed: mid-gap between two obstacles, beside the obstacle on a side to
+    # the frame (two standoffs out, or mid-way when the frame is nearer), else the middle
+    offset = np.where(both, vr[si] + 0.5 * gap,
+                      np.where(one, vr[si] + np.minimum(2.0 * standoff_m, 0.5 * gap), 0.5 * dist))
+    cross = ci + offset[:, None] * axis
+    passable = ~both | (gap > min_gap_m)
+    centre = cross[side_of].mean(axis=1)
+    points = np.concatenate([special, cross, centre])
+    n_sp, n_side = len(special), len(cross)
+    clear, _ = index.clearance(points)
+    alive = clear > need
+    alive[:n_sp] = True
+    alive[n_sp : n_sp + n_side] &= passable
+    # candidate segments (node ids in `points`)
+    side_node = n_sp + side_of  # (n_tri, 3)
+    centre_node = n_sp + n_side + np.arange(n_tri)
+    pairs = [
+        np.stack([side_node.reshape(-1), np.repeat(centre_node, 3)], axis=1),
+        np.stack([side_node[:, [0, 0, 1]].reshape(-1), side_node[:, [1, 2, 2]].reshape(-1)],
+                 axis=1),
+    ]  # fmt: skip
+    # special points: to the nodes of their triangle, and to their nearest special points
+    where = tri.find_simplex(special)
+    inside = np.nonzero(where >= 0)[0]
+    skip = np.zeros(n_sp, dtype=bool)
+    skip[[1, *approaches]] = True  # their edges are the entry edges
+    inside = inside[~skip[inside]]
+    if inside.size:
+        t = where[inside]
+        around = np.concatenate([side_node[t], centre_node[t][:, None]], axis=1)
+        pairs.append(np.stack([np.repeat(inside, 4), around.reshape(-1)], axis=1))
+    k = min(SPECIAL_NEIGHBOURS + 1, n_sp)
+    if k > 1:
+        _, near = cKDTree(special).query(special, k=k)
+        rows = np.repeat(np.arange(n_sp), k)
+        pairs.append(np.stack([rows, near.reshape(-1)], axis=1))
+    pairs = np.concatenate(pairs)
+    ok = (pairs[:, 0] != pairs[:, 1]) & alive[pairs[:, 0]] & alive[pairs[:, 1]]
+    ok &= ~skip[np.minimum(pairs[:, 0], n_sp - 1)] | (pairs[:, 0] >= n_sp)
+    ok &= ~skip[np.minimum(pairs[:, 1], n_sp - 1)] | (pairs[:, 1] >= n_sp)
+    pairs = pairs[ok]
+    # renumber the alive nodes
+    keep = np.nonzero(alive)[0]
+    new_id = np.full(len(points), -1)
+    new_id[keep] = np.arange(keep.size)
+    pairs = new_id[pairs]
+    kinds, owner_i, owner_j = _kinds(si, sj, both, one, n_side, n_tri)
+    node_list = NodeList(
+        nodes,
+        points[keep],
+        kinds=kinds[keep[keep >= n_sp] - n_sp],
+        owner_i=owner_i[keep[keep >= n_sp] - n_sp],
+        owner_j=owner_j[keep[keep >= n_sp] - n_sp],
+        gate=finder.gate,
+    )
+    pts = points[keep]
+    rm = Roadmap(
+        index=index, nodes=node_list, points=pts, tree=cKDTree(pts), start=0, destination=1,
+        approaches=approaches, start_dir=start_dir, dest_dir=dest_dir, need_m=need,
+        start_cone_rad=math.radians(start_cone_deg), entry_cone_rad=math.radians(entry_cone_deg),
+        neighbours=0, sectors=unit_directions(2), approach_m=approach_m,
+        direct_cone_rad=math.radians(direct_cone_deg),
+    )  # fmt: skip
+    rm.end_clearance = {0: float(clear[0]), 1: float(clear[1])}
+    rm.approach_ring = np.array(
+        [k for k, n in enumerate(nodes) if n.kind == NodeKind.APPROACH_RING], dtype=int
+    )
+    rm.set_candidate_pairs(pairs)
+    return rm
+
+
+def _frame(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """Points along the sides of the box lo..hi (corners included)."""
+    s = np.linspace(0.0, 1.0, FRAME_PER_SIDE + 1)[:-1]
+    (x0, y0), (x1, y1) = lo, hi
+    bottom = np.stack([x0 + s * (x1 - x0), np.full_like(s, y0)], axis=1)
+    right = np.stack([np.full_like(s, x1), y0 + s * (y1 - y0)], axis=1)
+    top = np.stack([x1 - s * (x1 - x0), np.full_like(s, y1)], axis=1)
+    left = np.stack([np.full_like(s, x0), y1 - s * (y1 - y0)], axis=1)
+    return np.concatenate([bottom, right, top, left])
+
+
+def _kinds(si, sj, both, one, n_side, n_tri):
+    kinds = np.empty(n_side + n_tri, dtype=object)
+    kinds[:n_side] = np.where(both, NodeKind.GMP, np.where(one, NodeKind.BESIDE, NodeKind.OPEN))
+    kinds[n_side:] = NodeKind.OPEN
+    owner_i = np.full(n_side + n_tri, -1)
+    owner_j = np.full(n_side + n_tri, -1)
+    owner_i[:n_side] = np.where(both | one, si, -1)
+    owner_j[:n_side] = np.where(both, sj, -1)
+    return kinds, owner_i, owner_j
+
+
+__all__ = ["Node", "build_dual_roadmap"]
