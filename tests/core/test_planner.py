@@ -255,3 +255,32 @@ def test_any_destination_direction_is_landed_within_half_a_degree(reversal_deg):
     flight = fly_route(start, heading(90.0), 10.0, report.waypoints, [], dt_s=0.001)
     assert flight.reached
     assert abs(math.degrees(flight.final_heading_error_rad)) <= 0.5
+
+
+def test_speed_ladder_flies_a_tight_end_game_slower_and_says_so():
+    # GIVEN the campaign's 2D map 189: the destination (heading west) has a 6.2 m obstacle
+    # 3.3 m behind it, so no straight approach fits and GENEX's time-to-go floor (0.05 s, half
+    # a metre at 10 m/s) keeps every 10 m/s end-game more than 0.5 deg off
+    obs = [Obstacle((-13.843395, -0.574321), 2.05), Obstacle((-17.286037, -36.818675), 6.22),
+           Obstacle((-24.02772, -22.329142), 3.97)]  # fmt: skip
+    start, sdir = (0.0, 0.0), (-0.6231769203018718, -0.7820808947948252)
+    dest, ddir = (-26.750017, -35.557964), (-0.9958840474406955, -0.09063643888160282)
+    # WHEN planned at 10 m/s with slower flights allowed (as the daemon's prepare_flight does)
+    report = plan(start, sdir, dest, ddir, obs, PARAMS, speed_m_s=10.0, min_gap_m=0.8,
+                  slower_ok=True)  # fmt: skip
+    # THEN the route is accepted at a lower speed of the ladder, which the report names, and
+    # flown at that speed it keeps the margin and lands the heading within 0.5 deg
+    speed = report.flyout_speed_m_s
+    assert 1.0 <= speed < 10.0
+    flight = fly(start, tuple(speed * x for x in sdir), report.waypoints, obs, PARAMS, 0.02 / speed)
+    assert flight.reached and flight.min_clearance_m > 0.2
+    assert abs(math.degrees(flight.final_heading_error_rad)) <= 0.5
+    # and without slower flights allowed, a route is only ever claimed at 10 m/s
+    try:
+        fast = plan(start, sdir, dest, ddir, obs, PARAMS, speed_m_s=10.0, min_gap_m=0.8)
+    except NoRouteError:
+        return
+    assert fast.flyout_speed_m_s == 10.0
+    flight = fly(start, tuple(10.0 * x for x in sdir), fast.waypoints, obs, PARAMS, 0.002)
+    assert flight.min_clearance_m > 0.0
+    assert abs(math.degrees(flight.final_heading_error_rad)) <= 0.5

@@ -13,11 +13,12 @@ from numpy.testing import assert_allclose
 from genex_companion.core.geometry import Obstacle
 from genex_companion.core.guidance import GuidanceParams, Waypoint
 from genex_companion.core.planner import inputs
+from genex_companion.core.planner.dualmap import build_dual_roadmap
 from genex_companion.core.planner.enclosure import enclosure
 from genex_companion.core.planner.flyout import FlyOutCheck
 from genex_companion.core.planner.gategraph import GateFinder
 from genex_companion.core.planner.obstacle_index import ObstacleIndex
-from genex_companion.core.planner.roadmap import NodeKind, build_roadmap
+from genex_companion.core.planner.roadmap import NodeKind, arc_approaches, build_roadmap
 from genex_companion.core.planner.shaping import bisector, split_leg
 
 PARAMS = GuidanceParams()
@@ -160,3 +161,96 @@ def test_enclosure_proves_a_shell_walled_off_and_not_an_open_map(dim):
     # and with half the shell removed there is no proof
     open_index = index_of(shell[: len(shell) // 2])
     assert enclosure(open_index, start, inside, min_gap_m=1.0) is None
+
+
+def _brute_segment(index, a, b):
+    """Smallest surface distance along a-b over every obstacle (each centre's closest point)."""
+    d = b - a
+    s = np.clip((index.centres - a) @ d / float(d @ d), 0.0, 1.0)
+    closest = a + s[:, None] * d
+    return float((np.linalg.norm(index.centres - closest, axis=1) - index.radii).min())
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_batched_segment_clearances_are_the_brute_force_ones_below_the_reach(dim):
+    # GIVEN 120 obstacles of very different radii and 2000 random segments, short and long
+    rng = np.random.default_rng(11)
+    obstacles = random_obstacles(rng, 120, dim, side=100.0)
+    index = index_of(obstacles)
+    p0 = rng.uniform(-10, 110, (2000, dim))
+    p1 = p0 + rng.normal(0.0, 12.0, (2000, dim))
+    brute = np.array([_brute_segment(index, a, b) for a, b in zip(p0, p1, strict=True)])
+    reach = 1.5
+    # WHEN they are asked all at once (roadmap edges) and as one fan from a point
+    batched = index.segments_clearance(p0, p1, reach)
+    fan = index.fan_clearance(p0[0], p1[:300], reach)
+    fan_brute = np.array([_brute_segment(index, p0[0], b) for b in p1[:300]])
+    # THEN below the reach each is the exact smallest surface distance, and above it never
+    # says less than the reach (a segment reported blocked is blocked, one reported free is)
+    for got, want in ((batched, brute), (fan, fan_brute)):
+        low = want < reach
+        assert low.any() and (~low).any()
+        assert_allclose(got[low], want[low], atol=1e-9)
+        assert (got[~low] >= reach - 1e-9).all()
+
+
+def test_dual_roadmap_goes_round_a_wall_through_gaps_and_obeys_the_entry_rule():
+    # GIVEN a wall of touching circles across the straight line, open at its ends, with one
+    # gap of 3 m in the middle, and the destination 20 m behind it
+    wall = [Obstacle((20.0, float(y)), 1.6) for y in range(-15, 16, 3) if abs(y) > 2]
+    index = index_of(wall)
+    finder = GateFinder(wall, index, min_gap_m=1.0, max_gap_m=6.0)
+    start, dest = np.array([0.0, 0.0]), np.array([40.0, 0.0])
+    east = np.array([1.0, 0.0])
+    # WHEN the triangulation's dual roadmap is built and searched
+    rm = build_dual_roadmap(index, finder, start, east, dest, east, min_gap_m=1.0, need_m=0.5,
+                            standoff_m=1.5, approach_m=10.0, start_cone_deg=45.0,
+                            entry_cone_deg=60.0, direct_cone_deg=15.0)  # fmt: skip
+    assert rm is not None
+    path = rm.search()
+    # THEN a path exists, every segment of it keeps the need from every surface, it crosses
+    # the wall through the gap (the shortest way) and enters the destination through an
+    # approach point or within the direct cone of its direction
+    assert path is not None and path[0] == rm.start and path[-1] == rm.destination
+    pts = rm.points[path]
+    for a, b in itertools.pairwise(pts):
+        assert index.segment_clearance(a, b, 1.0) > 0.5
+    crossing = [k for k in range(len(pts) - 1)
+                if (pts[k][0] - 20.0) * (pts[k + 1][0] - 20.0) <= 0]  # fmt: skip
+    assert crossing and abs(pts[crossing[0]][1]) < 3.0
+    last = pts[-1] - pts[-2]
+    assert rm.nodes[path[-2]].kind == NodeKind.APPROACH or (
+        math.degrees(math.acos(float(last @ east) / float(np.linalg.norm(last)))) <= 15.0
+    )
+    # WHEN the gap is closed (a wider wall with no opening) the path goes round an end
+    closed = [Obstacle((20.0, float(y)), 1.6) for y in range(-15, 16, 3)]
+    index2 = index_of(closed)
+    rm2 = build_dual_roadmap(index2, GateFinder(closed, index2, 1.0, 6.0), start, east, dest,
+                             east, min_gap_m=1.0, need_m=0.5, standoff_m=1.5, approach_m=10.0,
+                             start_cone_deg=45.0, entry_cone_deg=60.0,
+                             direct_cone_deg=15.0)  # fmt: skip
+    path2 = rm2.search()
+    assert path2 is not None and np.abs(rm2.points[path2][:, 1]).max() > 15.0 + 1.6
+
+
+def test_arc_approaches_fit_where_an_obstacle_is_just_behind_the_destination():
+    # GIVEN a destination heading east with an obstacle 2.5 m behind its surface (no straight
+    # approach of 2.5 m or more is free)
+    ob = [Obstacle((37.5, 45.0), 5.0)]
+    index = index_of(ob)
+    dest, east = np.array([45.0, 45.0]), np.array([1.0, 0.0])
+    assert index.clearance((dest - 2.5 * east)[None])[0][0] < 0.4
+    # WHEN the arc approaches are built / THEN some exist, each arc (sampled) keeps the need,
+    # ends at the destination along its direction, and starts along its tangent
+    arcs = arc_approaches(index, dest, east, need=0.4, approach_m=10.0,
+                          dest_clear=float(index.clearance(dest[None])[0][0]))  # fmt: skip
+    assert arcs
+    for node in arcs:
+        assert index.clearance(node.position_m[None])[0][0] > 0.4
+        assert math.isclose(float(np.linalg.norm(node.direction)), 1.0)
+        # the chord to the destination is as far off the tangent as off the destination's
+        # direction (a circular arc)
+        chord = dest - node.position_m
+        off_start = math.acos(float(chord @ node.direction) / float(np.linalg.norm(chord)))
+        off_end = math.acos(float(chord @ east) / float(np.linalg.norm(chord)))
+        assert off_start == pytest.approx(off_end, abs=1e-9)

@@ -38,12 +38,19 @@ class RoutePoint:
     direction: np.ndarray | None = None
 
 
+# The shortcut looks this many path nodes ahead (a thousand-obstacle path has a hundred nodes
+# and its long segments cross most of the map).
+SHORTCUT_WINDOW = 40
+
+
 def shortcut(rm: Roadmap, path: list[int]) -> list[int]:
-    """Greedy farthest-visible shortcut of a roadmap path (node ids)."""
+    """Greedy farthest-visible shortcut of a roadmap path (node ids), within SHORTCUT_WINDOW
+    nodes ahead."""
     out = [path[0]]
     i = 0
     while i < len(path) - 1:
-        seen = np.nonzero(rm.visible(path[i], np.asarray(path[i + 2 :], dtype=int)))[0]
+        ahead = np.asarray(path[i + 2 : i + 2 + SHORTCUT_WINDOW], dtype=int)
+        seen = np.nonzero(rm.visible(path[i], ahead))[0]
         j = i + 2 + int(seen[-1]) if seen.size else i + 1
         out.append(path[j])
         i = j
