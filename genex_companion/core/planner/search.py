@@ -35,9 +35,12 @@ from genex_companion.core.planner.report import (
 from genex_companion.core.planner.roadmap import Node, NodeKind, Roadmap, build_roadmap
 
 MAX_SPLITS = 6
-# Rounds still searched for a route that passes at the requested speed once one passed slower.
-FALLBACK_ROUNDS = 3
 MAX_ROUNDS = 200
+# Rounds still searched for a route that passes at the requested speed once one passed slower
+# (as many as the search has: the slower route is the last resort; with fewer, a campaign map
+# took a tight arc end-game at a quarter of the speed where a straight approach passed at full
+# speed a few rounds later).
+FALLBACK_ROUNDS = MAX_ROUNDS
 # The first roadmap's segments keep this fraction of the standoff from every surface.
 COMFORT = 0.8
 
@@ -176,7 +179,7 @@ def _rounds(
     """Fly roadmap paths until one passes at checks[0]'s speed: (waypoints, fly-out, budget
     exhausted). A route that reaches the destination clear but off its direction is flown again
     at the ladder's lower speeds (checks[1:]); the first that passes becomes the fallback, which
-    `search` returns when FALLBACK_ROUNDS more rounds find nothing at the full speed."""
+    `search` returns when FALLBACK_ROUNDS more rounds (all it has) find nothing at full speed."""
     check = checks[0]
     for _ in range(MAX_ROUNDS):
         if fallback and fallback[0].rounds_left <= 0:
