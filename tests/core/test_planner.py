@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -257,30 +258,76 @@ def test_any_destination_direction_is_landed_within_half_a_degree(reversal_deg):
     assert abs(math.degrees(flight.final_heading_error_rad)) <= 0.5
 
 
+# The campaign's 2D map 189: the destination (heading west) has a 6.2 m obstacle 3.3 m behind
+# it, so no straight approach fits.
+MAP_189 = dict(
+    obstacles=[Obstacle((-13.843395, -0.574321), 2.05), Obstacle((-17.286037, -36.818675), 6.22),
+               Obstacle((-24.02772, -22.329142), 3.97)],
+    start=(0.0, 0.0), sdir=(-0.6231769203018718, -0.7820808947948252),
+    dest=(-26.750017, -35.557964), ddir=(-0.9958840474406955, -0.09063643888160282),
+)  # fmt: skip
+
+
+def test_a_tight_end_game_is_flown_at_full_speed_through_waypoints_on_an_arc():
+    # GIVEN map 189, where GENEX's time-to-go floor (0.05 s, half a metre at 10 m/s) keeps
+    # every roadmap route's single curved last leg more than 0.5 deg off at 10 m/s
+    m = MAP_189
+    # WHEN planned at 10 m/s, with or without slower flights allowed
+    for slower_ok in (False, True):
+        report = plan(m["start"], m["sdir"], m["dest"], m["ddir"], m["obstacles"], PARAMS,
+                      speed_m_s=10.0, min_gap_m=0.8, slower_ok=slower_ok)  # fmt: skip
+        # THEN the route is accepted at the full speed (the slower route is the last resort)
+        assert report.flyout_speed_m_s == 10.0
+        # and flown at 10 m/s at a 2 ms step it keeps the margin and lands within 0.5 deg
+        flight = fly(m["start"], tuple(10.0 * x for x in m["sdir"]), report.waypoints,
+                     m["obstacles"], PARAMS, 0.002)  # fmt: skip
+        assert flight.reached and flight.min_clearance_m > 0.2
+        assert abs(math.degrees(flight.final_heading_error_rad)) <= 0.5
+
+
 def test_speed_ladder_flies_a_tight_end_game_slower_and_says_so():
-    # GIVEN the campaign's 2D map 189: the destination (heading west) has a 6.2 m obstacle
-    # 3.3 m behind it, so no straight approach fits and GENEX's time-to-go floor (0.05 s, half
-    # a metre at 10 m/s) keeps every 10 m/s end-game more than 0.5 deg off
-    obs = [Obstacle((-13.843395, -0.574321), 2.05), Obstacle((-17.286037, -36.818675), 6.22),
-           Obstacle((-24.02772, -22.329142), 3.97)]  # fmt: skip
-    start, sdir = (0.0, 0.0), (-0.6231769203018718, -0.7820808947948252)
-    dest, ddir = (-26.750017, -35.557964), (-0.9958840474406955, -0.09063643888160282)
+    # GIVEN map 189 flown by a vehicle limited to 10 m/s²: its tightest turn at 10 m/s is
+    # 10 m, far more than the room behind the destination
+    m = MAP_189
+    params = dataclasses.replace(PARAMS, accel_limit_m_s2=10.0)
     # WHEN planned at 10 m/s with slower flights allowed (as the daemon's prepare_flight does)
-    report = plan(start, sdir, dest, ddir, obs, PARAMS, speed_m_s=10.0, min_gap_m=0.8,
-                  slower_ok=True)  # fmt: skip
+    report = plan(m["start"], m["sdir"], m["dest"], m["ddir"], m["obstacles"], params,
+                  speed_m_s=10.0, min_gap_m=0.8, slower_ok=True)  # fmt: skip
     # THEN the route is accepted at a lower speed of the ladder, which the report names, and
     # flown at that speed it keeps the margin and lands the heading within 0.5 deg
     speed = report.flyout_speed_m_s
     assert 1.0 <= speed < 10.0
-    flight = fly(start, tuple(speed * x for x in sdir), report.waypoints, obs, PARAMS, 0.02 / speed)
+    flight = fly(m["start"], tuple(speed * x for x in m["sdir"]), report.waypoints,
+                 m["obstacles"], params, 0.02 / speed)  # fmt: skip
     assert flight.reached and flight.min_clearance_m > 0.2
     assert abs(math.degrees(flight.final_heading_error_rad)) <= 0.5
     # and without slower flights allowed, a route is only ever claimed at 10 m/s
     try:
-        fast = plan(start, sdir, dest, ddir, obs, PARAMS, speed_m_s=10.0, min_gap_m=0.8)
+        fast = plan(m["start"], m["sdir"], m["dest"], m["ddir"], m["obstacles"], params,
+                    speed_m_s=10.0, min_gap_m=0.8)  # fmt: skip
     except NoRouteError:
         return
     assert fast.flyout_speed_m_s == 10.0
-    flight = fly(start, tuple(10.0 * x for x in sdir), fast.waypoints, obs, PARAMS, 0.002)
+    flight = fly(m["start"], tuple(10.0 * x for x in m["sdir"]), fast.waypoints,
+                 m["obstacles"], params, 0.002)  # fmt: skip
     assert flight.min_clearance_m > 0.0
     assert abs(math.degrees(flight.final_heading_error_rad)) <= 0.5
+
+
+@pytest.mark.parametrize("speed_m_s", [4.0, 7.0, 10.0, 15.0])
+def test_an_obstacle_just_behind_the_destination_is_no_reason_to_refuse(speed_m_s):
+    """GIVEN the map hypothesis found (test_planner_properties): one 7 m obstacle whose surface
+    is 2.9 m behind the destination, the destination's heading 12 deg off the way away from it
+    WHEN planned at speed_m_s (4-15 m/s, accel limit 60 m/s²)
+    THEN a route is accepted at that speed, and flown at 0.2 m and 5 cm steps it keeps the
+    margin and lands within 0.5 deg (before the end-games: "too tight" at every speed)."""
+    obstacles = [Obstacle((37.96875, 37.96875), 7.0)]
+    start, sdir = (0.0, 0.0), (1.0, 0.0)
+    dest, ddir = (45.0, 45.0), (math.cos(1.0), math.sin(1.0))
+    report = plan(start, sdir, dest, ddir, obstacles, PARAMS, speed_m_s=speed_m_s)
+    assert report.flyout_speed_m_s == speed_m_s
+    for step_m in (0.2, 0.05):
+        flight = fly(start, (speed_m_s, 0.0), report.waypoints, obstacles, PARAMS,
+                     step_m / speed_m_s)  # fmt: skip
+        assert flight.reached and flight.min_clearance_m > 0.2
+        assert abs(math.degrees(flight.final_heading_error_rad)) <= 0.5

@@ -15,6 +15,7 @@ from genex_companion.core.guidance import GuidanceParams, Waypoint
 from genex_companion.core.planner import inputs
 from genex_companion.core.planner.dualmap import build_dual_roadmap
 from genex_companion.core.planner.enclosure import enclosure
+from genex_companion.core.planner.endgame import end_games
 from genex_companion.core.planner.flyout import FlyOutCheck
 from genex_companion.core.planner.gategraph import GateFinder
 from genex_companion.core.planner.obstacle_index import ObstacleIndex
@@ -254,3 +255,39 @@ def test_arc_approaches_fit_where_an_obstacle_is_just_behind_the_destination():
         off_start = math.acos(float(chord @ node.direction) / float(np.linalg.norm(chord)))
         off_end = math.acos(float(chord @ east) / float(np.linalg.norm(chord)))
         assert off_start == pytest.approx(off_end, abs=1e-9)
+
+
+def test_end_games_are_clear_arcs_of_nearly_straight_legs_into_the_destination():
+    # GIVEN a destination heading east with a 5 m obstacle 2.5 m behind its surface
+    ob = [Obstacle((37.5, 45.0), 5.0)]
+    index = index_of(ob)
+    dest, east = np.array([45.0, 45.0]), np.array([1.0, 0.0])
+    dest_clear = float(index.clearance(dest[None])[0][0])
+    # WHEN the end-games are built for a margin of 0.2 m and a tightest turn of 2.4 m
+    games = end_games(index, dest, east, need_m=0.2, dest_clear_m=dest_clear, min_radius_m=2.4)
+    # THEN there are some
+    assert games
+    for g in games:
+        assert math.isclose(float(np.linalg.norm(g.lead_dir)), 1.0)
+        assert index.clearance(g.lead_m[None])[0][0] > 0.2
+        for tail in g.tails:
+            # each tail starts on the lead-in line and its points keep the need
+            first, first_dir = tail[0]
+            lead = first - g.lead_m
+            assert float(lead @ g.lead_dir) > 0.0
+            assert np.allclose(lead / np.linalg.norm(lead), g.lead_dir)
+            assert np.allclose(first_dir, g.lead_dir)
+            for p, d in tail:
+                assert index.clearance(p[None])[0][0] > 0.2
+                assert math.isclose(float(np.linalg.norm(d)), 1.0)
+            # the last leg's chord is at most half the widest sweep (150 deg) off the
+            # destination's direction, and along it after a straight piece
+            chord = dest - tail[-1][0]
+            off_deg = math.degrees(math.acos(min(1.0, float(chord @ east) / np.linalg.norm(chord))))
+            assert off_deg <= 75.0 + 1e-6
+            # the tail's points lie on one arc at equal angles: equal chords between them
+            chords = [float(np.linalg.norm(b - a)) for (a, _), (b, _) in itertools.pairwise(tail)]
+            assert not chords or np.allclose(chords, chords[0])
+    # and WHEN the tightest turn is larger than every radius of the family THEN there is none
+    assert end_games(index, dest, east, need_m=0.2, dest_clear_m=dest_clear,
+                     min_radius_m=50.0) == []  # fmt: skip

@@ -251,9 +251,9 @@ class Roadmap:
             out[plain] = ok
         return out
 
-    def search(self) -> list[int] | None:
-        """Shortest path of node ids start -> destination, or None (segments in `blocked`
-        are left out)."""
+    def distances(self) -> tuple[np.ndarray, np.ndarray]:
+        """Shortest path lengths from the start to every node and the predecessors (scipy's
+        dijkstra; segments in `blocked` left out; -9999: none)."""
         if self._graph is None:
             self._graph = self._edges()
         src, dst, w = self._graph
@@ -266,6 +266,12 @@ class Roadmap:
         graph = csr_matrix((w, (src, dst)), shape=(n, n))
         dist, pred = dijkstra(graph, directed=True, indices=self.start, return_predecessors=True)
         self.expanded += int(np.isfinite(dist).sum())
+        return dist, pred
+
+    def search(self) -> list[int] | None:
+        """Shortest path of node ids start -> destination, or None (segments in `blocked`
+        are left out)."""
+        dist, pred = self.distances()
         if not math.isfinite(float(dist[self.destination])):
             return None
         path = [self.destination]

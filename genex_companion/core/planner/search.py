@@ -22,6 +22,7 @@ import genex_companion.core.planner.shaping as shaping
 from genex_companion.core.geometry import Obstacle
 from genex_companion.core.guidance import GuidanceParams, Waypoint
 from genex_companion.core.planner.dualmap import build_dual_roadmap
+from genex_companion.core.planner.endgame import EndGame, end_games
 from genex_companion.core.planner.flyout import FlyOut, FlyOutCheck
 from genex_companion.core.planner.gategraph import GateFinder
 from genex_companion.core.planner.obstacle_index import ObstacleIndex
@@ -32,7 +33,13 @@ from genex_companion.core.planner.report import (
     FLOWN_WRONG_DIRECTION,
     Candidate,
 )
-from genex_companion.core.planner.roadmap import Node, NodeKind, Roadmap, build_roadmap
+from genex_companion.core.planner.roadmap import (
+    ENTRY_CANDIDATES,
+    Node,
+    NodeKind,
+    Roadmap,
+    build_roadmap,
+)
 
 MAX_SPLITS = 6
 MAX_ROUNDS = 200
@@ -151,10 +158,130 @@ def search(
                 break
         if fallback and fallback[0].rounds_left <= 0:
             break
+    # Nothing at full speed: the tight end-games (endgame.py), joined to the roadmap
+    # (an arc much tighter than the tightest turn at this speed saturates all along)
+    tightest = checks[0].speed**2 / params.accel_limit_m_s2
+    games = end_games(index, dest, dest_dir, need_m=s.margin_m,
+                      dest_clear_m=float(index.clearance(dest[None])[0][0]),
+                      min_radius_m=END_GAME_SATURATION * tightest)  # fmt: skip
+    if games:
+        for need in (COMFORT * s.standoff_m, 0.5 * s.min_gap_m):
+            rm = _plain_roadmap(index, finder, start, start_dir, dest, dest_dir, s, need)
+            wps, result = _end_game_rounds(rm, games, start, finder, checks[0], candidates, s)
+            expanded += rm.expanded
+            if wps is not None:
+                return SearchResult(wps, result, candidates, expanded, False, checks[0].speed)
     if fallback:
         f = fallback[0]
         return SearchResult(f.waypoints, f.flyout, candidates, expanded, False, f.speed_m_s)
     return SearchResult(None, None, candidates, expanded, exhausted)
+
+
+# End-game arcs down to this fraction of the tightest turn radius V²/accel_limit are flown
+# (the property map passes at 8.5 m/s on a 1.5 m arc, 1.25 x tighter than V²/60 m/s²).
+END_GAME_SATURATION = 0.75
+# Flights of the end-game stage at most (a backstop: the property and campaign maps that need
+# it pass within a few hundred).
+MAX_END_GAME_FLIGHTS = 2000
+
+
+def _plain_roadmap(
+    index: ObstacleIndex,
+    finder: GateFinder,
+    start: np.ndarray,
+    start_dir: np.ndarray,
+    dest: np.ndarray,
+    dest_dir: np.ndarray,
+    s: SearchSettings,
+    need: float,
+) -> Roadmap:
+    """The dual roadmap (2D; else the sector one) to join the end-games to."""
+    rm = None
+    if start.size == 2:
+        rm = build_dual_roadmap(
+            index, finder, start, start_dir, dest, dest_dir,
+            min_gap_m=s.min_gap_m, need_m=need, standoff_m=s.standoff_m,
+            approach_m=s.approach_m, start_cone_deg=s.start_cone_deg,
+            entry_cone_deg=s.entry_cone_deg, direct_cone_deg=s.direct_cone_deg,
+        )  # fmt: skip
+    if rm is None:
+        rm = build_roadmap(
+            index, start, start_dir, dest, dest_dir,
+            min_gap_m=s.min_gap_m, need_m=need, standoff_m=np.full(index.n, s.standoff_m),
+            approach_m=s.approach_m, start_cone_deg=s.start_cone_deg,
+            entry_cone_deg=s.entry_cone_deg, direct_cone_deg=s.direct_cone_deg,
+            neighbours=s.neighbours,
+        )  # fmt: skip
+    return rm
+
+
+def _end_game_rounds(
+    rm: Roadmap,
+    games: list[EndGame],
+    start: np.ndarray,
+    finder: GateFinder,
+    check: FlyOutCheck,
+    candidates: list[Candidate],
+    s: SearchSettings,
+) -> tuple[tuple[Waypoint, ...] | None, FlyOut | None]:
+    """Fly the end-games, the shortest route first: each joined to the roadmap node with the
+    shortest path from the start whose segment to the lead-in point is free and enters it
+    within the entry cone (the start itself within the start cone)."""
+    dist, pred = rm.distances()
+    leads = np.array([g.lead_m for g in games])
+    dirs = np.array([g.lead_dir for g in games])
+    k = min(ENTRY_CANDIDATES, len(rm.points))
+    _, near = rm.tree.query(leads, k=k)
+    near = near.reshape(len(games), k)
+    rows = np.repeat(np.arange(len(games)), k)
+    cols = near.reshape(-1)
+    ok = (cols < len(rm.points)) & (cols != rm.destination)
+    ok &= ~np.isin(cols, rm.approaches)
+    rows, cols = rows[ok], cols[ok]
+    ok = np.isfinite(dist[cols])
+    rows, cols = rows[ok], cols[ok]
+    chord = leads[rows] - rm.points[cols]
+    length = np.linalg.norm(chord, axis=1)
+    unit = chord / np.maximum(length, 1e-12)[:, None]
+    ok = (np.einsum("ij,ij->i", unit, dirs[rows]) >= math.cos(rm.entry_cone_rad) - 1e-12)
+    from_start = cols == rm.start
+    ok &= ~from_start | (unit @ rm.start_dir >= math.cos(rm.start_cone_rad) - 1e-12)
+    ok &= length > 1e-6
+    rows, cols, length = rows[ok], cols[ok], length[ok]
+    clear = rm.index.segments_clearance(rm.points[cols], leads[rows], rm.need_m)
+    need = np.where(from_start, 0.0, 0.0)[ok] + rm.need_m
+    need[cols == rm.start] = min(rm.need_m, rm.end_clearance.get(rm.start, rm.need_m) * 0.999)
+    free = clear > need
+    rows, cols, length = rows[free], cols[free], length[free]
+    cost = dist[cols] + length + np.array([games[r].length_m for r in rows.tolist()])
+    order = np.lexsort((cost, rows))
+    best: dict[int, tuple[float, int]] = {}
+    for r, c, v in zip(rows[order].tolist(), cols[order].tolist(), cost[order].tolist(),
+                       strict=True):  # fmt: skip
+        best.setdefault(r, (v, c))
+    flights = 0
+    for r, (_, u) in sorted(best.items(), key=lambda item: item[1][0]):
+        game = games[r]
+        path = [u]
+        while path[-1] != rm.start:
+            path.append(int(pred[path[-1]]))
+        path = path[::-1]
+        head = shaping.route_points(rm, shaping.shortcut(rm, path), finder) if len(path) > 1 else []
+        lead = shaping.RoutePoint(game.lead_m, NodeKind.OPEN, (u, -1), None, -1, game.lead_dir)
+        end = shaping.RoutePoint(rm.points[rm.destination], NodeKind.DESTINATION,
+                                 (-1, rm.destination), None, -1, rm.dest_dir)  # fmt: skip
+        for tail in game.tails:
+            on = [shaping.RoutePoint(p, NodeKind.OPEN, (-1, -1), None, -1, d) for p, d in tail]
+            pts = [*head, lead, *on, end]
+            wps = shaping.waypoints(pts, start)
+            result = check.fly(wps)
+            flights += 1
+            candidates.append(_candidate(pts, start, result))
+            if result.ok:
+                return wps, result
+            if flights >= MAX_END_GAME_FLIGHTS:
+                return None, None
+    return None, None
 
 
 @dataclass
