@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 import math
 
 import numpy as np
@@ -272,44 +271,45 @@ def test_a_tight_end_game_is_flown_at_full_speed_through_waypoints_on_an_arc():
     # GIVEN map 189, where GENEX's time-to-go floor (0.05 s, half a metre at 10 m/s) keeps
     # every roadmap route's single curved last leg more than 0.5 deg off at 10 m/s
     m = MAP_189
-    # WHEN planned at 10 m/s, with or without slower flights allowed
-    for slower_ok in (False, True):
-        report = plan(m["start"], m["sdir"], m["dest"], m["ddir"], m["obstacles"], PARAMS,
-                      speed_m_s=10.0, min_gap_m=0.8, slower_ok=slower_ok)  # fmt: skip
-        # THEN the route is accepted at the full speed (the slower route is the last resort)
-        assert report.flyout_speed_m_s == 10.0
-        # and flown at 10 m/s at a 2 ms step it keeps the margin and lands within 0.5 deg
-        flight = fly(m["start"], tuple(10.0 * x for x in m["sdir"]), report.waypoints,
-                     m["obstacles"], PARAMS, 0.002)  # fmt: skip
-        assert flight.reached and flight.min_clearance_m > 0.2
-        assert abs(math.degrees(flight.final_heading_error_rad)) <= 0.5
+    # WHEN planned at 10 m/s without slower flights allowed
+    report = plan(m["start"], m["sdir"], m["dest"], m["ddir"], m["obstacles"], PARAMS,
+                  speed_m_s=10.0, min_gap_m=0.8)  # fmt: skip
+    # THEN a route is accepted at 10 m/s, ending in waypoints on an arc (more than the one
+    # approach point before the destination)
+    assert report.flyout_speed_m_s == 10.0
+    assert len(report.waypoints) >= 4
+    # and flown at 10 m/s at a 2 ms step it keeps the margin and lands within 0.5 deg
+    flight = fly(m["start"], tuple(10.0 * x for x in m["sdir"]), report.waypoints,
+                 m["obstacles"], PARAMS, 0.002)  # fmt: skip
+    assert flight.reached and flight.min_clearance_m > 0.2
+    assert abs(math.degrees(flight.final_heading_error_rad)) <= 0.5
 
 
 def test_speed_ladder_flies_a_tight_end_game_slower_and_says_so():
-    # GIVEN map 189 flown by a vehicle limited to 10 m/s²: its tightest turn at 10 m/s is
-    # 10 m, far more than the room behind the destination
-    m = MAP_189
-    params = dataclasses.replace(PARAMS, accel_limit_m_s2=10.0)
+    # GIVEN the campaign's 2D map 189: the destination (heading west) has a 6.2 m obstacle
+    # 3.3 m behind it, so no straight approach fits and GENEX's time-to-go floor (0.05 s, half
+    # a metre at 10 m/s) keeps every roadmap route's 10 m/s end-game more than 0.5 deg off
+    obs = [Obstacle((-13.843395, -0.574321), 2.05), Obstacle((-17.286037, -36.818675), 6.22),
+           Obstacle((-24.02772, -22.329142), 3.97)]  # fmt: skip
+    start, sdir = (0.0, 0.0), (-0.6231769203018718, -0.7820808947948252)
+    dest, ddir = (-26.750017, -35.557964), (-0.9958840474406955, -0.09063643888160282)
     # WHEN planned at 10 m/s with slower flights allowed (as the daemon's prepare_flight does)
-    report = plan(m["start"], m["sdir"], m["dest"], m["ddir"], m["obstacles"], params,
-                  speed_m_s=10.0, min_gap_m=0.8, slower_ok=True)  # fmt: skip
+    report = plan(start, sdir, dest, ddir, obs, PARAMS, speed_m_s=10.0, min_gap_m=0.8,
+                  slower_ok=True)  # fmt: skip
     # THEN the route is accepted at a lower speed of the ladder, which the report names, and
     # flown at that speed it keeps the margin and lands the heading within 0.5 deg
     speed = report.flyout_speed_m_s
     assert 1.0 <= speed < 10.0
-    flight = fly(m["start"], tuple(speed * x for x in m["sdir"]), report.waypoints,
-                 m["obstacles"], params, 0.02 / speed)  # fmt: skip
+    flight = fly(start, tuple(speed * x for x in sdir), report.waypoints, obs, PARAMS, 0.02 / speed)
     assert flight.reached and flight.min_clearance_m > 0.2
     assert abs(math.degrees(flight.final_heading_error_rad)) <= 0.5
     # and without slower flights allowed, a route is only ever claimed at 10 m/s
     try:
-        fast = plan(m["start"], m["sdir"], m["dest"], m["ddir"], m["obstacles"], params,
-                    speed_m_s=10.0, min_gap_m=0.8)  # fmt: skip
+        fast = plan(start, sdir, dest, ddir, obs, PARAMS, speed_m_s=10.0, min_gap_m=0.8)
     except NoRouteError:
         return
     assert fast.flyout_speed_m_s == 10.0
-    flight = fly(m["start"], tuple(10.0 * x for x in m["sdir"]), fast.waypoints,
-                 m["obstacles"], params, 0.002)  # fmt: skip
+    flight = fly(start, tuple(10.0 * x for x in sdir), fast.waypoints, obs, PARAMS, 0.002)
     assert flight.min_clearance_m > 0.0
     assert abs(math.degrees(flight.final_heading_error_rad)) <= 0.5
 

@@ -158,6 +158,11 @@ def search(
                 break
         if fallback and fallback[0].rounds_left <= 0:
             break
+    if fallback:
+        # the ladder's route before the end-games: the daemon's speed fit flies a tight
+        # end-game slower anyway, and the end-games cost hundreds of flights
+        f = fallback[0]
+        return SearchResult(f.waypoints, f.flyout, candidates, expanded, False, f.speed_m_s)
     # Nothing at full speed: the tight end-games (endgame.py), joined to the roadmap
     # (an arc much tighter than the tightest turn at this speed saturates all along)
     tightest = checks[0].speed**2 / params.accel_limit_m_s2
@@ -171,9 +176,6 @@ def search(
             expanded += rm.expanded
             if wps is not None:
                 return SearchResult(wps, result, candidates, expanded, False, checks[0].speed)
-    if fallback:
-        f = fallback[0]
-        return SearchResult(f.waypoints, f.flyout, candidates, expanded, False, f.speed_m_s)
     return SearchResult(None, None, candidates, expanded, exhausted)
 
 
