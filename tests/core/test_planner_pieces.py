@@ -9,11 +9,12 @@ import math
 import numpy as np
 import pytest
 from numpy.testing import assert_allclose
+from scipy.spatial import Delaunay
 
 from genex_companion.core.geometry import Obstacle
 from genex_companion.core.guidance import GuidanceParams, Waypoint
 from genex_companion.core.planner import inputs
-from genex_companion.core.planner.dualmap import build_dual_roadmap
+from genex_companion.core.planner.dualmap import _locate, build_dual_roadmap
 from genex_companion.core.planner.enclosure import enclosure
 from genex_companion.core.planner.endgame import end_games
 from genex_companion.core.planner.flyout import FlyOutCheck
@@ -291,3 +292,20 @@ def test_end_games_are_clear_arcs_of_nearly_straight_legs_into_the_destination()
     # and WHEN the tightest turn is larger than every radius of the family THEN there is none
     assert end_games(index, dest, east, need_m=0.2, dest_clear_m=dest_clear,
                      min_radius_m=50.0) == []  # fmt: skip
+
+
+def test_points_are_located_in_the_triangle_that_contains_them():
+    # GIVEN random triangulations of 300 points and 200 query points, some outside the hull
+    rng = np.random.default_rng(1)
+    for _ in range(5):
+        verts = rng.uniform(0.0, 100.0, (300, 2))
+        tri = Delaunay(verts)
+        query = rng.uniform(-10.0, 110.0, (200, 2))
+        # WHEN located
+        found = _locate(verts, tri.simplices, query)
+        # THEN inside the hull exactly where scipy says so, and in a triangle containing it
+        assert ((found >= 0) == (tri.find_simplex(query) >= 0)).all()
+        for p, t in zip(query, found, strict=True):
+            if t >= 0:
+                bary = tri.transform[t, :2] @ (p - tri.transform[t, 2])
+                assert min(*bary, 1.0 - bary.sum()) >= -1e-9

@@ -123,7 +123,7 @@ def build_dual_roadmap(
                  axis=1),
     ]  # fmt: skip
     # special points: to the nodes of their triangle, and to their nearest special points
-    where = tri.find_simplex(special)
+    where = _locate(verts, simp, special)
     inside = np.nonzero(where >= 0)[0]
     skip = np.zeros(n_sp, dtype=bool)
     skip[[1, *approaches]] = True  # their edges are the entry edges
@@ -170,6 +170,28 @@ def build_dual_roadmap(
     )
     rm.set_candidate_pairs(pairs)
     return rm
+
+
+def _locate(verts: np.ndarray, simp: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """The triangle each point lies in (-1: none), by the signs of its barycentric
+    coordinates in every triangle (points x triangles in one array operation; scipy's
+    find_simplex builds its barycentric transforms through LAPACK, which took seconds on a
+    loaded machine with OpenBLAS threads)."""
+    a, b, c = verts[simp[:, 0]], verts[simp[:, 1]], verts[simp[:, 2]]
+    area = (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0])
+    out = np.full(len(points), -1)
+    sign = np.where(area < 0.0, -1.0, 1.0)
+    tol = 1e-12 * np.abs(area)
+    for k, p in enumerate(points):
+        # twice the signed areas of the sub-triangles opposite a, b, c: all of the triangle's
+        # sign when p is inside
+        l1 = (b[:, 0] - p[0]) * (c[:, 1] - p[1]) - (b[:, 1] - p[1]) * (c[:, 0] - p[0])
+        l2 = (c[:, 0] - p[0]) * (a[:, 1] - p[1]) - (c[:, 1] - p[1]) * (a[:, 0] - p[0])
+        l3 = area - l1 - l2
+        inside = np.nonzero((l1 * sign >= -tol) & (l2 * sign >= -tol) & (l3 * sign >= -tol))[0]
+        if inside.size:
+            out[k] = inside[0]
+    return out
 
 
 def _frame(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:

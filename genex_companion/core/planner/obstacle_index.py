@@ -11,10 +11,10 @@ import math
 import numpy as np
 from scipy.spatial import cKDTree
 
+from genex_companion.core.planner.gridkernel import CentreGrid
+
 # Nearest centres looked at first by `clearance`; the answer is exact (checked per point).
 _K_FIRST = 8
-# Nearest centres looked at first per segment by `segments_clearance` (exact all the same).
-_K_SEGMENT = 8
 
 
 class ObstacleIndex:
@@ -28,6 +28,14 @@ class ObstacleIndex:
         self.r_max = float(self.radii.max()) if self.n else 0.0
         self.r_min = float(self.radii.min()) if self.n else 0.0
         self.tree = cKDTree(self.centres) if self.n else None
+        self._grid: CentreGrid | None = None
+
+    @property
+    def grid(self) -> CentreGrid:
+        """The compiled segment-clearance grid (planner/gridkernel.py), built on first use."""
+        if self._grid is None:
+            self._grid = CentreGrid(self.centres, self.radii)
+        return self._grid
 
     def clearance(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(surface distance of the nearest obstacle, its index) per row of points (m, dim)."""
@@ -64,65 +72,23 @@ class ObstacleIndex:
         number >= reach_m or +inf)."""
         if not self.n:
             return math.inf
-        mid = 0.5 * (p0 + p1)
-        half = 0.5 * float(np.linalg.norm(p1 - p0))
-        cand = self.near(mid, half + reach_m)
-        if not cand.size:
-            return math.inf
-        return float(segment_surface(p0, p1, self.centres[cand], self.radii[cand]).min())
+        return float(self.segments_clearance(p0[None], p1[None], reach_m)[0])
 
     def fan_clearance(self, p0: np.ndarray, ends: np.ndarray, reach_m: float) -> np.ndarray:
         """Smallest surface distance along each segment p0 -> ends[k] (ends (m, dim)), exact
-        when below reach_m: one tree query and one array operation for the whole fan (the
-        roadmap's edges out of one node)."""
+        when below reach_m (the roadmap's edges out of one node)."""
         ends = np.asarray(ends, dtype=float).reshape(-1, self.dim)
-        if not self.n or not len(ends):
-            return np.full(len(ends), math.inf)
-        d = ends - p0
-        dd = np.einsum("ij,ij->i", d, d)
-        # every point of every segment is within the longest of them of p0
-        reach = math.sqrt(float(dd.max())) + reach_m
-        cand = self.tree.query_ball_point(p0, reach + self.r_max)
-        if not cand:
-            return np.full(len(ends), math.inf)
-        rel = self.centres[cand] - p0
-        s = np.clip((d @ rel.T) / np.maximum(dd, 1e-18)[:, None], 0.0, 1.0)
-        gap = rel[None, :, :] - s[:, :, None] * d[:, None, :]
-        surface = np.sqrt(np.einsum("ijk,ijk->ij", gap, gap)) - self.radii[cand]
-        return surface.min(axis=1)
+        return self.segments_clearance(np.broadcast_to(p0, ends.shape), ends, reach_m)
 
     def segments_clearance(self, p0: np.ndarray, p1: np.ndarray, reach_m: float) -> np.ndarray:
         """Smallest surface distance along each segment p0[k] -> p1[k] ((m, dim) each), exact
-        when below reach_m (else a number >= reach_m): the k-d tree's nearest centres to every
-        midpoint in one query, then one array operation; a segment whose nearest centres do
-        not rule out the others (long, or in a crowd) is asked again with more of them."""
+        when below reach_m (else a number >= reach_m or +inf): one compiled pass over the
+        grid cells near each segment (planner/gridkernel.py)."""
         p0 = np.asarray(p0, dtype=float).reshape(-1, self.dim)
         p1 = np.asarray(p1, dtype=float).reshape(-1, self.dim)
-        out = np.full(len(p0), math.inf)
         if not self.n or not len(p0):
-            return out
-        todo = np.arange(len(p0))
-        k = min(_K_SEGMENT, self.n)
-        while todo.size:
-            a, b = p0[todo], p1[todo]
-            mid = 0.5 * (a + b)
-            half = 0.5 * np.linalg.norm(b - a, axis=1)
-            dist, idx = self.tree.query(mid, k=k)
-            dist, idx = dist.reshape(len(todo), k), idx.reshape(len(todo), k)
-            d = b - a
-            dd = np.maximum(np.einsum("ij,ij->i", d, d), 1e-18)
-            rel = self.centres[idx] - a[:, None, :]
-            s = np.clip(np.einsum("ikj,ij->ik", rel, d) / dd[:, None], 0.0, 1.0)
-            gap = rel - s[:, :, None] * d[:, None, :]
-            surface = np.sqrt(np.einsum("ikj,ikj->ik", gap, gap)) - self.radii[idx]
-            out[todo] = surface.min(axis=1)
-            if k >= self.n:
-                break
-            # an obstacle beyond the k nearest centres is at least this far from the segment
-            sure = dist[:, -1] - half - self.r_max >= np.minimum(out[todo], reach_m)
-            todo = todo[~sure]
-            k = min(4 * k, self.n)
-        return out
+            return np.full(len(p0), math.inf)
+        return self.grid.clearance(p0, p1, reach_m)
 
     def path_clearance(self, points: np.ndarray) -> tuple[float, int]:
         """(smallest surface distance along a densely sampled path (m, dim), obstacle index)."""
