@@ -309,3 +309,22 @@ def test_points_are_located_in_the_triangle_that_contains_them():
             if t >= 0:
                 bary = tri.transform[t, :2] @ (p - tri.transform[t, 2])
                 assert min(*bary, 1.0 - bary.sum()) >= -1e-9
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_clearance_within_a_reach_is_exact_below_it(dim):
+    # GIVEN 200 random obstacles and 500 random points (some inside obstacles)
+    rng = np.random.default_rng(7)
+    centres = rng.uniform(0.0, 60.0, (200, dim))
+    radii = rng.uniform(0.5, 3.0, 200)
+    index = ObstacleIndex(centres, radii)
+    points = rng.uniform(-5.0, 65.0, (500, dim))
+    # WHEN asked within a reach of 1.5 m
+    got = index.clearance_within(points, 1.5)
+    # THEN below the reach it is the brute-force nearest surface distance, above it at least
+    # the reach
+    truth = (np.linalg.norm(points[:, None, :] - centres[None], axis=2) - radii).min(axis=1)
+    below = truth < 1.5
+    assert below.any() and (~below).any()
+    assert_allclose(got[below], truth[below], atol=1e-12)
+    assert (got[~below] >= 1.5).all()

@@ -110,7 +110,7 @@ def build_dual_roadmap(
     centre = cross[side_of].mean(axis=1)
     points = np.concatenate([special, cross, centre])
     n_sp, n_side = len(special), len(cross)
-    clear, _ = index.clearance(points)
+    clear = index.clearance_within(points, need + 1.0)  # (exact below the need)
     alive = clear > need
     alive[:n_sp] = True
     alive[n_sp : n_sp + n_side] &= passable

@@ -74,28 +74,44 @@ def end_games(
             h = np.array([1.0, 0.0, 0.0])
         h /= np.linalg.norm(h)
         normals = [h, np.cross(dest_dir, h)]
-    out = []
-    combos = itertools.product(
-        END_STRAIGHT_M, END_RADII_M, END_SWEEPS_DEG, END_LEAD_M, normals, (1.0, -1.0)
-    )
-    for straight, rho, sweep_deg, lead, n, side in combos:
-        if rho < min_radius_m:
-            continue
+    combos = [
+        c for c in itertools.product(
+            END_STRAIGHT_M, END_RADII_M, END_SWEEPS_DEG, END_LEAD_M, range(len(normals)),
+            (1.0, -1.0),
+        )
+        if c[1] >= min_radius_m
+    ]  # fmt: skip
+    if not combos:
+        return []
+    # every member's samples (lead-in line, arc, straight piece) checked in one call
+    line = np.linspace(0.0, 1.0, 7)[:, None]
+    phi = np.linspace(1.0, 0.0, ARC_SAMPLES)[:, None]
+    shapes = []
+    for straight, rho, sweep_deg, lead, ni, side in combos:
+        n = normals[ni]
         end = dest - straight * dest_dir
-        # from the arc's start (phi = sweep) to its end (phi = 0), which is `straight` before
-        # the destination along its direction
-        phi = np.linspace(math.radians(sweep_deg), 0.0, ARC_SAMPLES)[:, None]
-        arc = end - rho * np.sin(phi) * dest_dir + side * rho * (1.0 - np.cos(phi)) * n
-        tangent = np.cos(phi) * dest_dir - side * np.sin(phi) * n
-        lead_point = arc[0] - lead * tangent[0]
-        line = np.linspace(0.0, 1.0, 7)[:, None]
-        samples = np.concatenate([
-            lead_point + line * (arc[0] - lead_point), arc, end + line * (dest - end),
-        ])  # fmt: skip
-        clear, _ = index.clearance(samples)
-        near_dest = np.linalg.norm(samples - dest, axis=1) < 2.0 * need_m
-        if not np.where(near_dest, clear > min(need_m, dest_clear_m * 0.999), clear > need_m).all():
+        # from the arc's start (angle = sweep) to its end (0), `straight` before the
+        # destination along its direction
+        ang = math.radians(sweep_deg) * phi
+        arc = end - rho * np.sin(ang) * dest_dir + side * rho * (1.0 - np.cos(ang)) * n
+        start_dir = math.cos(ang[0, 0]) * dest_dir - side * math.sin(ang[0, 0]) * n
+        lead_point = arc[0] - lead * start_dir
+        shapes.append((lead_point, start_dir, np.concatenate(
+            [lead_point + line * (arc[0] - lead_point), arc, end + line * (dest - end)]
+        )))  # fmt: skip
+    samples = np.concatenate([sh[2] for sh in shapes])
+    clear = index.clearance_within(samples, need_m + 1.0)
+    near_dest = np.linalg.norm(samples - dest, axis=1) < 2.0 * need_m
+    good = np.where(near_dest, clear > min(need_m, dest_clear_m * 0.999), clear > need_m)
+    good = good.reshape(len(combos), -1).all(axis=1)
+    out = []
+    for (straight, rho, sweep_deg, lead, ni, side), (lead_point, start_dir, _), ok in zip(
+        combos, shapes, good.tolist(), strict=True
+    ):
+        if not ok:
             continue
+        n = normals[ni]
+        end = dest - straight * dest_dir
         tails = []
         for k in END_ARC_LEGS:
             sweep = math.radians(sweep_deg)
@@ -109,5 +125,5 @@ def end_games(
                 tail.append((p, d))
             tails.append(tuple(tail))
         length = lead + rho * math.radians(sweep_deg) + straight
-        out.append(EndGame(lead_point, tangent[0].copy(), tuple(tails), length))
+        out.append(EndGame(lead_point, start_dir, tuple(tails), length))
     return out

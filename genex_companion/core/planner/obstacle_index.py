@@ -61,6 +61,13 @@ class ObstacleIndex:
                     value[row], which[row] = s[j], near[j]
         return value, which
 
+    def clearance_within(self, points: np.ndarray, reach_m: float) -> np.ndarray:
+        """Surface distance of the nearest obstacle per row of points (m, dim), exact when
+        below reach_m (else a number >= reach_m or +inf): the compiled grid pass, for the
+        "is it free" questions (no per-point Python work however crowded the map)."""
+        pts = np.asarray(points, dtype=float).reshape(-1, self.dim)
+        return self.segments_clearance(pts, pts, reach_m)
+
     def near(self, point: np.ndarray, reach_m: float) -> np.ndarray:
         """Indices of the obstacles whose surface comes within reach_m of point."""
         if not self.n:

@@ -437,7 +437,7 @@ def build_roadmap(
     else:
         beside, owner = np.zeros((0, dim)), np.zeros(0, dtype=int)
     points = np.concatenate([explicit, beside])
-    clear, _ = index.clearance(points)
+    clear = index.clearance_within(points, need + 1.0)  # (exact below the need)
     keep = clear > need
     keep[: 2 + len(approaches)] = True
     # renumber the kept nodes (start 0, destination 1, the approaches 2.. stay where they are)

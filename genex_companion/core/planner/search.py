@@ -12,6 +12,7 @@ reach (docs/planner.md), and its message says so.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -101,6 +102,12 @@ def narrow_gap_nodes(
     return out
 
 
+# When no roadmap path leaves the start within the start cone at all (an obstacle right ahead
+# of the start), the search is run again with these wider cones [deg]: GENEX turns a start
+# heading far off the first leg's chord (at its tightest turn) where it has the room.
+WIDER_START_CONES_DEG = (90.0, 135.0)
+
+
 def search(
     start: np.ndarray,
     start_dir: np.ndarray,
@@ -113,7 +120,32 @@ def search(
     settings: SearchSettings,
 ) -> SearchResult:
     """The search (module docstring): checks[0] flies at the requested speed, checks[1:] are
-    the speed ladder."""
+    the speed ladder; with wider start cones when no path left the start (no route flown)."""
+    result = _search(start, start_dir, dest, dest_dir, obstacles, index, params, checks,
+                     settings)  # fmt: skip
+    for cone in WIDER_START_CONES_DEG:
+        if result.waypoints is not None or result.candidates or cone <= settings.start_cone_deg:
+            break
+        wider = dataclasses.replace(settings, start_cone_deg=cone)
+        again = _search(start, start_dir, dest, dest_dir, obstacles, index, params, checks,
+                        wider)  # fmt: skip
+        again.roadmap_nodes += result.roadmap_nodes
+        result = again
+    return result
+
+
+def _search(
+    start: np.ndarray,
+    start_dir: np.ndarray,
+    dest: np.ndarray,
+    dest_dir: np.ndarray,
+    obstacles: Sequence[Obstacle],
+    index: ObstacleIndex,
+    params: GuidanceParams,
+    checks: Sequence[FlyOutCheck],
+    settings: SearchSettings,
+) -> SearchResult:
+    """One search at the settings' start cone."""
     s = settings
     fallback: list[_Fallback] = []
     finder = GateFinder(obstacles, index, s.min_gap_m, s.max_gap_m)
