@@ -179,19 +179,24 @@ def _locate(verts: np.ndarray, simp: np.ndarray, points: np.ndarray) -> np.ndarr
     loaded machine with OpenBLAS threads)."""
     a, b, c = verts[simp[:, 0]], verts[simp[:, 1]], verts[simp[:, 2]]
     area = (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0])
-    out = np.full(len(points), -1)
     sign = np.where(area < 0.0, -1.0, 1.0)
     tol = 1e-12 * np.abs(area)
-    for k, p in enumerate(points):
-        # twice the signed areas of the sub-triangles opposite a, b, c: all of the triangle's
-        # sign when p is inside
-        l1 = (b[:, 0] - p[0]) * (c[:, 1] - p[1]) - (b[:, 1] - p[1]) * (c[:, 0] - p[0])
-        l2 = (c[:, 0] - p[0]) * (a[:, 1] - p[1]) - (c[:, 1] - p[1]) * (a[:, 0] - p[0])
+    out = np.full(len(points), -1)
+    for k0 in range(0, len(points), LOCATE_CHUNK):
+        px, py = points[k0 : k0 + LOCATE_CHUNK, 0:1], points[k0 : k0 + LOCATE_CHUNK, 1:2]
+        # twice the signed areas of the sub-triangles opposite a, b, c (points x triangles):
+        # all of the triangle's sign when the point is inside
+        l1 = (b[:, 0] - px) * (c[:, 1] - py) - (b[:, 1] - py) * (c[:, 0] - px)
+        l2 = (c[:, 0] - px) * (a[:, 1] - py) - (c[:, 1] - py) * (a[:, 0] - px)
         l3 = area - l1 - l2
-        inside = np.nonzero((l1 * sign >= -tol) & (l2 * sign >= -tol) & (l3 * sign >= -tol))[0]
-        if inside.size:
-            out[k] = inside[0]
+        inside = (l1 * sign >= -tol) & (l2 * sign >= -tol) & (l3 * sign >= -tol)
+        first = inside.argmax(axis=1)
+        out[k0 : k0 + len(px)] = np.where(inside[np.arange(len(px)), first], first, -1)
     return out
+
+
+# Points located per array operation (bounds the temporaries: points x triangles).
+LOCATE_CHUNK = 16
 
 
 def _frame(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:

@@ -13,6 +13,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from genex_companion.core.gates import Gate, make_gate
 from genex_companion.core.geometry import Obstacle
@@ -61,6 +62,7 @@ class GateFinder:
         self.min_gap_m = min_gap_m
         self.max_gap_m = max_gap_m
         self._gates: dict[tuple[int, int], Gate | None] = {}
+        self._balls = None
 
     def gate(self, i: int, j: int) -> Gate | None:
         key = (min(i, j), max(i, j))
@@ -72,38 +74,54 @@ class GateFinder:
 
     def crossed(self, p0: np.ndarray, p1: np.ndarray) -> list[tuple[float, Gate]]:
         """(fraction along the segment, gate) of each gate ball it enters, in order."""
-        index = self.index
-        if index.n < 2:
+        if self.index.n < 2:
+            return []
+        if self._balls is None:
+            self._balls = self._gate_balls()
+        ia, ib, gmp, half_gap, tree = self._balls
+        if tree is None:
             return []
         mid = 0.5 * (p0 + p1)
         half = 0.5 * float(np.linalg.norm(p1 - p0))
-        cand = index.near(mid, half + self.max_gap_m)
-        if cand.size < 2:
+        # a ball the segment enters has its GMP within half + GAP/2 of the segment's middle
+        near = tree.query_ball_point(mid, half + 0.5 * self.max_gap_m)
+        if not near:
             return []
-        c, r = index.centres[cand], index.radii[cand]
-        ia, ib = np.triu_indices(cand.size, 1)
+        near = np.asarray(near, dtype=int)
+        d = p1 - p0
+        dd = max(float(d @ d), 1e-18)
+        t = np.clip((gmp[near] - p0) @ d / dd, 0.0, 1.0)
+        closest = p0 + t[:, None] * d
+        # through the Gabriel ball (radius GAP/2 about the GMP): between the two surfaces
+        crossing = np.linalg.norm(gmp[near] - closest, axis=1) < half_gap[near]
+        out = []
+        for g in np.nonzero(crossing)[0].tolist():
+            gate = self.gate(int(ia[near[g]]), int(ib[near[g]]))
+            if gate is not None:
+                out.append((float(t[g]), gate))
+        out.sort(key=lambda item: (item[0], item[1].i, item[1].j))
+        return out
+
+    def _gate_balls(self):
+        """Every pair of obstacles with a gap in (min_gap_m, max_gap_m]: (i, j, GMP, GAP/2,
+        a k-d tree of the GMPs or None), found once per query with the k-d tree's
+        query_pairs (linear in the obstacles)."""
+        index = self.index
+        pairs = index.tree.query_pairs(2.0 * index.r_max + self.max_gap_m, output_type="ndarray")
+        empty = (np.zeros(0, int), np.zeros(0, int), np.zeros((0, index.dim)), np.zeros(0), None)
+        if not len(pairs):
+            return empty
+        ia, ib = pairs[:, 0], pairs[:, 1]
+        c, r = index.centres, index.radii
         delta = c[ib] - c[ia]
         dist = np.linalg.norm(delta, axis=1)
         gap = dist - r[ia] - r[ib]
         ok = (gap > self.min_gap_m) & (gap <= self.max_gap_m)
         if not ok.any():
-            return []
+            return empty
         ia, ib, delta, dist, gap = ia[ok], ib[ok], delta[ok], dist[ok], gap[ok]
-        axis = delta / dist[:, None]
-        gmp = c[ia] + (r[ia] + 0.5 * gap)[:, None] * axis
-        d = p1 - p0
-        dd = max(float(d @ d), 1e-18)
-        t = np.clip((gmp - p0) @ d / dd, 0.0, 1.0)
-        closest = p0 + t[:, None] * d
-        # through the Gabriel ball (radius GAP/2 about the GMP): between the two surfaces
-        crossing = np.linalg.norm(gmp - closest, axis=1) < 0.5 * gap
-        out = []
-        for g in np.nonzero(crossing)[0].tolist():
-            gate = self.gate(int(cand[ia[g]]), int(cand[ib[g]]))
-            if gate is not None:
-                out.append((float(t[g]), gate))
-        out.sort(key=lambda item: item[0])
-        return out
+        gmp = c[ia] + (r[ia] + 0.5 * gap)[:, None] * (delta / dist[:, None])
+        return ia, ib, gmp, 0.5 * gap, cKDTree(gmp)
 
 
 def pairs_of(route_gates: Sequence[Gate | None]) -> list[tuple[int, int]]:

@@ -159,6 +159,8 @@ class Roadmap:
     _graph: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
     # undirected candidate segments given by the builder (None: the nearest-nodes sector rule)
     _pairs: np.ndarray | None = None
+    # start, destination and approach points as a mask over the nodes (built on first use)
+    _special: np.ndarray | None = None
 
     def set_candidate_pairs(self, pairs: np.ndarray) -> None:
         """Use these (m, 2) node-id pairs, both ways, as the candidate edges (their segments
@@ -232,7 +234,10 @@ class Roadmap:
         """edge_ok(a, b) for every b in bs, the plain ones in one fan query."""
         bs = np.asarray(bs, dtype=int)
         out = np.zeros(len(bs), dtype=bool)
-        special = np.isin(bs, (self.destination, *self.approaches)) | (bs == self.start)
+        if self._special is None:
+            self._special = np.zeros(len(self.points), dtype=bool)
+            self._special[[self.start, self.destination, *self.approaches]] = True
+        special = self._special[bs]
         if a == self.destination or a in self.approaches:
             special[:] = True
         for n in np.nonzero(special)[0].tolist():
@@ -241,7 +246,9 @@ class Roadmap:
         if plain.size:
             ends = self.points[bs[plain]]
             pa = self.points[a]
-            ok = np.array([(a, int(b)) not in self.blocked for b in bs[plain]], dtype=bool)
+            ok = np.ones(plain.size, dtype=bool)
+            if self.blocked:
+                ok = np.array([(a, int(b)) not in self.blocked for b in bs[plain]], dtype=bool)
             if a == self.start:
                 chord = ends - pa
                 cos = chord @ self.start_dir / np.maximum(np.linalg.norm(chord, axis=1), 1e-12)
