@@ -22,6 +22,7 @@ from genex_companion.core.planner.gategraph import GateFinder
 from genex_companion.core.planner.obstacle_index import ObstacleIndex
 from genex_companion.core.planner.roadmap import NodeKind, arc_approaches, build_roadmap
 from genex_companion.core.planner.shaping import bisector, split_leg
+from genex_companion.core.simulator import fly
 
 PARAMS = GuidanceParams()
 
@@ -138,6 +139,35 @@ def test_flyout_check_names_the_leg_and_obstacle_it_hits():
     ok = check.fly((Waypoint((20.0, 8.0), (1.0, 0.0)), Waypoint((40.0, 0.0), (1.0, 0.0))))
     assert ok.ok and ok.reached and ok.min_clearance_m > 0.2
     assert ok.end_error_rad <= math.radians(0.5)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_flyout_check_flies_the_same_flight_as_the_simulator(dim):
+    # GIVEN 40 obstacles (some custom safety radii) and a three-leg route through them
+    rng = np.random.default_rng(11)
+    obs = [Obstacle(tuple(float(x) for x in rng.uniform(5.0, 45.0, dim)),
+                    float(rng.uniform(0.5, 2.0)), safety_radius_m=(1.5 if k % 3 == 0 else None))
+           for k in range(40)]  # fmt: skip
+    start, sdir = np.zeros(dim), np.eye(dim)[0]
+    wps = tuple(Waypoint(tuple(float(x) for x in p), tuple(float(x) for x in d))
+                for p, d in ((np.full(dim, 15.0), np.eye(dim)[1]),
+                             (np.r_[30.0, 20.0, 5.0][:dim], np.eye(dim)[0]),
+                             (np.full(dim, 50.0), np.ones(dim) / math.sqrt(dim))))  # fmt: skip
+    check = FlyOutCheck(start, sdir, obs, index_of(obs), PARAMS, speed_m_s=8.0, step_m=0.2,
+                        verify_step_m=None, margin_m=-100.0,
+                        tolerance_rad=math.pi)  # fmt: skip
+    # WHEN the check flies it twice (the barrier table is built on the first flight) and the
+    # simulator flies it with the same step and time limit
+    dt = 0.2 / 8.0
+    for _ in range(2):
+        got = check._flight(wps, dt, 4000)
+    ref = fly(tuple(start), tuple(8.0 * sdir), wps, obs, PARAMS, dt, t_max_s=4000 * dt)
+    # THEN the flights are the same, bit for bit
+    assert np.array_equal(got.position_m, ref.position_m)
+    assert np.array_equal(got.waypoint_index, ref.waypoint_index)
+    assert (got.complete, got.reached) == (ref.complete, ref.reached)
+    assert got.final_heading_error_rad == ref.final_heading_error_rad
+    assert got.final_pitch_error_rad == ref.final_pitch_error_rad
 
 
 @pytest.mark.parametrize("dim", [2, 3])

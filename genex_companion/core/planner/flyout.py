@@ -15,11 +15,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from genex_companion.core.geometry import Obstacle
-from genex_companion.core.guidance import GuidanceParams, Waypoint
-from genex_companion.core.kernel import path_clearance
+from genex_companion.core import kernel
+from genex_companion.core.geometry import Obstacle, heading_pitch_rad, wrap_angle_rad
+from genex_companion.core.guidance import Guidance, GuidanceParams, Waypoint
+from genex_companion.core.kernel import flight_summary, fly_loop, path_clearance
 from genex_companion.core.planner.obstacle_index import ObstacleIndex
-from genex_companion.core.simulator import default_t_max_s, fly
+from genex_companion.core.simulator import DEFAULT_REACH_TOLERANCE_M, default_t_max_s
 
 
 @dataclass(frozen=True, slots=True)
@@ -38,6 +39,23 @@ class FlyOut:
     hit_obstacle: int | None
     end_error_rad: float
     path_m: np.ndarray
+
+
+# An empty clearance table: kernel.flight_summary then skips the clearance (taken here).
+_NO_OBSTACLES = np.zeros((0, 5))
+
+
+@dataclass(frozen=True, slots=True)
+class _Flight:
+    """What the check reads of a flight (points: positions with 3 components)."""
+
+    points: np.ndarray
+    position_m: np.ndarray
+    waypoint_index: np.ndarray
+    complete: bool
+    reached: bool
+    final_heading_error_rad: float
+    final_pitch_error_rad: float
 
 
 class FlyOutCheck:
@@ -68,6 +86,7 @@ class FlyOutCheck:
         self.margin = margin_m
         self.tolerance = tolerance_rad
         self.flights = 0
+        self._bar = None  # the barrier table of core/kernel.fly_loop, built on the first flight
         # the index's obstacles as core/kernel.path_clearance reads them
         n, dim = index.n, index.dim
         self._table = np.zeros((n, 5))
@@ -85,6 +104,37 @@ class FlyOutCheck:
             return coarse
         return self._fly(wps, self.verify_dt)
 
+    def _flight(self, wps: tuple[Waypoint, ...], dt: float, n_steps: int) -> _Flight:
+        """simulator.fly's flight (the same compiled loop and tables: the same flight, bit for
+        bit), with the barrier table built once per check instead of once per flight, and
+        without its clearance summary (the caller takes the clearance itself)."""
+        wp_table, _, prm = Guidance(wps, (), self.params).tables
+        if self._bar is None:
+            self._bar = Guidance(wps, self.obstacles, self.params).tables[1]
+        dim = len(self.start)
+        p = [*self.start, 0.0, 0.0][:3]
+        u = [*(v / self.speed for v in self.velocity), 0.0, 0.0][:3]
+        rows, idxs, _, complete = fly_loop(
+            p[0], p[1], p[2], u[0], u[1], u[2], self.speed, dim, wp_table, self._bar, prm,
+            float(dt), n_steps,
+        )  # fmt: skip
+        rows = np.asarray(rows)
+        idxs = np.asarray(idxs)
+        dest = [*wps[-1].position_m, 0.0, 0.0][:3]
+        angles, miss, _, _ = flight_summary(rows, idxs, dim, len(wps), *dest, _NO_OBSTACLES,
+                                            self.speed * dt)  # fmt: skip
+        fh, fp = heading_pitch_rad(wps[-1].direction)
+        return _Flight(
+            points=rows[:, kernel.ROW_P : kernel.ROW_P + 3],
+            # a copy: a view would keep all the rows' 16 columns alive with the path
+            position_m=np.ascontiguousarray(rows[:, kernel.ROW_P : kernel.ROW_P + dim]),
+            waypoint_index=idxs,
+            complete=bool(complete),
+            reached=bool(complete and miss <= DEFAULT_REACH_TOLERANCE_M),
+            final_heading_error_rad=wrap_angle_rad(float(angles[-1, 0]) - fh),
+            final_pitch_error_rad=float(angles[-1, 1]) - fp if dim == 3 else 0.0,
+        )
+
     def _fly(self, wps: Sequence[Waypoint], dt: float) -> FlyOut:
         """The route in one flight against every obstacle (the compiled fly-out keeps only the
         obstacles within reach in its barrier loop, exactly: core/kernel.fly_loop). A leg ends
@@ -96,15 +146,12 @@ class FlyOutCheck:
         for wp in wps:
             t_max += default_t_max_s(prev, (wp,), self.speed)
             prev = wp.position_m
-        flight = fly(self.start, self.velocity, tuple(wps), self.obstacles, self.params, dt,
-                     t_max_s=t_max)  # fmt: skip
+        flight = self._flight(tuple(wps), dt, math.ceil(t_max / dt))
         path = flight.position_m
         idx = flight.waypoint_index
         # the leg a sample ends: the waypoint flown to on the step that reached it
         leg_of = np.minimum(np.concatenate(([0], idx[:-1])), len(wps) - 1)
-        points = np.zeros((len(path), 3))
-        points[:, : path.shape[1]] = path
-        clear, which = path_clearance(points, self._table, self.speed * dt)
+        clear, which = path_clearance(flight.points, self._table, self.speed * dt)
         bad = np.nonzero(clear <= self.margin)[0]
         if bad.size:
             k = int(bad[0])
