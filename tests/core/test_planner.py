@@ -331,3 +331,23 @@ def test_an_obstacle_just_behind_the_destination_is_no_reason_to_refuse(speed_m_
                      step_m / speed_m_s)  # fmt: skip
         assert flight.reached and flight.min_clearance_m > 0.2
         assert abs(math.degrees(flight.final_heading_error_rad)) <= 0.5
+
+
+@pytest.mark.parametrize("speed_m_s", [4.0, 8.0])
+def test_a_start_facing_an_obstacle_turns_away_through_a_wider_start_cone(speed_m_s):
+    """GIVEN a start 1.4 m from a 5 m obstacle and heading 19 deg off its centre (no segment
+    leaves the start within the 45 deg start cone: the map hypothesis found)
+    WHEN planned at speed_m_s (tightest turn 0.3 / 1.1 m)
+    THEN a route is accepted at that speed, and flown at a 5 cm step it keeps the margin and
+    lands the destination's heading within 0.5 deg (before: "no route", 0 routes flown)."""
+    obstacles = [Obstacle((-0.671875, 6.328125), 5.0)]
+    start, sdir = (0.0, 0.0), direction_from_angles(2, 2.0)
+    dest, ddir = (45.0, 45.0), (1.0, 0.0)
+    report = plan(start, sdir, dest, ddir, obstacles, PARAMS, speed_m_s=speed_m_s)
+    assert report.flyout_speed_m_s == speed_m_s
+    first = np.asarray(report.waypoints[0].position_m) - np.asarray(start)
+    assert math.degrees(math.acos(float(first @ sdir) / np.linalg.norm(first))) > 45.0
+    flight = fly(start, tuple(speed_m_s * x for x in sdir), report.waypoints, obstacles, PARAMS,
+                 0.05 / speed_m_s)  # fmt: skip
+    assert flight.reached and flight.min_clearance_m > 0.2
+    assert abs(math.degrees(flight.final_heading_error_rad)) <= 0.5
