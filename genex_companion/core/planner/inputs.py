@@ -49,8 +49,11 @@ def obstacle_arrays(obstacles: Sequence[Obstacle], dim: int) -> tuple[np.ndarray
             raise ValueError(
                 f"obstacle {k + 1} has {len(ob.center_m)} coordinates, the start has {dim}"
             )
-        if not (np.isfinite(ob.center_m).all() and math.isfinite(ob.radius_m) and ob.radius_m > 0):
-            raise ValueError(f"obstacle {k + 1} needs a finite centre and a positive radius")
     centres = np.array([ob.center_m for ob in obstacles], dtype=float).reshape(-1, dim)
     radii = np.array([ob.radius_m for ob in obstacles], dtype=float)
+    # checked as arrays (one pass for a thousand obstacles), the first bad one named
+    bad = ~(np.isfinite(centres).all(axis=1) & np.isfinite(radii) & (radii > 0.0))
+    if bad.any():
+        k = int(np.argmax(bad))
+        raise ValueError(f"obstacle {k + 1} needs a finite centre and a positive radius")
     return centres, radii
