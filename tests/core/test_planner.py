@@ -351,3 +351,26 @@ def test_a_start_facing_an_obstacle_turns_away_through_a_wider_start_cone(speed_
                  0.05 / speed_m_s)  # fmt: skip
     assert flight.reached and flight.min_clearance_m > 0.2
     assert abs(math.degrees(flight.final_heading_error_rad)) <= 0.5
+
+
+def test_an_accepted_route_arrives_within_the_default_time_limit():
+    """GIVEN a random property-like map where the start heads away from the destination (a
+    route that begins with a turn-around), at 12.7 m/s
+    WHEN planned
+    THEN the accepted route, flown by `fly` with its default time limit (as the daemon's
+    pre-flight check flies it) at 0.2 m and 5 cm steps, arrives clear within 0.5 deg (the
+    planner once judged each leg with its own limit and accepted a route whose loop flew away
+    within that longer limit)."""
+    obstacles = [Obstacle(c, r) for c, r in (
+        ((31.787451, 35.909035), 6.152), ((-0.533967, 20.375549), 6.984978),
+        ((42.13993, 50.94977), 5.107186), ((31.217722, 32.80706), 4.067452),
+        ((14.914045, 22.105312), 1.769685), ((30.667269, 19.028361), 5.732968),
+    )]  # fmt: skip
+    speed = 12.696588464324382
+    sdir, ddir = direction_from_angles(2, 3.1824973587913425), direction_from_angles(2, 0.2813127)
+    report = plan((0.0, 0.0), sdir, (45.0, 45.0), ddir, obstacles, PARAMS, speed_m_s=speed)
+    for step_m in (0.2, 0.05):
+        flight = fly((0.0, 0.0), tuple(speed * x for x in sdir), report.waypoints, obstacles,
+                     PARAMS, step_m / speed)  # fmt: skip
+        assert flight.reached and flight.min_clearance_m > 0.2
+        assert abs(math.degrees(flight.final_heading_error_rad)) <= 0.5

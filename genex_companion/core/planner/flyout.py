@@ -139,13 +139,12 @@ class FlyOutCheck:
         """The route in one flight against every obstacle (the compiled fly-out keeps only the
         obstacles within reach in its barrier loop, exactly: core/kernel.fly_loop). A leg ends
         at the sample where the sequencer switched; the flight is judged up to the end of the
-        first leg that loses the margin; each leg has fly's default time limit (summed)."""
+        first leg that loses the margin; the route has fly's default time limit."""
         self.flights += 1
-        t_max = 0.0
-        prev = self.start
-        for wp in wps:
-            t_max += default_t_max_s(prev, (wp,), self.speed)
-            prev = wp.position_m
+        # fly's default time limit for the route, as the daemon's pre-flight check and the
+        # tests fly it (a per-leg sum, 10 s more per leg, accepted a route with a loop that
+        # flew away under the route's limit)
+        t_max = default_t_max_s(self.start, wps, self.speed)
         flight = self._flight(tuple(wps), dt, math.ceil(t_max / dt))
         path = flight.position_m
         idx = flight.waypoint_index
