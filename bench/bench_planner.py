@@ -4,6 +4,7 @@
 Run: .venv/bin/python bench/bench_planner.py [--repeats 3] [--maps 10] [--counts 10 100 1000]
      .venv/bin/python bench/bench_planner.py --paper        (the paper's four maps)
      .venv/bin/python bench/bench_planner.py --accuracy --counts 10 100 --maps 20
+     .venv/bin/python bench/bench_planner.py --profile 25 --counts 100   (where the time goes)
      [--step 0.25 --verify-step none]   (planner options, in any mode)
 
 Maps (seeded, so every run sees the same ones): obstacles of radius 1-3 m dropped uniformly in a
@@ -264,6 +265,33 @@ def agreement(maps: int, dim: int, counts: list[int], options: dict) -> None:
         )
 
 
+def profile(count: int, repeats: int, dim: int, maps: int, options: dict, top: int) -> None:
+    """cProfile of `plan` over the seeded maps (after one untimed plan each): the functions with
+    the most cumulative time, per plan."""
+    import cProfile
+    import pstats
+
+    params = GuidanceParams()
+    cases = [random_map(count, seed, dim) for seed in range(maps)]
+    for start, sdir, dest, ddir, obstacles in cases:
+        plan(start, sdir, dest, ddir, obstacles, params, speed_m_s=SPEED_M_S, **options)
+    prof = cProfile.Profile()
+    t0 = time.perf_counter()
+    prof.enable()
+    for _ in range(repeats):
+        for start, sdir, dest, ddir, obstacles in cases:
+            plan(start, sdir, dest, ddir, obstacles, params, speed_m_s=SPEED_M_S, **options)
+    prof.disable()
+    runs = repeats * maps
+    print(f"{count} obstacles: {(time.perf_counter() - t0) / runs * 1e3:.2f} ms per plan under "
+          f"the profiler ({runs} plans); cumulative ms per plan:")  # fmt: skip
+    stats = pstats.Stats(prof).stats
+    rows = sorted(((v[3], f"{k[0].split('genex_companion/')[-1]}:{k[2]}") for k, v in
+                   stats.items()), reverse=True)  # fmt: skip
+    for cum, name in rows[:top]:
+        print(f"  {cum / runs * 1e3:8.2f}  {name}")
+
+
 def _reference_us() -> float:
     """A fixed CPU reference (as bench_core prints) to compare runs on a shared machine."""
     import timeit
@@ -286,6 +314,10 @@ def main(argv: list[str] | None = None) -> int:
         help="acceptance flight vs 5 cm / 2 cm flights of the accepted routes instead "
         "(--counts 0: the campaign's maps)",
     )
+    parser.add_argument(
+        "--profile", type=int, metavar="TOP", help="cProfile instead: the TOP functions by "
+        "cumulative time per plan"
+    )
     parser.add_argument("--step", type=float, help="flyout_step_m (default: the planner's)")
     parser.add_argument(
         "--verify-step", help="verify_step_m, or 'none' to skip (default: the planner's)"
@@ -302,6 +334,11 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     if args.agreement:
         agreement(args.maps, args.dim, args.counts, options)
+        return 0
+    if args.profile:
+        print(f"reference sum(range(100)): {_reference_us():.2f} us")
+        for count in args.counts:
+            profile(count, args.repeats, args.dim, args.maps, options, args.profile)
         return 0
     if args.accuracy:
         for count in args.counts:
