@@ -9,9 +9,10 @@ the start or the destination), start and destination headings uniform, speed 4-1
 GuidanceParams() (accel limit 60 m/s²). A planned route is flown with `fly` (its default time
 limit) at 0.2 m and 5 cm steps and must arrive clear of every obstacle within 0.5 deg. A refusal
 is "walled off" when the enclosure check proves it, "start boxed in" when both tightest-turn
-circles at the start (radius V²/accel limit) cut an obstacle grown by the 0.2 m margin (no turn
-the vehicle can fly keeps the margin from the obstacle ahead: a kinematic fact the geometric
-enclosure check cannot state), else "open" (a planner failure; the seeds are listed).
+circles at the start (radius V²/accel limit) cut an obstacle grown by the 0.2 m margin (a
+classification, not a proof: with the obstacle ahead no turn the vehicle can fly keeps the
+margin, a kinematic fact the geometric enclosure check cannot state), else "open" (a planner
+failure); the seeds are listed.
 """
 
 from __future__ import annotations
