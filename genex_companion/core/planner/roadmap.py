@@ -335,11 +335,19 @@ class Roadmap:
             free = self._free_pairs(rows, cols)
             parts_src.append(rows[free])
             parts_dst.append(cols[free])
-        for t in (self.destination, *self.approaches):
-            src = self._entry_sources(t, special)
-            if src.size:
-                parts_src.append(src)
-                parts_dst.append(np.full(src.size, t))
+        # the entry edges of the destination and every approach point, checked in one call
+        cands = [(t, self._entry_candidates(t, special)) for t in (self.destination,
+                                                                  *self.approaches)]  # fmt: skip
+        rows = np.concatenate([c for _, c in cands]) if cands else np.zeros(0, dtype=int)
+        cols = np.concatenate([np.full(c.size, t) for t, c in cands]) if cands else rows
+        free = self._free_pairs(rows, cols, distinct=True)
+        parts_src.append(rows[free])
+        parts_dst.append(cols[free])
+        if self.approaches:
+            # into the destination from its approach points: their straight approach (or arc)
+            # was checked free
+            parts_src.append(np.array(self.approaches, dtype=int))
+            parts_dst.append(np.full(len(self.approaches), self.destination))
         src = np.concatenate(parts_src) if parts_src else np.zeros(0, dtype=int)
         dst = np.concatenate(parts_dst) if parts_dst else np.zeros(0, dtype=int)
         if self.start is not None and src.size:
@@ -363,27 +371,32 @@ class Roadmap:
                 w[dst == t] += 2.0 * max(0.0, self.approach_m - self._approach_length(t))
         return src, dst, np.maximum(w, 1e-9)
 
-    def _free_pairs(self, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
-        """The segments rows[k] -> cols[k] keep more than the need (each checked once)."""
+    def _free_pairs(self, rows: np.ndarray, cols: np.ndarray, distinct: bool = False) -> np.ndarray:
+        """The segments rows[k] -> cols[k] keep more than the need (each checked once;
+        `distinct`: the caller's segments are all different, none is looked for twice)."""
         if not rows.size:
             return np.zeros(0, dtype=bool)
-        n = len(self.points)
-        lo, hi = np.minimum(rows, cols), np.maximum(rows, cols)
-        codes, inverse = np.unique(lo.astype(np.int64) * n + hi, return_inverse=True)
-        a, b = (codes // n).astype(int), (codes % n).astype(int)
-        need = np.full(codes.size, self.need_m)
+        if distinct:
+            a, b, inverse = rows, cols, None
+        else:
+            n = len(self.points)
+            lo, hi = np.minimum(rows, cols), np.maximum(rows, cols)
+            codes, inverse = np.unique(lo.astype(np.int64) * n + hi, return_inverse=True)
+            a, b = (codes // n).astype(int), (codes % n).astype(int)
+        need = np.full(a.size, self.need_m)
         for end, clear in self.end_clearance.items():
             need[(a == end) | (b == end)] = min(self.need_m, clear * 0.999)
         clear = self.index.segments_clearance(self.points[a], self.points[b], self.need_m)
-        return (clear > need)[inverse.reshape(-1)]
+        free = clear > need
+        return free if inverse is None else free[inverse.reshape(-1)]
 
-    def _entry_sources(self, t: int, special: np.ndarray) -> np.ndarray:
-        """The nodes with an edge into t (the destination or an approach point): the entry
-        rules hold and the segment is free; the ENTRY_CANDIDATES nearest that may, and the
-        start."""
+    def _entry_candidates(self, t: int, special: np.ndarray) -> np.ndarray:
+        """The nodes that may have an edge into t (the destination or an approach point) by the
+        entry rules: the ENTRY_CANDIDATES nearest of them, and the start (their segments are
+        checked by the caller); distinct ids."""
         pts = self.points
         chord = pts[t] - pts
-        length = np.linalg.norm(chord, axis=1)
+        length = np.sqrt(np.einsum("ij,ij->i", chord, chord))
         cos = np.einsum("ij,j->i", chord, self.approach_dir(t)) / np.maximum(length, 1e-12)
         if t == self.destination:
             cone = self.direct_cone_rad if self.approaches else self.entry_cone_rad
@@ -393,14 +406,14 @@ class Roadmap:
         else:
             may = cos >= math.cos(self.entry_cone_rad) - 1e-12
         may &= ~special
+        start_may = bool(may[self.start])
         cand = np.nonzero(may)[0]
         if cand.size > ENTRY_CANDIDATES:
-            nearest = cand[np.argsort(length[cand])[:ENTRY_CANDIDATES]]
-            cand = np.union1d(nearest, np.intersect1d(cand, [self.start]))
-        out = list(cand[self._free_pairs(cand, np.full(cand.size, t))].tolist())
-        if t == self.destination:
-            out += [a for a in self.approaches]  # their straight approach was checked free
-        return np.array(sorted(out), dtype=int)
+            keep = np.argpartition(length[cand], ENTRY_CANDIDATES - 1)[:ENTRY_CANDIDATES]
+            cand = cand[keep]
+            if start_may and not (cand == self.start).any():
+                cand = np.append(cand, self.start)
+        return cand
 
 
 def build_roadmap(
