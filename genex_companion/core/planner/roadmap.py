@@ -503,12 +503,12 @@ def special_nodes(
     # straight approaches of approach_m, /2, /4 where free (an obstacle may be behind the
     # destination, or its way in blocked at one length and not another); each has its ring
     rings: list[Node] = []
-    dest_clear = _clear(index, dest)
+    dest_clear = _clear(index, dest, need)
     for length in (approach_m, 0.5 * approach_m, 0.25 * approach_m):
         if length < 2.0 * need:
             break
         a_point = dest - length * dest_dir
-        if _clear(index, a_point) > need and (
+        if _clear(index, a_point, need) > need and (
             index.segment_clearance(a_point, dest, need) > min(need, dest_clear * 0.999)
         ):
             nodes.append(Node(a_point, NodeKind.APPROACH))
@@ -527,9 +527,9 @@ def special_nodes(
     approaches = tuple(range(2, len(nodes)))
     nodes += rings
     lead = max(approach_m, 2.0 * need)
-    for u in dirs:
-        if angle_rad(u, start_dir) <= math.radians(start_cone_deg) + 1e-9:
-            nodes.append(Node(start + lead * u, NodeKind.OPEN))
+    cos = dirs @ start_dir / max(float(np.linalg.norm(start_dir)), 1e-12)
+    for u in dirs[cos >= math.cos(math.radians(start_cone_deg) + 1e-9)]:
+        nodes.append(Node(start + lead * u, NodeKind.OPEN))
     nodes.append(Node(start + lead * start_dir, NodeKind.OPEN))
     return nodes, approaches
 
@@ -582,5 +582,6 @@ def arc_approaches(
     return out
 
 
-def _clear(index: ObstacleIndex, point: np.ndarray) -> float:
-    return float(index.clearance(point[None])[0][0])
+def _clear(index: ObstacleIndex, point: np.ndarray, need: float) -> float:
+    """The point's clearance, exact below need + 1 m (all the callers compare it with need)."""
+    return float(index.clearance_within(point[None], need + 1.0)[0])
