@@ -86,7 +86,9 @@ class FlyOutCheck:
         self.margin = margin_m
         self.tolerance = tolerance_rad
         self.flights = 0
-        self._bar = None  # the barrier table of core/kernel.fly_loop, built on the first flight
+        # the barrier table and parameters of core/kernel.fly_loop, built on the first flight
+        self._bar = None
+        self._prm = None
         # the index's obstacles as core/kernel.path_clearance reads them
         n, dim = index.n, index.dim
         self._table = np.zeros((n, 5))
@@ -108,10 +110,17 @@ class FlyOutCheck:
         """simulator.fly's flight (the same compiled loop and tables: the same flight, bit for
         bit), with the barrier table built once per check instead of once per flight, and
         without its clearance summary (the caller takes the clearance itself)."""
-        wp_table, _, prm = Guidance(wps, (), self.params).tables
-        if self._bar is None:
-            self._bar = Guidance(wps, self.obstacles, self.params).tables[1]
         dim = len(self.start)
+        if self._bar is None:
+            # the parameter vector and the barrier table, as Guidance builds them, once
+            _, self._bar, self._prm = Guidance(wps, self.obstacles, self.params).tables
+        # the waypoint table of core/kernel (x, y, z, final direction x, y, z; the planner's
+        # waypoints are finite with unit directions by construction)
+        wp_table = np.zeros((len(wps), 6))
+        for k, wp in enumerate(wps):
+            wp_table[k, :dim] = wp.position_m
+            wp_table[k, 3 : 3 + dim] = wp.direction
+        prm = self._prm
         p = [*self.start, 0.0, 0.0][:3]
         u = [*(v / self.speed for v in self.velocity), 0.0, 0.0][:3]
         rows, idxs, _, complete = fly_loop(

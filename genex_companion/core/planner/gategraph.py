@@ -10,6 +10,7 @@ surfaces) gets the GMP as a waypoint (planner/shaping.py).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -82,13 +83,13 @@ class GateFinder:
         if tree is None:
             return []
         mid = 0.5 * (p0 + p1)
-        half = 0.5 * float(np.linalg.norm(p1 - p0))
+        d = p1 - p0
+        half = 0.5 * math.sqrt(float(d @ d))
         # a ball the segment enters has its GMP within half + GAP/2 of the segment's middle
         near = tree.query_ball_point(mid, half + 0.5 * self.max_gap_m)
         if not near:
             return []
         near = np.asarray(near, dtype=int)
-        d = p1 - p0
         dd = max(float(d @ d), 1e-18)
         t = np.clip((gmp[near] - p0) @ d / dd, 0.0, 1.0)
         closest = p0 + t[:, None] * d

@@ -123,7 +123,7 @@ def unit_directions(dim: int) -> np.ndarray:
 
 def angle_rad(a: np.ndarray, b: np.ndarray) -> float:
     """Angle between two non-zero vectors [rad], in [0, pi]."""
-    na, nb = float(np.linalg.norm(a)), float(np.linalg.norm(b))
+    na, nb = math.sqrt(float(a @ a)), math.sqrt(float(b @ b))
     if na <= 0.0 or nb <= 0.0:
         return 0.0
     c = float(a @ b) / (na * nb)
