@@ -35,6 +35,8 @@ from genex_companion.core.planner.obstacle_index import ObstacleIndex
 # entry rules allow it.
 CANDIDATES = 32
 PER_SECTOR = 1
+# Candidate pairs per array operation when their sectors are found (bounds the temporaries).
+SECTOR_CHUNK = 8192
 ENTRY_CANDIDATES = 64
 
 
@@ -309,17 +311,39 @@ class Roadmap:
             rows, cols = rows[ok], cols[ok]
             ok = ~special[rows] & ~special[cols]
             rows, cols = rows[ok], cols[ok]
-            free = self._free_pairs(rows, cols)
-            rows, cols = rows[free], cols[free]
-            # the first PER_SECTOR free nodes of each direction sector (rows are nearest first)
-            sector = np.argmax((pts[cols] - pts[rows]) @ self.sectors.T, axis=1)
-            key = rows * len(self.sectors) + sector
+            # the first PER_SECTOR free nodes of each direction sector (rows are nearest
+            # first): the pairs ranked within their (node, sector), and only the rank that is
+            # next for a sector still short of free nodes checked, round by round (most
+            # nearest nodes are free: a fraction of the candidate segments is ever checked)
+            sector = np.empty(rows.size, dtype=np.int64)
+            for c0 in range(0, rows.size, SECTOR_CHUNK):
+                rel = pts[cols[c0 : c0 + SECTOR_CHUNK]] - pts[rows[c0 : c0 + SECTOR_CHUNK]]
+                sector[c0 : c0 + SECTOR_CHUNK] = np.argmax(rel @ self.sectors.T, axis=1)
+            key = rows.astype(np.int64) * len(self.sectors) + sector
             order = np.argsort(key, kind="stable")
             ks = key[order]
             first = np.r_[0, np.nonzero(np.diff(ks))[0] + 1] if ks.size else np.zeros(0, int)
             counts = np.diff(np.r_[first, ks.size])
+            group = np.repeat(np.arange(first.size), counts)
             rank = np.arange(ks.size) - np.repeat(first, counts)
-            pick = order[rank < PER_SECTOR]
+            found = np.zeros(first.size, dtype=np.int64)
+            picked = []
+            # the sorted positions by rank (each pair looked at in one round only)
+            by_rank = np.argsort(rank, kind="stable")
+            bounds = np.searchsorted(rank[by_rank], np.arange(int(counts.max()) + 2)
+                                     if counts.size else np.zeros(1, int))  # fmt: skip
+            for r in range(len(bounds) - 1):
+                pos = by_rank[bounds[r] : bounds[r + 1]]
+                pos = pos[found[group[pos]] < PER_SECTOR]
+                if not pos.size:
+                    if bounds[r + 1] >= rank.size:
+                        break
+                    continue
+                ask = order[pos]
+                free = self._free_pairs(rows[ask], cols[ask])
+                picked.append(ask[free])
+                np.add.at(found, group[pos[free]], 1)
+            pick = np.concatenate(picked) if picked else np.zeros(0, dtype=int)
             parts_src.append(rows[pick])
             parts_dst.append(cols[pick])
         ring = self.approach_ring
