@@ -358,3 +358,38 @@ def test_clearance_within_a_reach_is_exact_below_it(dim):
     assert below.any() and (~below).any()
     assert_allclose(got[below], truth[below], atol=1e-12)
     assert (got[~below] >= 1.5).all()
+
+
+def test_sector_roadmap_keeps_the_nearest_free_node_of_every_direction_sector():
+    # GIVEN a random 3D map and its sector roadmap (26 sectors, 40 nearest nodes looked at)
+    rng = np.random.default_rng(5)
+    obs = [Obstacle(tuple(float(x) for x in rng.uniform(5.0, 35.0, 3)), float(rng.uniform(1, 3)))
+           for _ in range(25)]  # fmt: skip
+    index = index_of(obs)
+    start, dest, d = np.zeros(3), np.full(3, 40.0), np.ones(3) / math.sqrt(3.0)
+    rm = build_roadmap(index, start, d, dest, d, min_gap_m=1.0, need_m=0.5,
+                       standoff_m=np.full(index.n, 1.5), approach_m=10.0, start_cone_deg=45.0,
+                       entry_cone_deg=60.0, direct_cone_deg=15.0, neighbours=40)  # fmt: skip
+    # WHEN its edges are built (the nearest free node per sector found round by round)
+    src, dst, _ = rm._edges()
+    edges = set(zip(src.tolist(), dst.tolist(), strict=True))
+    # THEN for a sample of plain nodes, the edges out of it into plain nodes are exactly the
+    # nearest free node of each sector among its 40 nearest (brute force, one by one)
+    special = {rm.destination, *rm.approaches, *rm.approach_ring.tolist()}
+    n = len(rm.points)
+    for a in rng.choice(np.arange(n), 40, replace=False).tolist():
+        if a in special or a == rm.start:
+            continue
+        _, near = rm.tree.query(rm.points[a], k=41)
+        best: dict[int, int] = {}
+        for b in near.tolist():
+            if b == a or b >= n or b in special or b == rm.start:
+                continue
+            sector = int(np.argmax(rm.sectors @ (rm.points[b] - rm.points[a])))
+            if sector in best:
+                continue
+            need = rm._need(a, b)
+            if index.segment_clearance(rm.points[a], rm.points[b], need) > need:
+                best[sector] = b
+        got = {b for (x, b) in edges if x == a and b not in special and b != rm.start}
+        assert set(best.values()) == got
