@@ -318,7 +318,12 @@ class Roadmap:
             sector = np.empty(rows.size, dtype=np.int64)
             for c0 in range(0, rows.size, SECTOR_CHUNK):
                 rel = pts[cols[c0 : c0 + SECTOR_CHUNK]] - pts[rows[c0 : c0 + SECTOR_CHUNK]]
-                sector[c0 : c0 + SECTOR_CHUNK] = np.argmax(rel @ self.sectors.T, axis=1)
+                # the dot products written out: BLAS's matrix product with an inner
+                # dimension of 2 or 3 took 3x longer here
+                dots = rel[:, 0:1] * self.sectors[:, 0]
+                for c in range(1, rel.shape[1]):
+                    dots += rel[:, c : c + 1] * self.sectors[:, c]
+                sector[c0 : c0 + SECTOR_CHUNK] = np.argmax(dots, axis=1)
             key = rows.astype(np.int64) * len(self.sectors) + sector
             order = np.argsort(key, kind="stable")
             ks = key[order]
@@ -326,23 +331,34 @@ class Roadmap:
             counts = np.diff(np.r_[first, ks.size])
             group = np.repeat(np.arange(first.size), counts)
             rank = np.arange(ks.size) - np.repeat(first, counts)
-            found = np.zeros(first.size, dtype=np.int64)
+            found = np.zeros(first.size, dtype=bool)
             picked = []
-            # the sorted positions by rank (each pair looked at in one round only)
+            # the sorted positions by rank; windows of ranks 1, 2, 4 ... wide (few rounds even
+            # for a sector with no free node among all its candidates); in each window the
+            # unsatisfied sectors' candidates are checked and each takes its nearest free one
+            # (PER_SECTOR = 1: all nearer ones were checked in earlier windows)
             by_rank = np.argsort(rank, kind="stable")
-            bounds = np.searchsorted(rank[by_rank], np.arange(int(counts.max()) + 2)
-                                     if counts.size else np.zeros(1, int))  # fmt: skip
-            for r in range(len(bounds) - 1):
-                pos = by_rank[bounds[r] : bounds[r + 1]]
-                pos = pos[found[group[pos]] < PER_SECTOR]
+            n_ranks = int(counts.max()) if counts.size else 0
+            bounds = np.searchsorted(rank[by_rank], np.arange(n_ranks + 1))
+            lo, width = 0, 1
+            while lo < n_ranks:
+                hi = min(lo + width, n_ranks)
+                pos = by_rank[bounds[lo] : bounds[hi]]
+                pos = pos[~found[group[pos]]]
+                lo, width = hi, 2 * width
                 if not pos.size:
-                    if bounds[r + 1] >= rank.size:
-                        break
                     continue
                 ask = order[pos]
-                free = self._free_pairs(rows[ask], cols[ask])
-                picked.append(ask[free])
-                np.add.at(found, group[pos[free]], 1)
+                free = self._free_pairs(rows[ask], cols[ask], distinct=True)
+                fpos = pos[free]
+                if not fpos.size:
+                    continue
+                # the nearest (lowest rank) free candidate of each sector in the window
+                o = np.lexsort((rank[fpos], group[fpos]))
+                g = group[fpos][o]
+                chosen = fpos[o][np.r_[True, g[1:] != g[:-1]]]
+                picked.append(order[chosen])
+                found[group[chosen]] = True
             pick = np.concatenate(picked) if picked else np.zeros(0, dtype=int)
             parts_src.append(rows[pick])
             parts_dst.append(cols[pick])
