@@ -19,49 +19,105 @@ import numpy as np
 from genex_companion.core.kernel import _jit
 
 
+@_jit("float64(float64, float64, float64, float64, float64, float64, float64, float64[:, ::1], "
+      "float64[::1], float64, float64[::1], float64, int64[::1], int64[::1])")  # fmt: skip
+def segment_clearance(ax, ay, az, bx, by, bz, reach, centres, radii, r_max, lo, cell, shape,
+                      start):  # fmt: skip
+    """The smallest surface distance along the segment a -> b of the obstacles whose centres
+    lie in the grid cells within reach + r_max of its bounding box [m] (exact below reach;
+    +inf when there is none). The grid: see `segments_clearance`."""
+    grow = reach + r_max
+    nx, ny, nz = shape[0], shape[1], shape[2]
+    dx, dy, dz = bx - ax, by - ay, bz - az
+    dd = dx * dx + dy * dy + dz * dz
+    x0 = max(math.floor((min(ax, bx) - grow - lo[0]) / cell), 0)
+    x1 = min(math.floor((max(ax, bx) + grow - lo[0]) / cell), nx - 1)
+    y0 = max(math.floor((min(ay, by) - grow - lo[1]) / cell), 0)
+    y1 = min(math.floor((max(ay, by) + grow - lo[1]) / cell), ny - 1)
+    z0 = max(math.floor((min(az, bz) - grow - lo[2]) / cell), 0)
+    z1 = min(math.floor((max(az, bz) + grow - lo[2]) / cell), nz - 1)
+    best = np.inf
+    for ix in range(x0, x1 + 1):
+        for iy in range(y0, y1 + 1):
+            for iz in range(z0, z1 + 1):
+                c = (ix * ny + iy) * nz + iz
+                for i in range(start[c], start[c + 1]):
+                    rx = centres[i, 0] - ax
+                    ry = centres[i, 1] - ay
+                    rz = centres[i, 2] - az
+                    s = 0.0
+                    if dd > 0.0:
+                        s = (rx * dx + ry * dy + rz * dz) / dd
+                        s = 0.0 if s < 0.0 else (1.0 if s > 1.0 else s)
+                    gx, gy, gz = rx - s * dx, ry - s * dy, rz - s * dz
+                    d = math.sqrt(gx * gx + gy * gy + gz * gz) - radii[i]
+                    if d < best:
+                        best = d
+    return best
+
+
 @_jit("float64[::1](float64[:, ::1], float64[:, ::1], float64, float64[:, ::1], float64[::1], "
       "float64, float64[::1], float64, int64[::1], int64[::1])")  # fmt: skip
 def segments_clearance(a, b, reach, centres, radii, r_max, lo, cell, shape, start):
-    """Per segment a[k] -> b[k] ((m, 3) each): the smallest surface distance of the obstacles
-    whose centres lie in the grid cells within reach + r_max of its bounding box [m] (exact
-    below reach; +inf when there is none). centres (n, 3) sorted by cell, radii (n,); the grid:
-    origin lo (3,), cell size [m], shape (3,) cells per axis, start (cells + 1,) the first
-    obstacle of each cell (row-major x, y, z)."""
+    """Per segment a[k] -> b[k] ((m, 3) each): `segment_clearance`. centres (n, 3) sorted by
+    cell, radii (n,); the grid: origin lo (3,), cell size [m], shape (3,) cells per axis,
+    start (cells + 1,) the first obstacle of each cell (row-major x, y, z)."""
     m = a.shape[0]
-    out = np.full(m, np.inf)
-    grow = reach + r_max
-    nx, ny, nz = shape[0], shape[1], shape[2]
+    out = np.empty(m)
     for k in range(m):
-        ax, ay, az = a[k, 0], a[k, 1], a[k, 2]
-        dx, dy, dz = b[k, 0] - ax, b[k, 1] - ay, b[k, 2] - az
-        dd = dx * dx + dy * dy + dz * dz
-        x0 = math.floor((min(ax, ax + dx) - grow - lo[0]) / cell)
-        x1 = math.floor((max(ax, ax + dx) + grow - lo[0]) / cell)
-        y0 = math.floor((min(ay, ay + dy) - grow - lo[1]) / cell)
-        y1 = math.floor((max(ay, ay + dy) + grow - lo[1]) / cell)
-        z0 = math.floor((min(az, az + dz) - grow - lo[2]) / cell)
-        z1 = math.floor((max(az, az + dz) + grow - lo[2]) / cell)
-        x0, y0, z0 = max(x0, 0), max(y0, 0), max(z0, 0)
-        x1, y1, z1 = min(x1, nx - 1), min(y1, ny - 1), min(z1, nz - 1)
-        best = np.inf
-        for ix in range(x0, x1 + 1):
-            for iy in range(y0, y1 + 1):
-                for iz in range(z0, z1 + 1):
-                    c = (ix * ny + iy) * nz + iz
-                    for i in range(start[c], start[c + 1]):
-                        rx = centres[i, 0] - ax
-                        ry = centres[i, 1] - ay
-                        rz = centres[i, 2] - az
-                        s = 0.0
-                        if dd > 0.0:
-                            s = (rx * dx + ry * dy + rz * dz) / dd
-                            s = 0.0 if s < 0.0 else (1.0 if s > 1.0 else s)
-                        gx, gy, gz = rx - s * dx, ry - s * dy, rz - s * dz
-                        d = math.sqrt(gx * gx + gy * gy + gz * gz) - radii[i]
-                        if d < best:
-                            best = d
-        out[k] = best
+        out[k] = segment_clearance(a[k, 0], a[k, 1], a[k, 2], b[k, 0], b[k, 1], b[k, 2], reach,
+                                   centres, radii, r_max, lo, cell, shape, start)  # fmt: skip
     return out
+
+
+@_jit("int64[:, ::1](float64[:, ::1], int64[:, ::1], float64[:, ::1], float64[:, ::1], "
+      "boolean[::1], float64[::1], float64, float64[:, ::1], float64[::1], float64, "
+      "float64[::1], float64, int64[::1], int64[::1])")  # fmt: skip
+def sector_edges(points, near, dist, sectors, skip, need, reach, centres, radii, r_max, lo, cell,
+                 shape, start):  # fmt: skip
+    """The sector roadmap's edges: for every node a (points (n, 3)) not in `skip`, among its
+    nearest nodes near[a] (nearest first; dist their distances; ids >= n are none), the first
+    one in each direction sector (the unit rows of `sectors`, by the largest dot product) whose
+    segment keeps more than min(need[a], need[b]) from every surface; nodes in `skip` and at
+    zero distance are left out. Returns the (m, 2) pairs (a, b)."""
+    n = points.shape[0]
+    k = near.shape[1]
+    n_sec = sectors.shape[0]
+    out = np.empty((n * n_sec, 2), dtype=np.int64)
+    m = 0
+    found = np.zeros(n_sec, dtype=np.bool_)
+    for a in range(n):
+        if skip[a]:
+            continue
+        found[:] = False
+        left = n_sec
+        ax, ay, az = points[a, 0], points[a, 1], points[a, 2]
+        for j in range(k):
+            b = near[a, j]
+            if b >= n or b == a or skip[b] or not dist[a, j] > 0.0:
+                continue
+            rx, ry, rz = points[b, 0] - ax, points[b, 1] - ay, points[b, 2] - az
+            best_s = 0
+            best_v = -np.inf
+            for q in range(n_sec):
+                v = rx * sectors[q, 0] + ry * sectors[q, 1] + rz * sectors[q, 2]
+                if v > best_v:
+                    best_v = v
+                    best_s = q
+            if found[best_s]:
+                continue
+            nd = need[a] if need[a] < need[b] else need[b]
+            c = segment_clearance(ax, ay, az, points[b, 0], points[b, 1], points[b, 2], reach,
+                                  centres, radii, r_max, lo, cell, shape, start)  # fmt: skip
+            if c > nd:
+                found[best_s] = True
+                out[m, 0] = a
+                out[m, 1] = b
+                m += 1
+                left -= 1
+                if left == 0:
+                    break
+    return out[:m].copy()
 
 
 class CentreGrid:
@@ -73,11 +129,12 @@ class CentreGrid:
         n, dim = centres.shape
         pts = np.zeros((n, 3))
         pts[:, :dim] = centres
-        lo = pts.min(axis=0)
-        hi = pts.max(axis=0)
+        lo = pts.min(axis=0) if n else np.zeros(3)
+        hi = pts.max(axis=0) if n else np.zeros(3)
         extent = np.maximum(hi - lo, 1e-9)
         span = float(np.prod(extent[:dim])) / max(n, 1)
-        self.cell = max(2.0 * float(radii.max()), span ** (1.0 / dim), 1e-3)
+        r_max = float(radii.max()) if n else 0.0
+        self.cell = max(2.0 * r_max, span ** (1.0 / dim), 1e-3)
         shape = np.maximum(np.floor(extent / self.cell).astype(np.int64) + 1, 1)
         if dim == 2:
             shape[2] = 1
@@ -89,7 +146,7 @@ class CentreGrid:
         self.start = np.zeros(int(np.prod(shape)) + 1, dtype=np.int64)
         np.cumsum(np.bincount(code, minlength=int(np.prod(shape))), out=self.start[1:])
         self.lo, self.shape, self.dim = lo, shape, dim
-        self.r_max = float(radii.max())
+        self.r_max = r_max
 
     def clearance(self, p0: np.ndarray, p1: np.ndarray, reach_m: float) -> np.ndarray:
         """Smallest surface distance along each segment p0[k] -> p1[k] ((m, dim) each), exact
@@ -101,3 +158,19 @@ class CentreGrid:
         b[:, : self.dim] = p1
         return segments_clearance(a, b, float(reach_m), self.centres, self.radii, self.r_max,
                                   self.lo, self.cell, self.shape, self.start)  # fmt: skip
+
+    def sector_edges(self, points: np.ndarray, near: np.ndarray, dist: np.ndarray,
+                     sectors: np.ndarray, skip: np.ndarray, need: np.ndarray,
+                     reach_m: float) -> np.ndarray:  # fmt: skip
+        """`sector_edges` above on this grid (points (n, dim), sectors (s, dim))."""
+        n = len(points)
+        p3 = np.zeros((n, 3))
+        p3[:, : self.dim] = points
+        s3 = np.zeros((len(sectors), 3))
+        s3[:, : self.dim] = sectors
+        return sector_edges(p3, np.ascontiguousarray(near, dtype=np.int64),
+                            np.ascontiguousarray(dist, dtype=float), s3,
+                            np.ascontiguousarray(skip, dtype=np.bool_),
+                            np.ascontiguousarray(need, dtype=float), float(reach_m),
+                            self.centres, self.radii, self.r_max, self.lo, self.cell,
+                            self.shape, self.start)  # fmt: skip

@@ -30,13 +30,10 @@ from scipy.spatial import cKDTree
 from genex_companion.core.gates import Gate
 from genex_companion.core.planner.obstacle_index import ObstacleIndex
 
-# Nearest nodes looked at per node (3x in 3D), edges kept per direction sector, and the nearest
-# nodes (besides the start) given an edge into the destination / each approach point when the
-# entry rules allow it.
+# Nearest nodes looked at per node (3x in 3D; one edge kept per direction sector among them),
+# and the nearest nodes (besides the start) given an edge into the destination / each approach
+# point when the entry rules allow it.
 CANDIDATES = 32
-PER_SECTOR = 1
-# Candidate pairs per array operation when their sectors are found (bounds the temporaries).
-SECTOR_CHUNK = 8192
 ENTRY_CANDIDATES = 64
 
 
@@ -304,64 +301,17 @@ class Roadmap:
             parts_src += [p[:, 0], p[:, 1]]
             parts_dst += [p[:, 1], p[:, 0]]
         elif k > 0:
+            # the nearest free node of each direction sector among the k nearest, in one
+            # compiled pass (planner/gridkernel.sector_edges: the segments checked in the
+            # order of the candidates, only while their sector has no free node yet)
             dist, near = self.tree.query(pts, k=k + 1)
-            rows = np.repeat(np.arange(n), k + 1)
-            cols, d = near.reshape(-1), dist.reshape(-1)
-            ok = (cols < n) & (d > 0.0) & (cols != rows)
-            rows, cols = rows[ok], cols[ok]
-            ok = ~special[rows] & ~special[cols]
-            rows, cols = rows[ok], cols[ok]
-            # the first PER_SECTOR free nodes of each direction sector (rows are nearest
-            # first): the pairs ranked within their (node, sector), and only the rank that is
-            # next for a sector still short of free nodes checked, round by round (most
-            # nearest nodes are free: a fraction of the candidate segments is ever checked)
-            sector = np.empty(rows.size, dtype=np.int64)
-            for c0 in range(0, rows.size, SECTOR_CHUNK):
-                rel = pts[cols[c0 : c0 + SECTOR_CHUNK]] - pts[rows[c0 : c0 + SECTOR_CHUNK]]
-                # the dot products written out: BLAS's matrix product with an inner
-                # dimension of 2 or 3 took 3x longer here
-                dots = rel[:, 0:1] * self.sectors[:, 0]
-                for c in range(1, rel.shape[1]):
-                    dots += rel[:, c : c + 1] * self.sectors[:, c]
-                sector[c0 : c0 + SECTOR_CHUNK] = np.argmax(dots, axis=1)
-            key = rows.astype(np.int64) * len(self.sectors) + sector
-            order = np.argsort(key, kind="stable")
-            ks = key[order]
-            first = np.r_[0, np.nonzero(np.diff(ks))[0] + 1] if ks.size else np.zeros(0, int)
-            counts = np.diff(np.r_[first, ks.size])
-            group = np.repeat(np.arange(first.size), counts)
-            rank = np.arange(ks.size) - np.repeat(first, counts)
-            found = np.zeros(first.size, dtype=bool)
-            picked = []
-            # the sorted positions by rank; windows of ranks 1, 2, 4 ... wide (few rounds even
-            # for a sector with no free node among all its candidates); in each window the
-            # unsatisfied sectors' candidates are checked and each takes its nearest free one
-            # (PER_SECTOR = 1: all nearer ones were checked in earlier windows)
-            by_rank = np.argsort(rank, kind="stable")
-            n_ranks = int(counts.max()) if counts.size else 0
-            bounds = np.searchsorted(rank[by_rank], np.arange(n_ranks + 1))
-            lo, width = 0, 1
-            while lo < n_ranks:
-                hi = min(lo + width, n_ranks)
-                pos = by_rank[bounds[lo] : bounds[hi]]
-                pos = pos[~found[group[pos]]]
-                lo, width = hi, 2 * width
-                if not pos.size:
-                    continue
-                ask = order[pos]
-                free = self._free_pairs(rows[ask], cols[ask], distinct=True)
-                fpos = pos[free]
-                if not fpos.size:
-                    continue
-                # the nearest (lowest rank) free candidate of each sector in the window
-                o = np.lexsort((rank[fpos], group[fpos]))
-                g = group[fpos][o]
-                chosen = fpos[o][np.r_[True, g[1:] != g[:-1]]]
-                picked.append(order[chosen])
-                found[group[chosen]] = True
-            pick = np.concatenate(picked) if picked else np.zeros(0, dtype=int)
-            parts_src.append(rows[pick])
-            parts_dst.append(cols[pick])
+            need = np.full(n, self.need_m)
+            for end, clear in self.end_clearance.items():
+                need[end] = min(self.need_m, clear * 0.999)
+            pairs = self.index.grid.sector_edges(pts, near, dist, self.sectors, special, need,
+                                                 self.need_m)  # fmt: skip
+            parts_src.append(pairs[:, 0])
+            parts_dst.append(pairs[:, 1])
         ring = self.approach_ring
         if ring.size and self._pairs is None:
             # the 3 points round the approach point nearest each node: the entry rule makes
