@@ -159,6 +159,14 @@ class CentreGrid:
         return segments_clearance(a, b, float(reach_m), self.centres, self.radii, self.r_max,
                                   self.lo, self.cell, self.shape, self.start)  # fmt: skip
 
+    def one(self, p0: np.ndarray, p1: np.ndarray, reach_m: float) -> float:
+        """`clearance` of the one segment p0 -> p1 (no arrays built)."""
+        a = [float(x) for x in p0] + [0.0] * (3 - self.dim)
+        b = [float(x) for x in p1] + [0.0] * (3 - self.dim)
+        return float(segment_clearance(a[0], a[1], a[2], b[0], b[1], b[2], float(reach_m),
+                                       self.centres, self.radii, self.r_max, self.lo,
+                                       self.cell, self.shape, self.start))  # fmt: skip
+
     def sector_edges(self, points: np.ndarray, near: np.ndarray, dist: np.ndarray,
                      sectors: np.ndarray, skip: np.ndarray, need: np.ndarray,
                      reach_m: float) -> np.ndarray:  # fmt: skip

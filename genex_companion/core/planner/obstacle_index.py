@@ -79,7 +79,7 @@ class ObstacleIndex:
         number >= reach_m or +inf)."""
         if not self.n:
             return math.inf
-        return float(self.segments_clearance(p0[None], p1[None], reach_m)[0])
+        return self.grid.one(p0, p1, reach_m)
 
     def fan_clearance(self, p0: np.ndarray, ends: np.ndarray, reach_m: float) -> np.ndarray:
         """Smallest surface distance along each segment p0 -> ends[k] (ends (m, dim)), exact
