@@ -393,3 +393,31 @@ def test_sector_roadmap_keeps_the_nearest_free_node_of_every_direction_sector():
                 best[sector] = b
         got = {b for (x, b) in edges if x == a and b not in special and b != rm.start}
         assert set(best.values()) == got
+
+
+def test_lazy_sector_edges_are_the_full_edge_set():
+    """GIVEN a random 3D map's sector roadmap (an approach point, its ring, a start cone)
+    WHEN every node's edges are found one node at a time (as the lazy A* expands them)
+    THEN they are exactly the edges, with the same costs, of the full build for every node,
+    and the A* path costs what Dijkstra's shortest path over the full build costs."""
+    rng = np.random.default_rng(11)
+    obs = [Obstacle(tuple(float(x) for x in rng.uniform(5.0, 35.0, 3)), float(rng.uniform(1, 3)))
+           for _ in range(25)]  # fmt: skip
+    index = index_of(obs)
+    start, dest, d = np.zeros(3), np.full(3, 40.0), np.ones(3) / math.sqrt(3.0)
+    rm = build_roadmap(index, start, d, dest, d, min_gap_m=1.0, need_m=0.5,
+                       standoff_m=np.full(index.n, 1.5), approach_m=10.0, start_cone_deg=45.0,
+                       entry_cone_deg=60.0, direct_cone_deg=15.0, neighbours=40)  # fmt: skip
+    src, dst, w = rm._edges()
+    full = {(a, b): c for a, b, c in zip(src.tolist(), dst.tolist(), w.tolist(), strict=True)}
+    lazy = {}
+    for a in range(len(rm.points)):
+        out, cost = rm._out_edges(a)
+        lazy.update({(a, b): c for b, c in zip(out.tolist(), cost.tolist(), strict=True)})
+    assert lazy.keys() == full.keys()
+    assert all(math.isclose(lazy[e], full[e], rel_tol=1e-12) for e in full)
+    path = rm.search()
+    assert path is not None and path[0] == rm.start and path[-1] == rm.destination
+    dist, _ = rm.distances()
+    assert math.isclose(sum(full[(a, b)] for a, b in itertools.pairwise(path)),
+                        float(dist[rm.destination]), rel_tol=1e-9)  # fmt: skip

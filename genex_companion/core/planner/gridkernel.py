@@ -70,31 +70,33 @@ def segments_clearance(a, b, reach, centres, radii, r_max, lo, cell, shape, star
     return out
 
 
-@_jit("int64[:, ::1](float64[:, ::1], int64[:, ::1], float64[:, ::1], float64[:, ::1], "
-      "boolean[::1], float64[::1], float64, float64[:, ::1], float64[::1], float64, "
-      "float64[::1], float64, int64[::1], int64[::1])")  # fmt: skip
-def sector_edges(points, near, dist, sectors, skip, need, reach, centres, radii, r_max, lo, cell,
-                 shape, start):  # fmt: skip
-    """The sector roadmap's edges: for every node a (points (n, 3)) not in `skip`, among its
-    nearest nodes near[a] (nearest first; dist their distances; ids >= n are none), the first
-    one in each direction sector (the unit rows of `sectors`, by the largest dot product) whose
-    segment keeps more than min(need[a], need[b]) from every surface; nodes in `skip` and at
-    zero distance are left out. Returns the (m, 2) pairs (a, b)."""
+@_jit("int64[:, ::1](int64[::1], float64[:, ::1], int64[:, ::1], float64[:, ::1], "
+      "float64[:, ::1], boolean[::1], float64[::1], float64, float64[:, ::1], float64[::1], "
+      "float64, float64[::1], float64, int64[::1], int64[::1])")  # fmt: skip
+def sector_edges_of(rows, points, near, dist, sectors, skip, need, reach, centres, radii, r_max,
+                    lo, cell, shape, start):  # fmt: skip
+    """The sector roadmap's edges out of the nodes `rows` (points (n, 3)): for every a = rows[i]
+    not in `skip`, among its nearest nodes near[i] (nearest first; dist their distances; ids
+    >= n are none), the first one in each direction sector (the unit rows of `sectors`, by the
+    largest dot product) whose segment keeps more than min(need[a], need[b]) from every
+    surface; nodes in `skip` and at zero distance are left out. Returns the (m, 2) pairs
+    (a, b)."""
     n = points.shape[0]
     k = near.shape[1]
     n_sec = sectors.shape[0]
-    out = np.empty((n * n_sec, 2), dtype=np.int64)
+    out = np.empty((rows.shape[0] * n_sec, 2), dtype=np.int64)
     m = 0
     found = np.zeros(n_sec, dtype=np.bool_)
-    for a in range(n):
+    for i in range(rows.shape[0]):
+        a = rows[i]
         if skip[a]:
             continue
         found[:] = False
         left = n_sec
         ax, ay, az = points[a, 0], points[a, 1], points[a, 2]
         for j in range(k):
-            b = near[a, j]
-            if b >= n or b == a or skip[b] or not dist[a, j] > 0.0:
+            b = near[i, j]
+            if b >= n or b == a or skip[b] or not dist[i, j] > 0.0:
                 continue
             rx, ry, rz = points[b, 0] - ax, points[b, 1] - ay, points[b, 2] - az
             best_s = 0
@@ -169,16 +171,27 @@ class CentreGrid:
 
     def sector_edges(self, points: np.ndarray, near: np.ndarray, dist: np.ndarray,
                      sectors: np.ndarray, skip: np.ndarray, need: np.ndarray,
-                     reach_m: float) -> np.ndarray:  # fmt: skip
-        """`sector_edges` above on this grid (points (n, dim), sectors (s, dim))."""
+                     reach_m: float, rows: np.ndarray | None = None) -> np.ndarray:  # fmt: skip
+        """`sector_edges_of` above on this grid (points (n, dim), sectors (s, dim)): out of the
+        nodes `rows` (near and dist one row each), or of every node (rows None: near and dist
+        of every node)."""
         n = len(points)
         p3 = np.zeros((n, 3))
         p3[:, : self.dim] = points
         s3 = np.zeros((len(sectors), 3))
         s3[:, : self.dim] = sectors
-        return sector_edges(p3, np.ascontiguousarray(near, dtype=np.int64),
-                            np.ascontiguousarray(dist, dtype=float), s3,
-                            np.ascontiguousarray(skip, dtype=np.bool_),
-                            np.ascontiguousarray(need, dtype=float), float(reach_m),
-                            self.centres, self.radii, self.r_max, self.lo, self.cell,
-                            self.shape, self.start)  # fmt: skip
+        rows = np.arange(n, dtype=np.int64) if rows is None else rows
+        return self.sector_edges_3(np.ascontiguousarray(rows, dtype=np.int64), p3,
+                                   np.ascontiguousarray(near, dtype=np.int64),
+                                   np.ascontiguousarray(dist, dtype=float), s3,
+                                   np.ascontiguousarray(skip, dtype=np.bool_),
+                                   np.ascontiguousarray(need, dtype=float), reach_m)  # fmt: skip
+
+    def sector_edges_3(self, rows: np.ndarray, p3: np.ndarray, near: np.ndarray, dist: np.ndarray,
+                       s3: np.ndarray, skip: np.ndarray, need: np.ndarray,
+                       reach_m: float) -> np.ndarray:  # fmt: skip
+        """`sector_edges_of` with the arrays already in its types (3 components, contiguous):
+        no copies, for one node's edges at a time."""
+        return sector_edges_of(rows, p3, near, dist, s3, skip, need, float(reach_m),
+                               self.centres, self.radii, self.r_max, self.lo, self.cell,
+                               self.shape, self.start)  # fmt: skip

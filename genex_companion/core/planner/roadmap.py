@@ -160,6 +160,10 @@ class Roadmap:
     _pairs: np.ndarray | None = None
     # start, destination and approach points as a mask over the nodes (built on first use)
     _special: np.ndarray | None = None
+    # the sector rule's edges out of each node expanded so far: (targets, lengths with the
+    # approach penalty), and what every expansion shares (built on the first lazy search)
+    _out: dict[int, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
+    _lazy: dict | None = None
 
     def set_candidate_pairs(self, pairs: np.ndarray) -> None:
         """Use these (m, 2) node-id pairs, both ways, as the candidate edges (their segments
@@ -276,7 +280,12 @@ class Roadmap:
 
     def search(self) -> list[int] | None:
         """Shortest path of node ids start -> destination, or None (segments in `blocked`
-        are left out)."""
+        are left out). The sector roadmap (3D, and 2D's fallback) is searched by A* whose
+        nodes get their edges when first expanded (`_out_edges`: the same edges as `_edges`
+        builds for every node, `test_lazy_sector_edges_are_the_full_edge_set`); the dual
+        roadmap's few candidate segments are all checked at once and searched by Dijkstra."""
+        if self._pairs is None and self.neighbours > 0:
+            return self._astar()
         dist, pred = self.distances()
         if not math.isfinite(float(dist[self.destination])):
             return None
@@ -284,6 +293,128 @@ class Roadmap:
         while path[-1] != self.start:
             path.append(int(pred[path[-1]]))
         return path[::-1]
+
+    def _astar(self) -> list[int] | None:
+        """A* from the start to the destination over `_out_edges` (heuristic: the straight
+        distance to the destination, never more than the cost: every edge costs at least its
+        length), leaving out the segments in `blocked`."""
+        import heapq
+
+        pts = self.points
+        goal = pts[self.destination]
+        h = np.sqrt(((pts - goal) ** 2).sum(axis=1)).tolist()
+        best = {self.start: 0.0}
+        pred: dict[int, int] = {}
+        done: set[int] = set()
+        heap = [(h[self.start], 0.0, self.start)]
+        blocked = self.blocked
+        while heap:
+            _, g, a = heapq.heappop(heap)
+            if a in done:
+                continue
+            done.add(a)
+            self.expanded += 1
+            if a == self.destination:
+                path = [a]
+                while path[-1] != self.start:
+                    path.append(pred[path[-1]])
+                return path[::-1]
+            dst, w = self._out_edges(a)
+            for b, wb in zip(dst.tolist(), w.tolist(), strict=True):
+                if b in done or (blocked and (a, b) in blocked):
+                    continue
+                gb = g + wb
+                if gb < best.get(b, math.inf):
+                    best[b] = gb
+                    pred[b] = a
+                    heapq.heappush(heap, (gb + h[b], gb, b))
+        return None
+
+    def _out_edges(self, a: int) -> tuple[np.ndarray, np.ndarray]:
+        """The sector roadmap's edges out of node a (targets, costs), as `_edges` builds them
+        for every node: the nearest free node per direction sector among a's `neighbours`
+        nearest, the 3 nearest points round the approach point, the entry edges, the start
+        cone; found on a's first expansion and kept."""
+        got = self._out.get(a)
+        if got is not None:
+            return got
+        lazy = self._lazy_state()
+        pts = self.points
+        n = len(pts)
+        special = lazy["special"]
+        parts = [lazy["entry"].get(a, np.zeros(0, dtype=int))]
+        if not special[a]:
+            k = min(self.neighbours, n - 1)
+            dist, near = self.tree.query(pts[a], k=k + 1)
+            pairs = self.index.grid.sector_edges_3(
+                np.array([a], dtype=np.int64), lazy["p3"],
+                np.ascontiguousarray(np.reshape(near, (1, -1)), dtype=np.int64),
+                np.ascontiguousarray(np.reshape(dist, (1, -1)), dtype=float), lazy["s3"],
+                special, lazy["need"], self.need_m,
+            )  # fmt: skip
+            parts.append(pairs[:, 1])
+            ring = self.approach_ring
+            if ring.size:
+                _, near = lazy["ring_tree"].query(pts[a], k=min(3, ring.size))
+                cols = ring[np.atleast_1d(near)]
+                cols = cols[cols != a]
+                parts.append(cols[self._free_pairs(np.full(cols.size, a), cols)])
+        if a in self.approaches:
+            parts.append(np.array([self.destination], dtype=int))
+        dst = np.unique(np.concatenate(parts).astype(int))
+        if a == self.start and dst.size:
+            chord = pts[dst] - pts[a]
+            cos = chord @ self.start_dir / np.maximum(np.linalg.norm(chord, axis=1), 1e-12)
+            dst = dst[cos >= math.cos(self.start_cone_rad) - 1e-12]
+        w = np.linalg.norm(pts[dst] - pts[a], axis=1) + lazy["penalty"][dst]
+        got = (dst, np.maximum(w, 1e-9))
+        self._out[a] = got
+        return got
+
+    def _lazy_state(self) -> dict:
+        """What every lazy expansion shares: the nodes in 3 components, the sectors, the
+        per-node need, the special mask, the approach penalties, the entry edges by source."""
+        if self._lazy is not None:
+            return self._lazy
+        pts = self.points
+        n, dim = pts.shape
+        special = np.zeros(n, dtype=np.bool_)
+        special[[self.destination, *self.approaches]] = True
+        p3 = np.zeros((n, 3))
+        p3[:, :dim] = pts
+        s3 = np.zeros((len(self.sectors), 3))
+        s3[:, :dim] = self.sectors
+        need = np.full(n, self.need_m)
+        for end, clear in self.end_clearance.items():
+            need[end] = min(self.need_m, clear * 0.999)
+        penalty = np.zeros(n)
+        for t in self.approaches:
+            if self.nodes[t].direction is not None:
+                penalty[t] = self.approach_m
+            else:
+                penalty[t] = 2.0 * max(0.0, self.approach_m - self._approach_length(t))
+        rows, cols = self._entry_edges(special)
+        order = np.argsort(rows, kind="stable")
+        rows, cols = rows[order], cols[order]
+        cut = np.flatnonzero(np.diff(rows)) + 1
+        entry = {int(r[0]): c for r, c in zip(np.split(rows, cut), np.split(cols, cut),
+                                                strict=True) if r.size}  # fmt: skip
+        ring = self.approach_ring
+        self._lazy = {
+            "p3": p3, "s3": s3, "need": need, "special": special, "penalty": penalty,
+            "entry": entry, "ring_tree": cKDTree(pts[ring]) if ring.size else None,
+        }  # fmt: skip
+        return self._lazy
+
+    def _entry_edges(self, special: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The free entry edges (rows[k] -> cols[k]) of the destination and every approach
+        point, checked in one call."""
+        cands = [(t, self._entry_candidates(t, special)) for t in (self.destination,
+                                                                  *self.approaches)]  # fmt: skip
+        rows = np.concatenate([c for _, c in cands]) if cands else np.zeros(0, dtype=int)
+        cols = np.concatenate([np.full(c.size, t) for t, c in cands]) if cands else rows
+        free = self._free_pairs(rows, cols, distinct=True)
+        return rows[free], cols[free]
 
     def _edges(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Every directed edge of the roadmap, its segment checked (see the module docstring)."""
@@ -326,13 +457,9 @@ class Roadmap:
             parts_src.append(rows[free])
             parts_dst.append(cols[free])
         # the entry edges of the destination and every approach point, checked in one call
-        cands = [(t, self._entry_candidates(t, special)) for t in (self.destination,
-                                                                  *self.approaches)]  # fmt: skip
-        rows = np.concatenate([c for _, c in cands]) if cands else np.zeros(0, dtype=int)
-        cols = np.concatenate([np.full(c.size, t) for t, c in cands]) if cands else rows
-        free = self._free_pairs(rows, cols, distinct=True)
-        parts_src.append(rows[free])
-        parts_dst.append(cols[free])
+        rows, cols = self._entry_edges(special)
+        parts_src.append(rows)
+        parts_dst.append(cols)
         if self.approaches:
             # into the destination from its approach points: their straight approach (or arc)
             # was checked free
