@@ -347,10 +347,8 @@ class Roadmap:
             k = min(self.neighbours, n - 1)
             dist, near = self.tree.query(pts[a], k=k + 1)
             pairs = self.index.grid.sector_edges_3(
-                np.array([a], dtype=np.int64), lazy["p3"],
-                np.ascontiguousarray(np.reshape(near, (1, -1)), dtype=np.int64),
-                np.ascontiguousarray(np.reshape(dist, (1, -1)), dtype=float), lazy["s3"],
-                special, lazy["need"], self.need_m,
+                np.array([a], dtype=np.int64), lazy["p3"], near[None, :].astype(np.int64),
+                dist[None, :], lazy["s3"], special, lazy["need"], self.need_m,
             )  # fmt: skip
             parts.append(pairs[:, 1])
             ring = self.approach_ring
@@ -358,7 +356,7 @@ class Roadmap:
                 _, near = lazy["ring_tree"].query(pts[a], k=min(3, ring.size))
                 cols = ring[np.atleast_1d(near)]
                 cols = cols[cols != a]
-                parts.append(cols[self._free_pairs(np.full(cols.size, a), cols)])
+                parts.append(cols[self._free_pairs(np.full(cols.size, a), cols, distinct=True)])
         if a in self.approaches:
             parts.append(np.array([self.destination], dtype=int))
         dst = np.unique(np.concatenate(parts).astype(int))
