@@ -23,6 +23,7 @@ import math
 import numpy as np
 from scipy.spatial import Delaunay, QhullError, cKDTree
 
+from genex_companion.core.kernel import _jit
 from genex_companion.core.planner.gategraph import GateFinder
 from genex_companion.core.planner.obstacle_index import ObstacleIndex
 from genex_companion.core.planner.roadmap import (
@@ -158,7 +159,7 @@ def build_dual_roadmap(
     )
     pts = points[keep]
     rm = Roadmap(
-        index=index, nodes=node_list, points=pts, tree=cKDTree(pts), start=0, destination=1,
+        index=index, nodes=node_list, points=pts, start=0, destination=1,
         approaches=approaches, start_dir=start_dir, dest_dir=dest_dir, need_m=need,
         start_cone_rad=math.radians(start_cone_deg), entry_cone_rad=math.radians(entry_cone_deg),
         neighbours=0, sectors=unit_directions(2), approach_m=approach_m,
@@ -173,30 +174,36 @@ def build_dual_roadmap(
 
 
 def _locate(verts: np.ndarray, simp: np.ndarray, points: np.ndarray) -> np.ndarray:
-    """The triangle each point lies in (-1: none), by the signs of its barycentric
-    coordinates in every triangle (points x triangles in one array operation; scipy's
-    find_simplex builds its barycentric transforms through LAPACK, which took seconds on a
-    loaded machine with OpenBLAS threads)."""
-    a, b, c = verts[simp[:, 0]], verts[simp[:, 1]], verts[simp[:, 2]]
-    area = (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0])
-    sign = np.where(area < 0.0, -1.0, 1.0)
-    tol = 1e-12 * np.abs(area)
-    out = np.full(len(points), -1)
-    for k0 in range(0, len(points), LOCATE_CHUNK):
-        px, py = points[k0 : k0 + LOCATE_CHUNK, 0:1], points[k0 : k0 + LOCATE_CHUNK, 1:2]
-        # twice the signed areas of the sub-triangles opposite a, b, c (points x triangles):
-        # all of the triangle's sign when the point is inside
-        l1 = (b[:, 0] - px) * (c[:, 1] - py) - (b[:, 1] - py) * (c[:, 0] - px)
-        l2 = (c[:, 0] - px) * (a[:, 1] - py) - (c[:, 1] - py) * (a[:, 0] - px)
-        l3 = area - l1 - l2
-        inside = (l1 * sign >= -tol) & (l2 * sign >= -tol) & (l3 * sign >= -tol)
-        first = inside.argmax(axis=1)
-        out[k0 : k0 + len(px)] = np.where(inside[np.arange(len(px)), first], first, -1)
+    """The triangle each point lies in (-1: none): the first whose barycentric signs all
+    agree with its orientation (scipy's find_simplex builds its barycentric transforms through
+    LAPACK, which took seconds on a loaded machine with OpenBLAS threads)."""
+    return locate_triangles(np.ascontiguousarray(verts, dtype=float),
+                            np.ascontiguousarray(simp, dtype=np.int64),
+                            np.ascontiguousarray(points, dtype=float))  # fmt: skip
+
+
+@_jit("int64[::1](float64[:, ::1], int64[:, ::1], float64[:, ::1])")
+def locate_triangles(verts, simp, points):
+    """`_locate`, compiled: per point, the triangles in order until one holds it (twice the
+    signed areas of the sub-triangles opposite a, b, c all of the triangle's sign, with a
+    relative tolerance of 1e-12 of its area)."""
+    out = np.full(points.shape[0], -1, dtype=np.int64)
+    for k in range(points.shape[0]):
+        px, py = points[k, 0], points[k, 1]
+        for t in range(simp.shape[0]):
+            ax, ay = verts[simp[t, 0], 0], verts[simp[t, 0], 1]
+            bx, by = verts[simp[t, 1], 0], verts[simp[t, 1], 1]
+            cx, cy = verts[simp[t, 2], 0], verts[simp[t, 2], 1]
+            area = (bx - ax) * (cy - ay) - (by - ay) * (cx - ax)
+            sign = -1.0 if area < 0.0 else 1.0
+            tol = 1e-12 * abs(area)
+            l1 = (bx - px) * (cy - py) - (by - py) * (cx - px)
+            l2 = (cx - px) * (ay - py) - (cy - py) * (ax - px)
+            l3 = area - l1 - l2
+            if l1 * sign >= -tol and l2 * sign >= -tol and l3 * sign >= -tol:
+                out[k] = t
+                break
     return out
-
-
-# Points located per array operation (bounds the temporaries: points x triangles).
-LOCATE_CHUNK = 16
 
 
 def _frame(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:

@@ -136,7 +136,6 @@ class Roadmap:
     index: ObstacleIndex
     nodes: NodeList
     points: np.ndarray
-    tree: cKDTree
     start: int
     destination: int
     approaches: tuple[int, ...]
@@ -164,6 +163,14 @@ class Roadmap:
     # approach penalty), and what every expansion shares (built on the first lazy search)
     _out: dict[int, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
     _lazy: dict | None = None
+    _tree: cKDTree | None = None
+
+    @property
+    def tree(self) -> cKDTree:
+        """A k-d tree of the nodes (built on first use: the dual roadmap's search needs none)."""
+        if self._tree is None:
+            self._tree = cKDTree(self.points)
+        return self._tree
 
     def set_candidate_pairs(self, pairs: np.ndarray) -> None:
         """Use these (m, 2) node-id pairs, both ways, as the candidate edges (their segments
@@ -273,7 +280,10 @@ class Roadmap:
             gone = np.array([a * n + b for a, b in self.blocked], dtype=np.int64)
             keep = ~np.isin(codes, gone)
             src, dst, w = src[keep], dst[keep], w[keep]
-        graph = csr_matrix((w, (src, dst)), shape=(n, n))
+        # the edges come sorted by (src, dst) (`_edges`): the CSR rows directly, no COO sort
+        indptr = np.zeros(n + 1, dtype=np.int64)
+        np.cumsum(np.bincount(src, minlength=n), out=indptr[1:])
+        graph = csr_matrix((w, dst, indptr), shape=(n, n))
         dist, pred = dijkstra(graph, directed=True, indices=self.start, return_predecessors=True)
         self.expanded += int(np.isfinite(dist).sum())
         return dist, pred
@@ -583,7 +593,7 @@ def build_roadmap(
                          owner[kept[kept >= n_explicit] - n_explicit])  # fmt: skip
     points = points[kept]
     rm = Roadmap(
-        index=index, nodes=node_list, points=points, tree=cKDTree(points), start=0,
+        index=index, nodes=node_list, points=points, start=0,
         destination=1, approaches=approaches, start_dir=start_dir, dest_dir=dest_dir,
         need_m=need, start_cone_rad=math.radians(start_cone_deg),
         entry_cone_rad=math.radians(entry_cone_deg), neighbours=neighbours,
