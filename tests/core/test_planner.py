@@ -374,3 +374,20 @@ def test_an_accepted_route_arrives_within_the_default_time_limit():
                      PARAMS, step_m / speed)  # fmt: skip
         assert flight.reached and flight.min_clearance_m > 0.2
         assert abs(math.degrees(flight.final_heading_error_rad)) <= 0.5
+
+
+def test_a_start_boxed_in_is_refused_with_the_kinematic_proof():
+    """GIVEN a start heading straight at a 5 m obstacle whose surface is 1.4 m ahead, at
+    14 m/s (tightest turn 3.3 m with the 60 m/s² limit), the destination far beyond
+    WHEN planned (without slower_ok)
+    THEN no route, with the proof: the report names the obstacle as boxing the start in at
+    14 m/s, the message says so, and no route was accepted."""
+    obstacles = [Obstacle((6.4, 0.0), 5.0)]
+    with pytest.raises(NoRouteError) as info:
+        plan((0.0, 0.0), (1.0, 0.0), (45.0, 45.0), (1.0, 0.0), obstacles, PARAMS,
+             speed_m_s=14.0)  # fmt: skip
+    report = info.value.report
+    assert report.boxed_in == (0,) and report.boxed_in_speed_m_s == 14.0
+    assert not report.wall
+    assert "the start is boxed in" in str(info.value) and "obstacle(s) 1 " in str(info.value)
+    assert all(c.outcome != ACCEPTED for c in report.candidates)

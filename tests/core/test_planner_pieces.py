@@ -14,6 +14,7 @@ from scipy.spatial import Delaunay
 from genex_companion.core.geometry import Obstacle
 from genex_companion.core.guidance import GuidanceParams, Waypoint
 from genex_companion.core.planner import inputs
+from genex_companion.core.planner.boxedin import start_boxed_in
 from genex_companion.core.planner.dualmap import _locate, build_dual_roadmap
 from genex_companion.core.planner.enclosure import enclosure
 from genex_companion.core.planner.endgame import end_games
@@ -421,3 +422,57 @@ def test_lazy_sector_edges_are_the_full_edge_set():
     dist, _ = rm.distances()
     assert math.isclose(sum(full[(a, b)] for a, b in itertools.pairwise(path)),
                         float(dist[rm.destination]), rel_tol=1e-9)  # fmt: skip
+
+
+def _curvature_bounded_paths(heading_rad: float, radius_m: float, count: int, seed: int):
+    """Random paths from the origin at heading_rad with curvature within 1/radius_m (held for
+    a tenth of the radius at a time; the two tightest turns and the straight line first),
+    each pi/2 x 1.05 tightest radii long: (count + 3, samples, 2) points."""
+    rng = np.random.default_rng(seed)
+    steps, ds = 200, 1.05 * 0.5 * math.pi * radius_m / 200
+    kappa = rng.uniform(-1.0, 1.0, (count, steps // 20)).repeat(20, axis=1) / radius_m
+    kappa = np.concatenate([np.full((1, steps), 1 / radius_m), np.full((1, steps), -1 / radius_m),
+                            np.zeros((1, steps)), kappa])  # fmt: skip
+    theta = heading_rad + np.cumsum(kappa * ds, axis=1) - kappa * ds * 0.5
+    step = np.stack([np.cos(theta), np.sin(theta)], axis=-1) * ds
+    return np.concatenate([np.zeros((len(kappa), 1, 2)), np.cumsum(step, axis=1)], axis=1)
+
+
+@pytest.mark.parametrize("speed_m_s", [12.0, 14.0])
+def test_a_start_boxed_in_is_proved_and_every_turn_within_the_limit_loses_the_margin(speed_m_s):
+    """GIVEN a start heading straight at a 5 m obstacle whose surface is 1.4 m ahead, at
+    12 / 14 m/s with a 60 m/s² limit (tightest turn radius 2.4 / 3.3 m)
+    WHEN the kinematic proof is asked (planner/boxedin.py)
+    THEN it proves the start boxed in by that obstacle, and (a check of the argument, not the
+    proof) every one of 2000 random paths within that curvature, the two tightest turns and the
+    straight line, comes within the 0.2 m margin of the obstacle in its first quarter turn."""
+    centre, radius, margin = np.array([6.4, 0.0]), 5.0, 0.2
+    index = index_of([Obstacle(tuple(centre), radius)])
+    turn = speed_m_s**2 / 60.0
+    got = start_boxed_in(index, np.zeros(2), np.array([1.0, 0.0]), np.array([45.0, 45.0]), turn,
+                         margin)  # fmt: skip
+    assert got == (0,)
+    paths = _curvature_bounded_paths(0.0, turn, 2000, seed=3)
+    clearance = np.linalg.norm(paths - centre, axis=-1).min(axis=1) - radius
+    assert (clearance <= margin).all()
+
+
+def test_no_boxed_in_proof_where_a_turn_gets_out():
+    """GIVEN the same obstacle 1.4 m ahead
+    WHEN the proof is asked at 4 m/s (tightest turn 0.27 m), or at 14 m/s with the start turned
+    40 deg off the obstacle's centre, or at 14 m/s with the destination inside the wedge the
+    turns sweep (a route may end before it has come a tightest radius ahead)
+    THEN there is no proof, and at 4 m/s the tightest left turn (a quarter circle, then
+    straight on for 10 m) does keep the margin: there is a way out."""
+    centre, radius, margin = np.array([6.4, 0.0]), 5.0, 0.2
+    index = index_of([Obstacle(tuple(centre), radius)])
+    ahead, far = np.array([1.0, 0.0]), np.array([45.0, 45.0])
+    slow, fast = 4.0**2 / 60.0, 14.0**2 / 60.0
+    assert start_boxed_in(index, np.zeros(2), ahead, far, slow, margin) is None
+    off = np.array([math.cos(math.radians(40.0)), math.sin(math.radians(40.0))])
+    assert start_boxed_in(index, np.zeros(2), off, far, fast, margin) is None
+    assert start_boxed_in(index, np.zeros(2), ahead, np.array([0.8, 0.05]), fast, margin) is None
+    arc = np.linspace(0.0, 0.5 * math.pi, 50)
+    way_out = np.concatenate([slow * np.stack([np.sin(arc), 1.0 - np.cos(arc)], axis=1),
+                              np.stack([np.full(50, slow), np.linspace(slow, 10.0, 50)], axis=1)])
+    assert float(np.linalg.norm(way_out - centre, axis=1).min()) - radius > margin

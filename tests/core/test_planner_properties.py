@@ -44,7 +44,8 @@ def obstacles_between(draw, start, dest, max_size, radius):
 
 def check_outcome(start, start_dir, dest, dest_dir, obstacles, speed_m_s):
     """THEN: a route whose fly-out keeps clearance with bounded finite commands and lands the
-    destination's direction within 0.5 deg, or a NoRouteError the enclosure check proves."""
+    destination's direction within 0.5 deg, or a NoRouteError the enclosure check (or the
+    boxed-in start's kinematic proof) proves."""
     try:
         report = plan(start, start_dir, dest, dest_dir, obstacles, PARAMS, speed_m_s=speed_m_s)
     except NoRouteError as err:
@@ -54,8 +55,9 @@ def check_outcome(start, start_dir, dest, dest_dir, obstacles, speed_m_s):
         assert "nan" not in message.lower()
         if err.report is not None:
             assert all(c.outcome != ACCEPTED for c in err.report.candidates)
-            # completeness: "no route" on a map only when the enclosure check proves it
-            assert err.report.wall, message
+            # completeness: "no route" on a map only when the enclosure check proves it walled
+            # off, or the kinematic proof the start boxed in (planner/boxedin.py)
+            assert err.report.wall or err.report.boxed_in, message
         return None
     route = report.waypoints
     event(f"route with {len(report.gates)} gates")

@@ -22,6 +22,7 @@ import genex_companion.core.planner.inputs as inputs
 from genex_companion.core.gates import Gate
 from genex_companion.core.geometry import Obstacle
 from genex_companion.core.guidance import GuidanceParams, Waypoint
+from genex_companion.core.planner.boxedin import start_boxed_in
 from genex_companion.core.planner.enclosure import enclosure
 from genex_companion.core.planner.flyout import FlyOutCheck
 from genex_companion.core.planner.gategraph import candidate_gates as _candidate_gates
@@ -187,8 +188,14 @@ def plan(
     expanded = result.roadmap_nodes
     speed = result.speed_m_s
     wall: tuple[int, ...] = ()
+    boxed: tuple[int, ...] = ()
     if result.waypoints is None:
         wall = enclosure(index, start, dest, min_gap) or ()
+        if not wall:
+            # the slowest speed flown turns tightest: the proof must hold at every speed tried
+            slowest = speeds[-1]
+            boxed = start_boxed_in(index, start, start_dir, dest,
+                                   slowest**2 / params.accel_limit_m_s2, margin) or ()  # fmt: skip
     accepted = result.waypoints is not None
     report = PlanReport(
         waypoints=result.waypoints or (),
@@ -203,10 +210,12 @@ def plan(
         ),
         wall=wall,
         flyout_speed_m_s=speed if accepted else math.nan,
+        boxed_in=boxed,
+        boxed_in_speed_m_s=speeds[-1] if boxed else math.nan,
     )  # fmt: skip
     if not accepted:
         message = no_route_message(report, obstacles)
-        if result.exhausted and not wall:
+        if result.exhausted and not (wall or boxed):
             message += (
                 f"; the search stopped after {MAX_ROUNDS} rounds (a limit it should never reach)"
             )

@@ -68,6 +68,9 @@ class PlanReport:
     flyout_speed_m_s: the speed the accepted route was flown at [m/s]: the requested one, or a
     lower one of the speed ladder (docs/planner.md) when the route's end-game is exact only
     slower; nan on failure.
+    boxed_in: when the kinematic proof (planner/boxedin.py) shows that every turn from the
+    start within the acceleration limit at boxed_in_speed_m_s (the slowest speed tried) loses
+    the margin, the obstacles it meets (0-based); else empty.
     """
 
     waypoints: tuple[Waypoint, ...]
@@ -80,6 +83,8 @@ class PlanReport:
     final_direction_error_deg: float = float("nan")
     wall: tuple[int, ...] = ()
     flyout_speed_m_s: float = float("nan")
+    boxed_in: tuple[int, ...] = ()
+    boxed_in_speed_m_s: float = float("nan")
 
 
 def fmt_point(point: Sequence[float]) -> str:
@@ -107,6 +112,15 @@ def no_route_message(report: PlanReport, obstacles: Sequence[Obstacle]) -> str:
         return (
             f"no route to the destination: obstacles {shown}{more} wall it off from the start, "
             f"with no passage wider than {narrow} ({tried})"
+        )
+    if report.boxed_in:
+        shown = ", ".join(str(k + 1) for k in report.boxed_in[:12])
+        more = f" and {len(report.boxed_in) - 12} more" if len(report.boxed_in) > 12 else ""
+        return (
+            f"no route to the destination: the start is boxed in: every turn within the "
+            f"acceleration limit at {report.boxed_in_speed_m_s:.2f} m/s meets obstacle(s) "
+            f"{shown}{more} (within the clearance margin) before it has come one tightest "
+            f"turn radius ahead ({tried})"
         )
     hits: dict[int, int] = {}
     for c in report.candidates:

@@ -1,0 +1,101 @@
+"""The kinematic proof that the start is boxed in (2D): no turn within the acceleration limit
+gets out past the obstacles ahead.
+
+The fly-out (and the vehicle) flies at a constant speed V with |a| <= A, so its path has
+curvature at most 1/R, R = V²/A. In the start's frame (x along the start direction, y to the
+left), let theta be the heading. While |theta| < pi/2 the path is a graph over x with
+d theta/dx = kappa / cos(theta) <= 1 / (R cos(theta)); the tightest left turn,
+theta_L(x) = asin(x / R), has equality, so by ODE comparison |theta(x)| <= theta_L(x) < pi/2
+for 0 <= x < R and |y(x)| <= integral of tan(theta_L) = R - sqrt(R² - x²): the path stays in
+the wedge W = {0 <= x <= R, outside the two tightest-turn disks (centres (0, +-R), radius R)}
+until it reaches x = R, which it does within an arc length of pi R / 2 (ds/dx = 1/cos(theta) <=
+1/cos(theta_L)). So when the destination lies outside W, every route contains a curve in W from
+the start to the far side x = R.
+
+The proof: a grid of W's box (CELLS along x, 2 CELLS along y). A cell is shut when it lies
+entirely inside one tightest-turn disk (every point of it is outside W), or entirely inside
+one obstacle grown by the clearance margin (every point of it loses the margin); the others
+are open. A curve visits a chain of closed cells each sharing at least a corner with the
+next (8-neighbours), all open, so when no open cell touching the start is 8-connected to an
+open cell touching x = R, every route loses the margin. Both tests keep SLACK_M of room (a
+cell is shut only when it is that much inside), which covers the fly-out's RK4 steps (their
+samples follow a curvature-bounded curve within far less). The converse does not hold: this
+proves "boxed in" and never "free". 3D is not covered (the wedge is a solid of revolution;
+not done).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from genex_companion.core.planner.obstacle_index import ObstacleIndex
+
+# Grid cells along the start direction (twice as many across).
+CELLS = 64
+# How far inside a disk (tightest turn or grown obstacle) a cell must be to be shut [m].
+SLACK_M = 1e-3
+
+
+def start_boxed_in(
+    index: ObstacleIndex,
+    start: np.ndarray,
+    start_dir: np.ndarray,
+    dest: np.ndarray,
+    turn_radius_m: float,
+    margin_m: float,
+) -> tuple[int, ...] | None:
+    """The obstacles (0-based) that every turn from the start within the tightest turn radius
+    turn_radius_m [m] meets (within margin_m [m] of their surface) before it has come
+    turn_radius_m ahead, or None when the grid does not prove it (3D, no obstacle near, the
+    destination inside the wedge, an open way out)."""
+    from scipy import ndimage  # only when a search failed (its import costs ~0.5 s)
+
+    radius = float(turn_radius_m)
+    if start.size != 2 or not index.n or not (math.isfinite(radius) and radius > 0.0):
+        return None
+    ux, uy = float(start_dir[0]), float(start_dir[1])
+    norm = math.hypot(ux, uy)
+    ux, uy = ux / norm, uy / norm
+
+    def local(p: np.ndarray) -> np.ndarray:
+        d = np.atleast_2d(p) - start
+        return np.stack([d[:, 0] * ux + d[:, 1] * uy, -d[:, 0] * uy + d[:, 1] * ux], axis=1)
+
+    dx, dy = local(dest)[0]
+    inside_left = dx * dx + (dy - radius) ** 2 < radius * radius
+    inside_right = dx * dx + (dy + radius) ** 2 < radius * radius
+    if 0.0 <= dx <= radius and abs(dy) <= radius and not (inside_left or inside_right):
+        return None  # the destination is in the wedge: a route may end before x = R
+    near = index.near(start, radius * math.sqrt(2.0) + margin_m)
+    if not near.size:
+        return None
+    h = radius / CELLS
+    x0 = h * np.arange(CELLS)
+    y0 = -radius + h * np.arange(2 * CELLS)
+    cx0, cy0 = np.meshgrid(x0, y0, indexing="ij")
+    corners = [(cx0 + ax, cy0 + ay) for ax in (0.0, h) for ay in (0.0, h)]
+
+    def far_corner(px: float, py: float, r: float) -> np.ndarray:
+        """Cells whose farthest corner lies within r - SLACK_M of (px, py): inside the disk."""
+        d2 = np.max([(x - px) ** 2 + (y - py) ** 2 for x, y in corners], axis=0)
+        return d2 <= (r - SLACK_M) ** 2
+
+    shut = far_corner(0.0, radius, radius) | far_corner(0.0, -radius, radius)
+    centres = local(index.centres[near])
+    blockers = np.zeros(shut.shape, dtype=int) - 1
+    for k, (px, py) in zip(near.tolist(), centres.tolist(), strict=True):
+        inside = far_corner(px, py, float(index.radii[k]) + margin_m) & ~shut
+        blockers[inside] = k
+        shut |= inside
+    labels, _ = ndimage.label(~shut, structure=np.ones((3, 3), dtype=bool))
+    # the start (0, 0) is a corner of the cells (0, CELLS - 1) and (0, CELLS)
+    first = {int(labels[0, CELLS - 1]), int(labels[0, CELLS])} - {0}
+    last = set(np.unique(labels[-1, :]).tolist()) - {0}
+    if first & last:
+        return None
+    touch = ndimage.binary_dilation(np.isin(labels, list(first)),
+                                    structure=np.ones((3, 3), dtype=bool))  # fmt: skip
+    named = sorted({int(k) for k in blockers[touch & shut].tolist() if k >= 0})
+    return tuple(named) if named else tuple(sorted(set(blockers[blockers >= 0].tolist())))
