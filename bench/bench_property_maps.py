@@ -8,11 +8,11 @@ Each map: 1-10 obstacles of radius 1-7 m near the line (0, 0) -> (45, 45) (none 
 the start or the destination), start and destination headings uniform, speed 4-15 m/s,
 GuidanceParams() (accel limit 60 m/s²). A planned route is flown with `fly` (its default time
 limit) at 0.2 m and 5 cm steps and must arrive clear of every obstacle within 0.5 deg. A refusal
-is "walled off" when the enclosure check proves it, "start boxed in" when both tightest-turn
-circles at the start (radius V²/accel limit) cut an obstacle grown by the 0.2 m margin (a
-classification, not a proof: with the obstacle ahead no turn the vehicle can fly keeps the
-margin, a kinematic fact the geometric enclosure check cannot state), else "open" (a planner
-failure); the seeds are listed.
+is "walled off" when the enclosure check proves it, "start boxed in" when the planner's
+kinematic proof does (planner/boxedin.py: no turn within the acceleration limit keeps the
+margin), "start boxed in (classified)" when both tightest-turn circles at the start (radius
+V²/accel limit) cut an obstacle grown by the 0.2 m margin but there is no proof, else "open"
+(a planner failure); the seeds are listed.
 """
 
 from __future__ import annotations
@@ -67,7 +67,8 @@ def main() -> None:
     parser.add_argument("--first-seed", type=int, default=0)
     args = parser.parse_args()
     out = {"maps": args.maps, "flown_ok": 0, "flown_bad": [], "walled_off": 0,
-           "start_boxed_in": [], "open_refused": []}  # fmt: skip
+           "start_boxed_in": [], "start_boxed_in_classified": [],
+           "open_refused": []}  # fmt: skip
     times = []
     for seed in range(args.first_seed, args.first_seed + args.maps):
         obstacles, h0, h1, speed = random_map(seed)
@@ -80,8 +81,10 @@ def main() -> None:
             times.append(time.perf_counter() - t0)
             if err.report is not None and err.report.wall:
                 out["walled_off"] += 1
-            elif start_boxed_in(obstacles, h0, speed):
+            elif err.report is not None and err.report.boxed_in:
                 out["start_boxed_in"].append(seed)
+            elif start_boxed_in(obstacles, h0, speed):
+                out["start_boxed_in_classified"].append(seed)
             else:
                 out["open_refused"].append(seed)
             continue

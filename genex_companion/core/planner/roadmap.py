@@ -1,15 +1,16 @@
-"""A roadmap of the free space and a shortest-path search over it (Dijkstra on a sparse graph).
+"""A roadmap of the free space and a shortest-path search over it.
 
 Nodes: points beside every obstacle (`standoff` beyond its surface in 8 directions in 2D, 26 in
 3D) that are free, the GMPs of the gates (narrow passages where the points beside the obstacles
 do not fit), lead-out points ahead of the start, and the destination with its approach point
 and the points round it. An edge joins a node to the nearest node in each direction sector
 (among its `neighbours` nearest) whose straight segment keeps more than `need_m` from every
-surface. All the edges of a roadmap are checked at once (one k-d tree query and one array
-operation for every segment, `ObstacleIndex.segments_clearance`) and the shortest path comes
-from scipy's compiled Dijkstra: a few dozen numpy calls per query, however many nodes, where a
-node-by-node search paid a dozen per expanded node (docs/planner.md). Memory is linear in the
-obstacle count (nodes, `neighbours` candidate edges per node, no n x n matrix).
+surface. That sector roadmap is searched by A*, each node's edges found (its nearest nodes from
+the k-d tree, one compiled sector pass) when the search first expands it: building them for
+every node up front cost most of a 3D plan (docs/planner.md). A roadmap given its candidate
+segments (the 2D dual) has them all checked at once (`ObstacleIndex.segments_clearance`) and
+is searched by scipy's compiled Dijkstra. Memory is linear in the obstacle count (nodes,
+`neighbours` candidate edges per node, no n x n matrix).
 
 Direction rules that GENEX needs: the first segment leaves the start within `start_cone_deg` of
 the start direction, and the last one enters the destination (or its approach point, which
