@@ -476,3 +476,15 @@ def test_no_boxed_in_proof_where_a_turn_gets_out():
     way_out = np.concatenate([slow * np.stack([np.sin(arc), 1.0 - np.cos(arc)], axis=1),
                               np.stack([np.full(50, slow), np.linspace(slow, 10.0, 50)], axis=1)])
     assert float(np.linalg.norm(way_out - centre, axis=1).min()) - radius > margin
+
+
+def test_sorted_unique_is_numpys_unique():
+    """GIVEN integer arrays with repeats (empty, one value, random codes)
+    WHEN deduplicated by the roadmap's one-sort form
+    THEN the result is np.unique's, value for value."""
+    from genex_companion.core.planner.roadmap import sorted_unique
+
+    rng = np.random.default_rng(2)
+    for values in (np.zeros(0, dtype=np.int64), np.array([7]), rng.integers(0, 50, 400),
+                   rng.integers(0, 10**9, 3000)):  # fmt: skip
+        assert np.array_equal(sorted_unique(values), np.unique(values))

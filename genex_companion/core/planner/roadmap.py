@@ -111,6 +111,15 @@ class NodeList:
         return (self[k] for k in range(len(self.points)))
 
 
+def sorted_unique(values: np.ndarray) -> np.ndarray:
+    """np.unique of a 1-D integer array by one sort (numpy 2.4's np.unique hashes first: 262
+    against 20 us for 3000 edge codes on this machine)."""
+    if values.size < 2:
+        return np.array(values, copy=True)
+    out = np.sort(values)
+    return out[np.concatenate(([True], out[1:] != out[:-1]))]
+
+
 def unit_directions(dim: int) -> np.ndarray:
     """8 unit vectors at 45 deg steps in 2D; the 26 of the unit cube's grid in 3D."""
     if dim == 2:
@@ -370,7 +379,7 @@ class Roadmap:
                 parts.append(cols[self._free_pairs(np.full(cols.size, a), cols, distinct=True)])
         if a in self.approaches:
             parts.append(np.array([self.destination], dtype=int))
-        dst = np.unique(np.concatenate(parts).astype(int))
+        dst = sorted_unique(np.concatenate(parts).astype(int))
         if a == self.start and dst.size:
             chord = pts[dst] - pts[a]
             cos = chord @ self.start_dir / np.maximum(np.linalg.norm(chord, axis=1), 1e-12)
@@ -485,7 +494,7 @@ class Roadmap:
                 keep = np.ones(src.size, dtype=bool)
                 keep[np.nonzero(out)[0]] = cos >= math.cos(self.start_cone_rad) - 1e-12
                 src, dst = src[keep], dst[keep]
-        codes = np.unique(src.astype(np.int64) * n + dst)
+        codes = sorted_unique(src.astype(np.int64) * n + dst)
         src, dst = (codes // n).astype(int), (codes % n).astype(int)
         w = np.linalg.norm(pts[dst] - pts[src], axis=1)
         for t in self.approaches:
