@@ -461,7 +461,9 @@ def test_no_boxed_in_proof_where_a_turn_gets_out():
     """GIVEN the same obstacle 1.4 m ahead
     WHEN the proof is asked at 4 m/s (tightest turn 0.27 m), or at 14 m/s with the start turned
     40 deg off the obstacle's centre, or at 14 m/s with the destination inside the wedge the
-    turns sweep (a route may end before it has come a tightest radius ahead)
+    turns sweep (a route may end before it has come a tightest radius ahead), or outside it but
+    within the 0.5 m reach tolerance (0.29 m inside the left turn circle: a flight passing
+    that close counts as arrived)
     THEN there is no proof, and at 4 m/s the tightest left turn (a quarter circle, then
     straight on for 10 m) does keep the margin: there is a way out."""
     centre, radius, margin = np.array([6.4, 0.0]), 5.0, 0.2
@@ -472,6 +474,7 @@ def test_no_boxed_in_proof_where_a_turn_gets_out():
     off = np.array([math.cos(math.radians(40.0)), math.sin(math.radians(40.0))])
     assert start_boxed_in(index, np.zeros(2), off, far, fast, margin) is None
     assert start_boxed_in(index, np.zeros(2), ahead, np.array([0.8, 0.05]), fast, margin) is None
+    assert start_boxed_in(index, np.zeros(2), ahead, np.array([0.3, 0.3]), fast, margin) is None
     arc = np.linspace(0.0, 0.5 * math.pi, 50)
     way_out = np.concatenate([slow * np.stack([np.sin(arc), 1.0 - np.cos(arc)], axis=1),
                               np.stack([np.full(50, slow), np.linspace(slow, 10.0, 50)], axis=1)])

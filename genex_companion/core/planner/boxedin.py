@@ -9,7 +9,8 @@ theta_L(x) = asin(x / R), has equality, so by ODE comparison |theta(x)| <= theta
 for 0 <= x < R and |y(x)| <= integral of tan(theta_L) = R - sqrt(R² - x²): the path stays in
 the wedge W = {0 <= x <= R, outside the two tightest-turn disks (centres (0, +-R), radius R)}
 until it reaches x = R, which it does within an arc length of pi R / 2 (ds/dx = 1/cos(theta) <=
-1/cos(theta_L)). So when the destination lies outside W, every route contains a curve in W from
+1/cos(theta_L)). A flight arrives when it passes within the reach tolerance of the destination,
+so when the destination lies farther than that from W, every route contains a curve in W from
 the start to the far side x = R.
 
 The proof: a grid of W's box (CELLS along x, 2 CELLS along y). A cell is shut when it lies
@@ -31,6 +32,7 @@ import math
 import numpy as np
 
 from genex_companion.core.planner.obstacle_index import ObstacleIndex
+from genex_companion.core.simulator import DEFAULT_REACH_TOLERANCE_M
 
 # Grid cells along the start direction (twice as many across).
 CELLS = 64
@@ -63,11 +65,17 @@ def start_boxed_in(
         d = np.atleast_2d(p) - start
         return np.stack([d[:, 0] * ux + d[:, 1] * uy, -d[:, 0] * uy + d[:, 1] * ux], axis=1)
 
+    # a flight counts as arriving when it passes within the reach tolerance of the
+    # destination: a destination that close to the wedge may be reached from inside it (the
+    # points within tol of the wedge lie in its box grown by tol, outside the turn circles
+    # shrunk by tol)
     dx, dy = local(dest)[0]
-    inside_left = dx * dx + (dy - radius) ** 2 < radius * radius
-    inside_right = dx * dx + (dy + radius) ** 2 < radius * radius
-    if 0.0 <= dx <= radius and abs(dy) <= radius and not (inside_left or inside_right):
-        return None  # the destination is in the wedge: a route may end before x = R
+    tol = DEFAULT_REACH_TOLERANCE_M
+    shrunk = max(radius - tol, 0.0) ** 2
+    inside_left = dx * dx + (dy - radius) ** 2 < shrunk
+    inside_right = dx * dx + (dy + radius) ** 2 < shrunk
+    if -tol <= dx <= radius + tol and abs(dy) <= radius + tol and not (inside_left or inside_right):
+        return None  # the destination is (nearly) in the wedge: a route may end before x = R
     near = index.near(start, radius * math.sqrt(2.0) + margin_m)
     if not near.size:
         return None
