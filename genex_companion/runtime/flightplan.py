@@ -22,7 +22,7 @@ from dataclasses import dataclass
 from genex_companion.core.gates import gate_final_direction
 from genex_companion.core.geometry import Obstacle, clearance_m
 from genex_companion.core.guidance import GuidanceParams, Waypoint
-from genex_companion.core.planner import NoRouteError, plan_route
+from genex_companion.core.planner import NoRouteError, plan
 from genex_companion.core.reference import ReferencePath, build_reference
 from genex_companion.core.simulator import fly, scaled_speed_m_s
 from genex_companion.mission import Mission
@@ -158,6 +158,7 @@ def prepare_flight(
     fitted = math.inf
     waypoints: tuple[Waypoint, ...] = ()
     handover: tuple[float, ...] = ()
+    route_speed = math.inf
     check = None
     for it in range(5):
         # First pass from p0 itself: a speed guess that keeps the speed-up short.
@@ -168,7 +169,7 @@ def prepare_flight(
             if mission.route is not None:
                 waypoints = _forced_waypoints(mission, handover)
             else:
-                waypoints = plan_route(
+                report = plan(
                     handover,
                     d,
                     mission.destination.position_m,
@@ -178,7 +179,11 @@ def prepare_flight(
                     speed_m_s=speed,
                     min_gap_m=mission.vehicle.min_gap_m,
                     clearance_margin_m=margin,
+                    slower_ok=True,
                 )
+                waypoints = report.waypoints
+                # a route whose end-game the planner could fly exactly only slower
+                route_speed = report.flyout_speed_m_s
         except NoRouteError as exc:
             raise FlightPlanError(f"no route from the vehicle's position: {exc}") from None
         # One fly-out at this speed gives the speed fit: the path does not depend on V and the
@@ -186,7 +191,8 @@ def prepare_flight(
         # budget at V sqrt(budget / peak). It is flown at the pre-flight check's 2 cm step, so
         # the flight of the last pass, at the speed flown, is that check.
         check = _fly_check(handover, speed, d, waypoints, mission.obstacles, unsat)
-        fitted = scaled_speed_m_s(speed, check.peak_accel_m_s2, budget)
+        # a route whose end-game the planner flew exactly only slower is not flown faster
+        fitted = min(scaled_speed_m_s(speed, check.peak_accel_m_s2, budget), route_speed)
         if speed <= fitted * FIT_TOLERANCE:
             if it:
                 break
@@ -206,7 +212,7 @@ def prepare_flight(
         # and once more lower if that still does not fit
         for _ in range(2):
             check = _fly_check(handover, speed, d, waypoints, mission.obstacles, unsat)
-            fitted = scaled_speed_m_s(speed, check.peak_accel_m_s2, budget)
+            fitted = min(scaled_speed_m_s(speed, check.peak_accel_m_s2, budget), route_speed)
             if speed <= fitted * FIT_TOLERANCE:
                 break
             speed = fitted * FIT_AIM

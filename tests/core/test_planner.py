@@ -255,3 +255,139 @@ def test_any_destination_direction_is_landed_within_half_a_degree(reversal_deg):
     flight = fly_route(start, heading(90.0), 10.0, report.waypoints, [], dt_s=0.001)
     assert flight.reached
     assert abs(math.degrees(flight.final_heading_error_rad)) <= 0.5
+
+
+# The campaign's 2D map 189: the destination (heading west) has a 6.2 m obstacle 3.3 m behind
+# it, so no straight approach fits.
+MAP_189 = dict(
+    obstacles=[Obstacle((-13.843395, -0.574321), 2.05), Obstacle((-17.286037, -36.818675), 6.22),
+               Obstacle((-24.02772, -22.329142), 3.97)],
+    start=(0.0, 0.0), sdir=(-0.6231769203018718, -0.7820808947948252),
+    dest=(-26.750017, -35.557964), ddir=(-0.9958840474406955, -0.09063643888160282),
+)  # fmt: skip
+
+
+def test_a_tight_end_game_is_flown_at_full_speed_through_waypoints_on_an_arc():
+    # GIVEN map 189, where GENEX's time-to-go floor (0.05 s, half a metre at 10 m/s) keeps
+    # every roadmap route's single curved last leg more than 0.5 deg off at 10 m/s
+    m = MAP_189
+    # WHEN planned at 10 m/s without slower flights allowed
+    report = plan(m["start"], m["sdir"], m["dest"], m["ddir"], m["obstacles"], PARAMS,
+                  speed_m_s=10.0, min_gap_m=0.8)  # fmt: skip
+    # THEN a route is accepted at 10 m/s, ending in waypoints on an arc (more than the one
+    # approach point before the destination)
+    assert report.flyout_speed_m_s == 10.0
+    assert len(report.waypoints) >= 4
+    # and flown at 10 m/s at a 2 ms step it keeps the margin and lands within 0.5 deg
+    flight = fly(m["start"], tuple(10.0 * x for x in m["sdir"]), report.waypoints,
+                 m["obstacles"], PARAMS, 0.002)  # fmt: skip
+    assert flight.reached and flight.min_clearance_m > 0.2
+    assert abs(math.degrees(flight.final_heading_error_rad)) <= 0.5
+
+
+def test_speed_ladder_flies_a_tight_end_game_slower_and_says_so():
+    # GIVEN the campaign's 2D map 189: the destination (heading west) has a 6.2 m obstacle
+    # 3.3 m behind it, so no straight approach fits and GENEX's time-to-go floor (0.05 s, half
+    # a metre at 10 m/s) keeps every roadmap route's 10 m/s end-game more than 0.5 deg off
+    obs = [Obstacle((-13.843395, -0.574321), 2.05), Obstacle((-17.286037, -36.818675), 6.22),
+           Obstacle((-24.02772, -22.329142), 3.97)]  # fmt: skip
+    start, sdir = (0.0, 0.0), (-0.6231769203018718, -0.7820808947948252)
+    dest, ddir = (-26.750017, -35.557964), (-0.9958840474406955, -0.09063643888160282)
+    # WHEN planned at 10 m/s with slower flights allowed (as the daemon's prepare_flight does)
+    report = plan(start, sdir, dest, ddir, obs, PARAMS, speed_m_s=10.0, min_gap_m=0.8,
+                  slower_ok=True)  # fmt: skip
+    # THEN the route is accepted at a lower speed of the ladder, which the report names, and
+    # flown at that speed it keeps the margin and lands the heading within 0.5 deg
+    speed = report.flyout_speed_m_s
+    assert 1.0 <= speed < 10.0
+    flight = fly(start, tuple(speed * x for x in sdir), report.waypoints, obs, PARAMS, 0.02 / speed)
+    assert flight.reached and flight.min_clearance_m > 0.2
+    assert abs(math.degrees(flight.final_heading_error_rad)) <= 0.5
+    # and without slower flights allowed, a route is only ever claimed at 10 m/s
+    try:
+        fast = plan(start, sdir, dest, ddir, obs, PARAMS, speed_m_s=10.0, min_gap_m=0.8)
+    except NoRouteError:
+        return
+    assert fast.flyout_speed_m_s == 10.0
+    flight = fly(start, tuple(10.0 * x for x in sdir), fast.waypoints, obs, PARAMS, 0.002)
+    assert flight.min_clearance_m > 0.0
+    assert abs(math.degrees(flight.final_heading_error_rad)) <= 0.5
+
+
+@pytest.mark.parametrize("speed_m_s", [4.0, 7.0, 10.0, 15.0])
+def test_an_obstacle_just_behind_the_destination_is_no_reason_to_refuse(speed_m_s):
+    """GIVEN the map hypothesis found (test_planner_properties): one 7 m obstacle whose surface
+    is 2.9 m behind the destination, the destination's heading 12 deg off the way away from it
+    WHEN planned at speed_m_s (4-15 m/s, accel limit 60 m/s²)
+    THEN a route is accepted at that speed, and flown at 0.2 m and 5 cm steps it keeps the
+    margin and lands within 0.5 deg (before the end-games: "too tight" at every speed)."""
+    obstacles = [Obstacle((37.96875, 37.96875), 7.0)]
+    start, sdir = (0.0, 0.0), (1.0, 0.0)
+    dest, ddir = (45.0, 45.0), (math.cos(1.0), math.sin(1.0))
+    report = plan(start, sdir, dest, ddir, obstacles, PARAMS, speed_m_s=speed_m_s)
+    assert report.flyout_speed_m_s == speed_m_s
+    for step_m in (0.2, 0.05):
+        flight = fly(start, (speed_m_s, 0.0), report.waypoints, obstacles, PARAMS,
+                     step_m / speed_m_s)  # fmt: skip
+        assert flight.reached and flight.min_clearance_m > 0.2
+        assert abs(math.degrees(flight.final_heading_error_rad)) <= 0.5
+
+
+@pytest.mark.parametrize("speed_m_s", [4.0, 8.0])
+def test_a_start_facing_an_obstacle_turns_away_through_a_wider_start_cone(speed_m_s):
+    """GIVEN a start 1.4 m from a 5 m obstacle and heading 19 deg off its centre (no segment
+    leaves the start within the 45 deg start cone: the map hypothesis found)
+    WHEN planned at speed_m_s (tightest turn 0.3 / 1.1 m)
+    THEN a route is accepted at that speed, and flown at a 5 cm step it keeps the margin and
+    lands the destination's heading within 0.5 deg (before: "no route", 0 routes flown)."""
+    obstacles = [Obstacle((-0.671875, 6.328125), 5.0)]
+    start, sdir = (0.0, 0.0), direction_from_angles(2, 2.0)
+    dest, ddir = (45.0, 45.0), (1.0, 0.0)
+    report = plan(start, sdir, dest, ddir, obstacles, PARAMS, speed_m_s=speed_m_s)
+    assert report.flyout_speed_m_s == speed_m_s
+    first = np.asarray(report.waypoints[0].position_m) - np.asarray(start)
+    assert math.degrees(math.acos(float(first @ sdir) / np.linalg.norm(first))) > 45.0
+    flight = fly(start, tuple(speed_m_s * x for x in sdir), report.waypoints, obstacles, PARAMS,
+                 0.05 / speed_m_s)  # fmt: skip
+    assert flight.reached and flight.min_clearance_m > 0.2
+    assert abs(math.degrees(flight.final_heading_error_rad)) <= 0.5
+
+
+def test_an_accepted_route_arrives_within_the_default_time_limit():
+    """GIVEN a random property-like map where the start heads away from the destination (a
+    route that begins with a turn-around), at 12.7 m/s
+    WHEN planned
+    THEN the accepted route, flown by `fly` with its default time limit (as the daemon's
+    pre-flight check flies it) at 0.2 m and 5 cm steps, arrives clear within 0.5 deg (the
+    planner once judged each leg with its own limit and accepted a route whose loop flew away
+    within that longer limit)."""
+    obstacles = [Obstacle(c, r) for c, r in (
+        ((31.787451, 35.909035), 6.152), ((-0.533967, 20.375549), 6.984978),
+        ((42.13993, 50.94977), 5.107186), ((31.217722, 32.80706), 4.067452),
+        ((14.914045, 22.105312), 1.769685), ((30.667269, 19.028361), 5.732968),
+    )]  # fmt: skip
+    speed = 12.696588464324382
+    sdir, ddir = direction_from_angles(2, 3.1824973587913425), direction_from_angles(2, 0.2813127)
+    report = plan((0.0, 0.0), sdir, (45.0, 45.0), ddir, obstacles, PARAMS, speed_m_s=speed)
+    for step_m in (0.2, 0.05):
+        flight = fly((0.0, 0.0), tuple(speed * x for x in sdir), report.waypoints, obstacles,
+                     PARAMS, step_m / speed)  # fmt: skip
+        assert flight.reached and flight.min_clearance_m > 0.2
+        assert abs(math.degrees(flight.final_heading_error_rad)) <= 0.5
+
+
+def test_a_start_boxed_in_is_refused_with_the_kinematic_proof():
+    """GIVEN a start heading straight at a 5 m obstacle whose surface is 1.4 m ahead, at
+    14 m/s (tightest turn 3.3 m with the 60 m/s² limit), the destination far beyond
+    WHEN planned (without slower_ok)
+    THEN no route, with the proof: the report names the obstacle as boxing the start in at
+    14 m/s, the message says so, and no route was accepted."""
+    obstacles = [Obstacle((6.4, 0.0), 5.0)]
+    with pytest.raises(NoRouteError) as info:
+        plan((0.0, 0.0), (1.0, 0.0), (45.0, 45.0), (1.0, 0.0), obstacles, PARAMS,
+             speed_m_s=14.0)  # fmt: skip
+    report = info.value.report
+    assert report.boxed_in == (0,) and report.boxed_in_speed_m_s == 14.0
+    assert not report.wall
+    assert "the start is boxed in" in str(info.value) and "obstacle(s) 1 " in str(info.value)
+    assert all(c.outcome != ACCEPTED for c in report.candidates)

@@ -11,6 +11,8 @@ import math
 import numpy as np
 from scipy.spatial import cKDTree
 
+from genex_companion.core.planner.gridkernel import CentreGrid
+
 # Nearest centres looked at first by `clearance`; the answer is exact (checked per point).
 _K_FIRST = 8
 
@@ -26,6 +28,14 @@ class ObstacleIndex:
         self.r_max = float(self.radii.max()) if self.n else 0.0
         self.r_min = float(self.radii.min()) if self.n else 0.0
         self.tree = cKDTree(self.centres) if self.n else None
+        self._grid: CentreGrid | None = None
+
+    @property
+    def grid(self) -> CentreGrid:
+        """The compiled segment-clearance grid (planner/gridkernel.py), built on first use."""
+        if self._grid is None:
+            self._grid = CentreGrid(self.centres, self.radii)
+        return self._grid
 
     def clearance(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(surface distance of the nearest obstacle, its index) per row of points (m, dim)."""
@@ -51,6 +61,13 @@ class ObstacleIndex:
                     value[row], which[row] = s[j], near[j]
         return value, which
 
+    def clearance_within(self, points: np.ndarray, reach_m: float) -> np.ndarray:
+        """Surface distance of the nearest obstacle per row of points (m, dim), exact when
+        below reach_m (else a number >= reach_m or +inf): the compiled grid pass, for the
+        "is it free" questions (no per-point Python work however crowded the map)."""
+        pts = np.asarray(points, dtype=float).reshape(-1, self.dim)
+        return self.segments_clearance(pts, pts, reach_m)
+
     def near(self, point: np.ndarray, reach_m: float) -> np.ndarray:
         """Indices of the obstacles whose surface comes within reach_m of point."""
         if not self.n:
@@ -62,12 +79,23 @@ class ObstacleIndex:
         number >= reach_m or +inf)."""
         if not self.n:
             return math.inf
-        mid = 0.5 * (p0 + p1)
-        half = 0.5 * float(np.linalg.norm(p1 - p0))
-        cand = self.near(mid, half + reach_m)
-        if not cand.size:
-            return math.inf
-        return float(segment_surface(p0, p1, self.centres[cand], self.radii[cand]).min())
+        return self.grid.one(p0, p1, reach_m)
+
+    def fan_clearance(self, p0: np.ndarray, ends: np.ndarray, reach_m: float) -> np.ndarray:
+        """Smallest surface distance along each segment p0 -> ends[k] (ends (m, dim)), exact
+        when below reach_m (the roadmap's edges out of one node)."""
+        ends = np.asarray(ends, dtype=float).reshape(-1, self.dim)
+        return self.segments_clearance(np.broadcast_to(p0, ends.shape), ends, reach_m)
+
+    def segments_clearance(self, p0: np.ndarray, p1: np.ndarray, reach_m: float) -> np.ndarray:
+        """Smallest surface distance along each segment p0[k] -> p1[k] ((m, dim) each), exact
+        when below reach_m (else a number >= reach_m or +inf): one compiled pass over the
+        grid cells near each segment (planner/gridkernel.py)."""
+        p0 = np.asarray(p0, dtype=float).reshape(-1, self.dim)
+        p1 = np.asarray(p1, dtype=float).reshape(-1, self.dim)
+        if not self.n or not len(p0):
+            return np.full(len(p0), math.inf)
+        return self.grid.clearance(p0, p1, reach_m)
 
     def path_clearance(self, points: np.ndarray) -> tuple[float, int]:
         """(smallest surface distance along a densely sampled path (m, dim), obstacle index)."""
