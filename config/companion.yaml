@@ -146,6 +146,8 @@ tracking:
   runout_s: 1.0              # the path goes on this long past the destination
   velocity_bias_tau_s: 1.0   # reported velocity minus the track's (PX4 SIH: up to 10 deg off),
   max_velocity_bias_m_s: 1.0 # low-passed (0: off) and bounded; corrected and carried back
+  terminal_parallel_s: 1.0   # the last 1 s before the destination: fly parallel to the path,
+                             # the cross-track error is no longer closed (that turns the track)
 
 monitor:
   # Bounds of every phase and of the flight (docs/safety.md). Leaving one: brake, hold, exit 1.
@@ -161,3 +163,6 @@ monitor:
   accel_window_s: 0.2        # achieved acceleration: velocity difference over >= this
   tracking_confirm_s: 1.5    # the path bound trips once left this long (a disarm or take-over
                              # shows in the next 1 Hz HEARTBEAT first); clearance trips at once
+  max_arrival_heading_error_deg: 2.0  # the track (its displacement over arrival_window_s
+  arrival_window_s: 0.5      # before the pass) arrives within this of the destination's heading
+                             # and pitch, or the flight is not "complete" (exit 1)

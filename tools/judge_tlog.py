@@ -23,11 +23,13 @@ import numpy as np
 from pymavlink import mavutil
 
 from genex_companion import frames
+from genex_companion.core.arrival import track_arrival
 from genex_companion.core.geometry import heading_pitch_rad, wrap_angle_rad
 from genex_companion.core.simulator import clearance_along
 from genex_companion.mission import load_mission
 
 MISS_M, CLEARANCE_M, ANGLE_DEG = 0.5, 0.1, 2.0
+WINDOW_S = 0.5  # the track's direction: its displacement over this before the pass
 
 
 def positions(path: str, system_id: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -70,38 +72,32 @@ def judge(mission_path: str, tlog: str, system_id: int = 1) -> dict:
         slow = np.nonzero(speed[k0:] < 0.2)[0]
         k1 = k0 + int(slow[0]) + 1 if len(slow) else len(t)
         t, p, v = t[: max(k1, 2)], p[: max(k1, 2)], v[: max(k1, 2)]
-    # closest approach on the segments between samples
-    a, b = p[:-1, :dim], p[1:, :dim]
-    ab = b - a
-    den = np.einsum("ij,ij->i", ab, ab)
-    w = np.clip(np.einsum("ij,ij->i", dest - a, ab) / np.where(den > 0, den, 1.0), 0.0, 1.0)
-    d = np.linalg.norm(a + w[:, None] * ab - dest, axis=1)
-    k = int(np.argmin(d))
-    vel = (1.0 - w[k]) * v[k, :dim] + w[k] * v[k + 1, :dim]
+    # The closest approach (between samples) and the heading judged there are the track's:
+    # the displacement over the 0.5 s before the pass (after it the vehicle brakes), computed
+    # by the daemon's own completion check (core/arrival.py). The reported velocity's heading
+    # is given too; on PX4 SIH it is rotated by up to 19 deg from the track the positions draw
+    # (an estimator artefact), so it does not say where the vehicle went.
+    arr = track_arrival(t, p[:, :dim], dest, mission.destination.direction, WINDOW_S)
+    k = arr.pass_index
+    w = (arr.pass_time_s - t[k]) / (t[k + 1] - t[k]) if t[k + 1] > t[k] else 0.0
+    vel = (1.0 - w) * v[k, :dim] + w * v[k + 1, :dim]
     fh, fp = heading_pitch_rad(mission.destination.direction)
-    # The heading judged is the track's: the displacement over the 0.5 s before the pass (after
-    # it the vehicle brakes). The
-    # reported velocity's heading is given too; on PX4 SIH it is rotated by up to 8° from the
-    # track the positions draw (an estimator artefact), so it does not say where the vehicle went.
-    lo = int(np.searchsorted(t, t[k] - 0.5))
-    pass_m = a[k] + w[k] * ab[k]
-    h, pch = heading_pitch_rad(pass_m - p[lo, :dim])
     hv, pv = heading_pitch_rad(vel)
     moving = np.nonzero(np.linalg.norm(v[:, :2], axis=1) > 0.3)[0]
     out = {
         "mission": mission.name,
         "tlog": tlog,
         "samples": len(t),
-        "miss_m": round(float(d[k]), 3),
-        "heading_error_deg": round(math.degrees(wrap_angle_rad(h - fh)), 2),
-        "pitch_error_deg": round(math.degrees(pch - fp), 2) if dim == 3 else None,
+        "miss_m": round(arr.miss_m, 3),
+        "heading_error_deg": round(math.degrees(arr.heading_error_rad), 2),
+        "pitch_error_deg": round(math.degrees(arr.pitch_error_rad), 2) if dim == 3 else None,
         "velocity_heading_error_deg": round(math.degrees(wrap_angle_rad(hv - fh)), 2),
         "velocity_pitch_error_deg": round(math.degrees(pv - fp), 2) if dim == 3 else None,
         "min_clearance_m": round(float(clear[j]), 3) if per else None,
         "closest_obstacle": nearest,
         "closest_at_m": closest_at,
         "speed_at_destination_m_s": round(float(np.linalg.norm(vel)), 2),
-        "flight_time_s": round(float(t[k] - t[moving[0]]), 1) if len(moving) else None,
+        "flight_time_s": round(arr.pass_time_s - float(t[moving[0]]), 1) if len(moving) else None,
     }
     ok = out["miss_m"] <= MISS_M and abs(out["heading_error_deg"]) <= ANGLE_DEG
     ok = ok and (out["min_clearance_m"] is None or out["min_clearance_m"] > CLEARANCE_M)

@@ -20,6 +20,7 @@ import traceback
 from collections import deque
 from typing import Any
 
+from genex_companion.core.arrival import Arrival, ArrivalTrack
 from genex_companion.mavlink.autopilot import (
     MAV_FRAME_LOCAL_NED,
     POLICIES,
@@ -129,6 +130,9 @@ class Companion:
         self._hold_attempt = 0
         self.finished: Finished | None = None
         self._out: list = []
+        # the flight's last positions: its arrival heading is judged from the track
+        self._track = ArrivalTrack(keep_s=cfg.monitor.arrival_window_s + 2.5)
+        self._arrival: Arrival | None = None
 
     # ================================================================== inputs
 
@@ -322,6 +326,8 @@ class Companion:
     def _new_controller(self) -> None:
         assert self.plan is not None
         self.controller = FlightController(self.mission, self.plan, self.cfg)
+        self._track = ArrivalTrack(keep_s=self.cfg.monitor.arrival_window_s + 2.5)
+        self._arrival = None
 
     # ================================================================== connecting, planning
 
@@ -437,6 +443,8 @@ class Companion:
                 self._untrusted_since_s = now_s
             return
         self._untrusted_since_s = None
+        if self.sup.state in FLYING:
+            self._track.add(st.time_boot_ms / 1000.0, st.position_m)
         self._control(now_s, st)
 
     def _on_heartbeat(self, msg, now_s: float) -> None:
@@ -711,8 +719,53 @@ class Companion:
 
     def _finish(self) -> None:
         if self.finished is None:
+            arrival = self.arrival()
+            if arrival is not None and self.controller is not None:
+                bound = self.cfg.monitor.max_arrival_heading_error_deg
+                off = not arrival.worst_error_deg <= bound
+                fields: dict[str, Any] = {
+                    "heading_error_deg": _r(math.degrees(arrival.heading_error_rad), 2),
+                    "bound_deg": bound,
+                    "miss_m": _r(arrival.miss_m),
+                    "judged_from": f"the track over {self.cfg.monitor.arrival_window_s:g} s "
+                    "before the pass",
+                }
+                if self.controller.plan.dim == 3:
+                    fields["pitch_error_deg"] = _r(math.degrees(arrival.pitch_error_rad), 2)
+                self._out.append(Log("arrival", fields, "warning" if off else "info"))
             self.finished = Finished(self.exit_code(), self.exit_reason())
             self._out.append(self.finished)
+
+    def arrival(self) -> Arrival | None:
+        """How the flight arrived, judged from its track (None: it never passed the
+        destination, or too few samples)."""
+        ctrl = self.controller
+        if ctrl is None or ctrl.record.arrived_s is None or self._track.arrived_s is None:
+            return None
+        if self._arrival is None:
+            dest = ctrl.plan.waypoints[-1]
+            self._arrival = self._track.arrival(
+                dest.position_m, dest.direction, self.cfg.monitor.arrival_window_s
+            )
+        return self._arrival
+
+    def _arrival_off(self) -> str | None:
+        """Why the arrival's direction fails monitor.max_arrival_heading_error_deg (None:
+        within it)."""
+        bound = self.cfg.monitor.max_arrival_heading_error_deg
+        a = self.arrival()
+        if a is None:
+            return "the arrival heading could not be judged from the track (too few positions)"
+        if a.worst_error_deg <= bound:
+            return None
+        what = f"heading {math.degrees(a.heading_error_rad):+.2f} deg"
+        if self.controller is not None and self.controller.plan.dim == 3:
+            what += f", pitch {math.degrees(a.pitch_error_rad):+.2f} deg"
+        return (
+            f"arrived off the destination's direction: {what} (the track over "
+            f"{self.cfg.monitor.arrival_window_s:g} s before the pass; bound "
+            f"monitor.max_arrival_heading_error_deg {bound:g} deg)"
+        )
 
     def exit_code(self, internal_error: str | None = None) -> int:
         final = self.sup.final
@@ -728,12 +781,24 @@ class Companion:
 
     def reached(self) -> bool:
         ctrl = self.controller
-        return bool(
-            ctrl
-            and ctrl.record.arrived_s is not None
-            and ctrl.record.miss_distance_m <= self.cfg.control.reach_tolerance_m
-            and not ctrl.monitor.breached  # never "complete" inside an obstacle's margin
-        )
+        arrived = ctrl is not None and ctrl.record.arrived_s is not None
+        return arrived and self._completion_failure() is None
+
+    def _completion_failure(self) -> str | None:
+        """Why a flight that passed the destination is not "complete" (None: it is): inside an
+        obstacle's margin, the destination missed, or the track arriving off its direction."""
+        ctrl = self.controller
+        if ctrl is None:
+            return "no flight"
+        if ctrl.monitor.breached:  # never "complete" inside an obstacle's margin
+            return f"came inside the flight's obstacle margin: {ctrl.monitor.clearance_line()}"
+        miss = ctrl.record.miss_distance_m
+        if not miss <= self.cfg.control.reach_tolerance_m:
+            return (
+                f"destination passed {miss:.2f} m away (> reach_tolerance_m "
+                f"{self.cfg.control.reach_tolerance_m:g} m)"
+            )
+        return self._arrival_off()
 
     def exit_reason(self, internal_error: str | None = None) -> str:
         final = self.sup.final
@@ -741,15 +806,8 @@ class Companion:
             return f"internal error: {internal_error}; asked the autopilot to hold"
         if final is None:
             return "stopped without a final state"
-        ctrl = self.controller
-        if final.target is State.COMPLETE and ctrl is not None and ctrl.monitor.breached:
-            return f"came inside the flight's obstacle margin: {ctrl.monitor.clearance_line()}"
         if final.target is State.COMPLETE and not self.reached():
-            miss = self.controller.record.miss_distance_m if self.controller else math.nan
-            return (
-                f"destination passed {miss:.2f} m away (> reach_tolerance_m "
-                f"{self.cfg.control.reach_tolerance_m:g} m)"
-            )
+            return self._completion_failure() or final.reason
         return final.reason
 
     # ================================================================== setpoints
@@ -809,8 +867,15 @@ class Companion:
             return
         if streams and result.setpoint is not None:
             self._send_setpoint(result.setpoint, now_s)
-        if result.event is not None:
-            self._event(result.event, result.reason, now_s)
+        if result.event is Event.ARRIVED:
+            self._track.arrived(state.time_boot_ms / 1000.0)
+        event, reason = result.event, result.reason
+        if event is Event.AT_REST:
+            failed = self._completion_failure()
+            if failed is not None:  # braked and holding, but not "complete"
+                event, reason = Event.ARRIVED_OFF, failed + "; holding"
+        if event is not None:
+            self._event(event, reason, now_s)
         elif phase in FLYING and self.obstacles is not None:
             near = self.obstacles.nearest_tracked(state.position_m, now_s)
             margin = self.cfg.control.clearance_margin_m
@@ -917,9 +982,20 @@ class Companion:
             if rec.guiding_started_s is not None and rec.arrived_s is not None:
                 out["guided_time_s"] = round(rec.arrived_s - rec.guiding_started_s, 2)
             out["miss_distance_m"] = _r(rec.miss_distance_m)
-            out["final_heading_error_deg"] = _r(rec.final_heading_error_deg)
+            # the arrival's direction from the track (what the bound judges); the reported
+            # velocity's (bias-corrected) apart: an estimator's velocity can be rotated
+            arrival = self.arrival()
+            h = p = None
+            if arrival is not None:
+                h = math.degrees(arrival.heading_error_rad)
+                p = math.degrees(arrival.pitch_error_rad)
+            out["final_heading_error_deg"] = _r(h)
             if ctrl.plan.dim == 3:
-                out["final_pitch_error_deg"] = _r(rec.final_pitch_error_deg)
+                out["final_pitch_error_deg"] = _r(p)
+            out["arrival_bound_deg"] = self.cfg.monitor.max_arrival_heading_error_deg
+            out["velocity_heading_error_deg"] = _r(rec.final_heading_error_deg)
+            if ctrl.plan.dim == 3:
+                out["velocity_pitch_error_deg"] = _r(rec.final_pitch_error_deg)
             out["min_clearance_m"] = _r(rec.min_clearance_m)
             out["peak_accel_m_s2"] = _r(rec.peak_accel_m_s2)
             out["saturated_ticks"] = rec.saturated_ticks

@@ -265,6 +265,9 @@ class TrackingConfig:
     velocity_bias_tau_s / max_velocity_bias_m_s: the reported velocity minus the velocity of the
     track the reported positions draw (PX4 SIH: up to 10° of rotation), low-passed with this
     time constant (0: off) and bounded; the controller uses the corrected velocity.
+    terminal_parallel_s: over this much flight time before the destination the cross-track
+    error is no longer closed: the vehicle flies parallel to the path (closing it there turns
+    the arrival's track by about atan(k e / V): 0.15 m at 1.9 m/s was 3 deg on real PX4).
     """
 
     setpoint_mode: str = "reference"
@@ -283,6 +286,7 @@ class TrackingConfig:
     runout_s: float = 1.0
     velocity_bias_tau_s: float = 1.0
     max_velocity_bias_m_s: float = 1.0
+    terminal_parallel_s: float = 1.0
 
 
 @dataclass(frozen=True)
@@ -301,6 +305,9 @@ class MonitorConfig:
     accel_window_s: the achieved acceleration is a velocity difference over >= this.
     tracking_confirm_s: the path (and 2D altitude) bound trips once left this long: a disarm or
     a take-over shows in the next 1 Hz HEARTBEAT and is the better reason (clearance: at once).
+    max_arrival_heading_error_deg: a flight whose track (the displacement over the
+    arrival_window_s before the pass) arrives further than this off the destination's heading
+    (or pitch, 3D) is not "complete" and exits 1 (core/arrival.py).
     """
 
     max_path_distance_m: float = 1.0
@@ -314,6 +321,8 @@ class MonitorConfig:
     takeoff_max_overshoot_m: float = 1.5
     accel_window_s: float = 0.2
     tracking_confirm_s: float = 1.5
+    max_arrival_heading_error_deg: float = 2.0
+    arrival_window_s: float = 0.5
 
 
 @dataclass(frozen=True)
@@ -419,6 +428,7 @@ _RULES: dict[str, tuple[Any, str]] = {
     "tracking.feedforward_lead_s": (lambda v: 0.0 <= v <= 2.0, "a number between 0 and 2"),
     "tracking.velocity_lead_s": (lambda v: 0.0 <= v <= 2.0, "a number between 0 and 2"),
     "tracking.velocity_bias_tau_s": (lambda v: v >= 0.0, _NONNEG),
+    "tracking.terminal_parallel_s": (lambda v: 0.0 <= v <= 5.0, "a number between 0 and 5"),
     "tracking.cross_track_kp_1_s2": (lambda v: v >= 0.0, _NONNEG),
     "tracking.cross_track_ki_1_s3": (lambda v: v >= 0.0, _NONNEG),
     "tracking.cross_track_kd_1_s": (lambda v: v >= 0.0, _NONNEG),
@@ -429,6 +439,11 @@ _RULES: dict[str, tuple[Any, str]] = {
     "monitor.phase_time_factor": (lambda v: v >= 1.0, "a number >= 1"),
     "monitor.phase_time_margin_s": (lambda v: v >= 0.0, _NONNEG),
     "monitor.phase_distance_margin_m": (lambda v: v >= 0.0, _NONNEG),
+    "monitor.max_arrival_heading_error_deg": (
+        lambda v: 0.0 < v <= 180.0,
+        "an angle in (0, 180] degrees",
+    ),
+    "monitor.arrival_window_s": (lambda v: 0.1 <= v <= 5.0, "a time between 0.1 and 5 s"),
 }
 
 

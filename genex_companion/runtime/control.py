@@ -457,7 +457,19 @@ class FlightController:
         tv = ref.at(s_m + max(v_along, 0.0) * tr.velocity_lead_s).tangent
         v_n = min(max(v_along, 0.0), 1.2 * speed)
         normal = tuple(v_n * v_n * k for k in ahead.curvature_1_m)
-        normal = self._cross_track(normal, state, pt, dt)
+        # The last terminal_parallel_s before the destination: parallel to the path. Closing a
+        # cross-track error e there turns the arrival's track by about atan(k e / V) (real PX4:
+        # 0.15 m at 1.9 m/s, 3 deg); the position setpoint takes the vehicle's offset and the
+        # cross-track PI stops acting (its integral is kept).
+        parallel = s_m > ref.s_handover_m and (
+            ref.s_destination_m - s_m <= max(v_along, 0.0) * tr.terminal_parallel_s
+        )
+        normal = self._cross_track(normal, state, pt, dt, close=not parallel)
+        foot = pt.position_m
+        if parallel:
+            off = [x - f for x, f in zip(state.position_m, foot, strict=False)]
+            o_t = sum(a * b for a, b in zip(off, t, strict=False))
+            foot = tuple(f + o - o_t * u for f, o, u in zip(foot, off, t, strict=False))
         along = tuple((a_along + a_speed) * u for u in t)
         # k × v_ref, not × the measured speed: fed back, an over-estimate would push the speed
         # up. Along the path, not the reported velocity (PX4 SIH's is rotated by up to 10° from
@@ -467,12 +479,12 @@ class FlightController:
         dim = self.plan.dim
         if dim == 2:
             alt = self.plan.altitude_m if self.plan.altitude_m is not None else state.position_m[2]
-            pos: Vec3 = (pt.position_m[0], pt.position_m[1], alt)
+            pos: Vec3 = (foot[0], foot[1], alt)
             vel: Vec3 = (v_cmd * tv[0], v_cmd * tv[1], 0.0)
             n3: Vec3 = (normal[0], normal[1], 0.0)
             e3: Vec3 = (along[0], along[1], 0.0)
         else:
-            pos = (pt.position_m[0], pt.position_m[1], pt.position_m[2])
+            pos = (foot[0], foot[1], foot[2])
             vel = (v_cmd * tv[0], v_cmd * tv[1], v_cmd * tv[2])
             n3 = (normal[0], normal[1], normal[2])
             e3 = (along[0], along[1], along[2])
@@ -529,7 +541,7 @@ class FlightController:
         self.velocity_bias_m_s = (b[0], b[1], b[2])
         self.max_velocity_bias_m_s = max(self.max_velocity_bias_m_s, min(norm, 1e9))
 
-    def _cross_track(self, normal, state: VehicleState, pt, dt: float) -> tuple:
+    def _cross_track(self, normal, state: VehicleState, pt, dt: float, close: bool = True) -> tuple:
         """normal + a PI(D) on the cross-track error, in the plane normal to the path.
 
         The autopilot's own position loop is soft (PX4 MPC_XY_P 0.95) and a shortfall of the
@@ -542,6 +554,8 @@ class FlightController:
         t = pt.tangent
         p, v = state.position_m[:dim], state.velocity_m_s[:dim]
         e = [f - x for f, x in zip(pt.position_m, p, strict=True)]
+        if not close:  # flying parallel: the integral is kept, the error not closed
+            e = [0.0] * dim
         ve = sum(a * b for a, b in zip(v, t, strict=True))
         v_perp = [a - ve * b for a, b in zip(v, t, strict=True)]
         i = self._xt_int

@@ -50,6 +50,7 @@ class Event(enum.Enum):
     AT_SPEED = "at_speed"  # handover to GENEX finished
     ARRIVED = "arrived"  # the sequencer passed the destination
     AT_REST = "at_rest"  # braked to a stop
+    ARRIVED_OFF = "arrived_off"  # braked to a stop, but the pass missed a bound (miss, heading)
     PLAN_FAILED = "plan_failed"  # no route, or the mission does not fit the limits (refuse)
     PLAN_TIMEOUT = "plan_timeout"  # planning overran planning.timeout_s (cancelled)
     TELEMETRY_IMPLAUSIBLE = "telemetry_implausible"  # no trusted sample in the area in time
@@ -95,6 +96,7 @@ TRANSITIONS: tuple[tuple[frozenset[State], Event, State, Action], ...] = (
     (frozenset({S.ACCELERATING}), E.AT_SPEED, S.GUIDING, A.NONE),
     (frozenset({S.ACCELERATING, S.GUIDING}), E.ARRIVED, S.BRAKING, A.NONE),
     (frozenset({S.BRAKING}), E.AT_REST, S.COMPLETE, A.HOLD),
+    (frozenset({S.BRAKING}), E.ARRIVED_OFF, S.ABORTED, A.HOLD),
     # refusing to start
     (frozenset({S.PLANNING}), E.PLAN_FAILED, S.ABORTED, A.RELEASE),
     (frozenset({S.PLANNING}), E.PLAN_TIMEOUT, S.ABORTED, A.RELEASE),
