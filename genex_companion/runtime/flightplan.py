@@ -121,6 +121,78 @@ def speedup_time_s(speed_m_s: float, cfg: CompanionConfig) -> float:
     return c.handover_speed_fraction * speed_m_s / c.accelerate_m_s2 + c.handover_blend_s
 
 
+# The straight final approach added to a route whose last leg is not straight (longest first)
+# [m], and what it needs: its chord from the previous point within APPROACH_CONE_DEG of the
+# destination's direction (GENEX lands that within 0.2 deg) and at least half its length long.
+APPROACH_LENGTHS_M = (10.0, 5.0, 2.5)
+APPROACH_CONE_DEG = 60.0
+# A last leg already within this of the destination's direction (chord and start) is straight.
+STRAIGHT_DEG = 1.0
+
+
+def _with_final_approach(
+    waypoints: tuple[Waypoint, ...],
+    start: Sequence[float],
+    mission: Mission,
+    margin_m: float,
+) -> tuple[Waypoint, ...]:
+    """The route with a straight final approach: a point `L` before the destination along its
+    direction, entered from the previous point within APPROACH_CONE_DEG (docs/planner.md's
+    approach point, for fixed routes and for a planned last leg that ends in a curve).
+
+    Real PX4 arrived 3-9 deg off the destination's heading where the path still curved in the
+    last metres (paper-3d-eight: 17 deg of turn in the last 3 m): the autopilot's lag and its
+    estimator's velocity error are still being corrected at the pass. Unchanged when the last
+    leg is already straight or no approach fits (kept clear by `margin_m`).
+    """
+    dest = mission.destination
+    d, u = dest.position_m, dest.direction
+    prev_wp = waypoints[-2] if len(waypoints) >= 2 else None
+    prev = prev_wp.position_m if prev_wp is not None else tuple(start)
+    chord = [b - a for a, b in zip(prev, d, strict=True)]
+    n = math.sqrt(sum(c * c for c in chord))
+    if n <= 0.0:
+        return waypoints
+    cos_straight = math.cos(math.radians(STRAIGHT_DEG))
+    along = sum(c * x for c, x in zip(chord, u, strict=True)) / n
+    start_dir = prev_wp.direction if prev_wp is not None else mission.start.direction
+    if along >= cos_straight and sum(a * b for a, b in zip(start_dir, u, strict=True)) >= (
+        cos_straight
+    ):
+        return waypoints  # the last leg is a straight line along the destination's direction
+    obstacles = mission.obstacles
+    for length in APPROACH_LENGTHS_M:
+        a = tuple(x - length * y for x, y in zip(d, u, strict=True))
+        leg = [y - x for x, y in zip(prev, a, strict=True)]
+        leg_n = math.sqrt(sum(c * c for c in leg))
+        if leg_n < 0.5 * length:
+            continue
+        cos_in = sum(c * x for c, x in zip(leg, u, strict=True)) / leg_n
+        if cos_in < math.cos(math.radians(APPROACH_CONE_DEG)):
+            continue
+        if not (_line_clear(a, d, obstacles, margin_m) and _line_clear(prev, a, obstacles,
+                                                                        margin_m)):  # fmt: skip
+            continue
+        head = list(waypoints[:-1])
+        if prev_wp is not None and prev_wp.gate is not None:
+            before = waypoints[-3].position_m if len(waypoints) >= 3 else tuple(start)
+            direction = gate_final_direction(prev_wp.gate, before, a)
+            head[-1] = Waypoint(prev_wp.position_m, direction, prev_wp.gate)
+        return (*head, Waypoint(a, tuple(u)), waypoints[-1])
+    return waypoints
+
+
+def _line_clear(a: Sequence[float], b: Sequence[float], obstacles, margin_m: float) -> bool:
+    """The straight segment a-b keeps more than margin_m from every obstacle (sampled)."""
+    steps = max(2, int(math.dist(a, b) / 0.1) + 1)
+    for k in range(steps + 1):
+        s = k / steps
+        p = tuple(x + s * (y - x) for x, y in zip(a, b, strict=True))
+        if clearance_m(p, obstacles) <= margin_m:
+            return False
+    return True
+
+
 def _forced_waypoints(mission: Mission, start: Sequence[float]) -> tuple[Waypoint, ...]:
     gates = mission.route or ()
     points = [tuple(start), *(g.gmp_m for g in gates), mission.destination.position_m]
@@ -137,9 +209,22 @@ def prepare_flight(
 ) -> FlightPlan:
     """Plan the flight from the vehicle's live horizontal position (math frame, 3 components).
 
+    The route gets a straight final approach where one fits (_with_final_approach); when the
+    route with it fails a check that the route without it passes, the flight is planned
+    without it.
     Raises FlightPlanError (no route, the speed-up line hits an obstacle, the mission does not
     fit the limits and the policy is `refuse`, or the fitted speed is below speed.min_speed_m_s).
     """
+    try:
+        return _prepare_flight(mission, live_position_m, cfg, final_approach=True)
+    except FlightPlanError:
+        return _prepare_flight(mission, live_position_m, cfg, final_approach=False)
+
+
+def _prepare_flight(
+    mission: Mission, live_position_m: Sequence[float], cfg: CompanionConfig,
+    final_approach: bool,
+) -> FlightPlan:  # fmt: skip
     dim = mission.dim
     check_altitudes(mission, cfg)
     alt = takeoff_altitude_m(mission, cfg)
@@ -179,6 +264,8 @@ def prepare_flight(
                 )
         except NoRouteError as exc:
             raise FlightPlanError(f"no route from the vehicle's position: {exc}") from None
+        if final_approach:
+            waypoints = _with_final_approach(waypoints, handover, mission, margin)
         fitted = speed_for_accel_limit(
             handover,
             tuple(speed * u for u in d),
