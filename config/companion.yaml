@@ -146,8 +146,8 @@ tracking:
   runout_s: 1.0              # the path goes on this long past the destination
   velocity_bias_tau_s: 1.0   # reported velocity minus the track's (PX4 SIH: up to 10 deg off),
   max_velocity_bias_m_s: 1.0 # low-passed (0: off) and bounded; corrected and carried back
-  terminal_parallel_s: 1.0   # the last 1 s before the destination: the path shifted to where
-                             # the vehicle is then (closing the offset there turns the track)
+  terminal_parallel_s: 1.5   # the last 1.5 s before the destination: parallel to the path, the
+                             # cross-track error no longer closed (closing it turns the track)
 
 monitor:
   # Bounds of every phase and of the flight (docs/safety.md). Leaving one: brake, hold, exit 1.

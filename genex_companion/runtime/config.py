@@ -265,10 +265,9 @@ class TrackingConfig:
     velocity_bias_tau_s / max_velocity_bias_m_s: the reported velocity minus the velocity of the
     track the reported positions draw (PX4 SIH: up to 10° of rotation), low-passed with this
     time constant (0: off) and bounded; the controller uses the corrected velocity.
-    terminal_parallel_s: over this much flight time before the destination the path is shifted
-    to where the vehicle is when that starts: it flies parallel to the path and closes only
-    what drifts from then (closing a cross-track error e there turns the arrival's track by
-    about atan(k e / V): 0.15 m at 1.9 m/s was 3 deg on real PX4).
+    terminal_parallel_s: over this much flight time before the destination the vehicle flies
+    parallel to the path: the cross-track error is no longer closed (closing an error e there
+    turns the arrival's track by about atan(k e / V): 0.15 m at 1.9 m/s was 3 deg on real PX4).
     """
 
     setpoint_mode: str = "reference"
@@ -287,7 +286,7 @@ class TrackingConfig:
     runout_s: float = 1.0
     velocity_bias_tau_s: float = 1.0
     max_velocity_bias_m_s: float = 1.0
-    terminal_parallel_s: float = 1.0
+    terminal_parallel_s: float = 1.5
 
 
 @dataclass(frozen=True)

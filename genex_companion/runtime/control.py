@@ -223,7 +223,6 @@ class FlightController:
         self._v_ref_m_s: float | None = None  # reference mode: the speed along the path
         self._drag_1_s = 0.0  # reference mode: the drag learned from the speed error
         self._xt_int: list[float] = [0.0] * plan.dim  # reference mode: cross-track integral
-        self._final_offset: tuple[float, ...] | None = None  # the last stretch's path shift
         self._samples: deque[tuple[float, Vec3, Vec3]] = deque()  # (sample s, position, velocity)
         self.velocity_bias_m_s: Vec3 = (0.0, 0.0, 0.0)  # reported velocity - the track's
         self.max_velocity_bias_m_s = 0.0
@@ -458,20 +457,21 @@ class FlightController:
         tv = ref.at(s_m + max(v_along, 0.0) * tr.velocity_lead_s).tangent
         v_n = min(max(v_along, 0.0), 1.2 * speed)
         normal = tuple(v_n * v_n * k for k in ahead.curvature_1_m)
-        # The last terminal_parallel_s before the destination: the path shifted to where the
-        # vehicle is when that starts. Closing a cross-track error e there turns the arrival's
-        # track by about atan(k e / V) (real PX4: 0.15 m at 1.9 m/s, 3 deg); held to the
-        # shifted line, the vehicle flies parallel and only what drifts from then is closed.
+        # The last terminal_parallel_s before the destination: parallel to the path. Closing a
+        # cross-track error e there turns the arrival's track by about atan(k e / V) (real PX4:
+        # 0.15 m at 1.9 m/s, 3 deg), and so does closing what drifted after a one-time shift
+        # of the path (real PX4: 2.9 deg): the position setpoint takes the vehicle's offset
+        # every tick and the cross-track PI stops (its integral is kept); the autopilot's
+        # velocity loop alone holds the direction.
         foot = pt.position_m
-        if s_m > ref.s_handover_m and (
+        parallel = s_m > ref.s_handover_m and (
             ref.s_destination_m - s_m <= max(v_along, 0.0) * tr.terminal_parallel_s
-        ):
-            if self._final_offset is None:
-                off = [x - f for x, f in zip(state.position_m, foot, strict=False)]
-                o_t = sum(a * b for a, b in zip(off, t, strict=False))
-                self._final_offset = tuple(o - o_t * u for o, u in zip(off, t, strict=False))
-            foot = tuple(f + o for f, o in zip(foot, self._final_offset, strict=True))
-        normal = self._cross_track(normal, state, foot, t, dt)
+        )
+        if parallel:
+            off = [x - f for x, f in zip(state.position_m, foot, strict=False)]
+            o_t = sum(a * b for a, b in zip(off, t, strict=False))
+            foot = tuple(f + o - o_t * u for f, o, u in zip(foot, off, t, strict=False))
+        normal = self._cross_track(normal, state, foot, t, dt, close=not parallel)
         along = tuple((a_along + a_speed) * u for u in t)
         # k × v_ref, not × the measured speed: fed back, an over-estimate would push the speed
         # up. Along the path, not the reported velocity (PX4 SIH's is rotated by up to 10° from
@@ -543,7 +543,9 @@ class FlightController:
         self.velocity_bias_m_s = (b[0], b[1], b[2])
         self.max_velocity_bias_m_s = max(self.max_velocity_bias_m_s, min(norm, 1e9))
 
-    def _cross_track(self, normal, state: VehicleState, foot, t, dt: float) -> tuple:
+    def _cross_track(
+        self, normal, state: VehicleState, foot, t, dt: float, close: bool = True
+    ) -> tuple:
         """normal + a PI(D) on the cross-track error, in the plane normal to the path.
 
         The autopilot's own position loop is soft (PX4 MPC_XY_P 0.95) and a shortfall of the
@@ -555,6 +557,8 @@ class FlightController:
         dim = self.plan.dim
         p, v = state.position_m[:dim], state.velocity_m_s[:dim]
         e = [f - x for f, x in zip(foot, p, strict=True)]
+        if not close:  # flying parallel: no error closed, the integral kept as it is
+            e = [0.0] * dim
         ve = sum(a * b for a, b in zip(v, t, strict=True))
         v_perp = [a - ve * b for a, b in zip(v, t, strict=True)]
         i = self._xt_int
