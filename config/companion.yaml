@@ -148,6 +148,8 @@ tracking:
   max_velocity_bias_m_s: 1.0 # low-passed (0: off) and bounded; corrected and carried back
   terminal_parallel_s: 1.5   # the last 1.5 s before the destination: parallel to the path, the
                              # cross-track error no longer closed (closing it turns the track)
+  terminal_kp_1_s2: 2.0      # there: across the path -kp x the drift since it began ...
+  terminal_kd_1_s: 3.0       # ... - kd x the track's velocity across (from the positions)
 
 monitor:
   # Bounds of every phase and of the flight (docs/safety.md). Leaving one: brake, hold, exit 1.

@@ -65,6 +65,10 @@ TYPE_MASK_POS_VEL_ACCEL = YAW_IGNORE_BIT | YAW_RATE_IGNORE_BIT
 assert TYPE_MASK_POS_VEL_ACCEL == 3072
 
 
+# The last stretch hands the vehicle's offset to the position setpoint over this long [s].
+TERMINAL_RAMP_S = 0.5
+
+
 @dataclass(frozen=True, slots=True)
 class Setpoint:
     """One SET_POSITION_TARGET_LOCAL_NED in NED (x north, y east, z down), all three axes set.
@@ -223,6 +227,8 @@ class FlightController:
         self._v_ref_m_s: float | None = None  # reference mode: the speed along the path
         self._drag_1_s = 0.0  # reference mode: the drag learned from the speed error
         self._xt_int: list[float] = [0.0] * plan.dim  # reference mode: cross-track integral
+        self._final_offset: tuple[float, ...] | None = None  # offset where the last stretch began
+        self._final_start_s = 0.0
         self._samples: deque[tuple[float, Vec3, Vec3]] = deque()  # (sample s, position, velocity)
         self.velocity_bias_m_s: Vec3 = (0.0, 0.0, 0.0)  # reported velocity - the track's
         self.max_velocity_bias_m_s = 0.0
@@ -457,21 +463,13 @@ class FlightController:
         tv = ref.at(s_m + max(v_along, 0.0) * tr.velocity_lead_s).tangent
         v_n = min(max(v_along, 0.0), 1.2 * speed)
         normal = tuple(v_n * v_n * k for k in ahead.curvature_1_m)
-        # The last terminal_parallel_s before the destination: parallel to the path. Closing a
-        # cross-track error e there turns the arrival's track by about atan(k e / V) (real PX4:
-        # 0.15 m at 1.9 m/s, 3 deg), and so does closing what drifted after a one-time shift
-        # of the path (real PX4: 2.9 deg): the position setpoint takes the vehicle's offset
-        # every tick and the cross-track PI stops (its integral is kept); the autopilot's
-        # velocity loop alone holds the direction.
         foot = pt.position_m
-        parallel = s_m > ref.s_handover_m and (
+        if s_m > ref.s_handover_m and (
             ref.s_destination_m - s_m <= max(v_along, 0.0) * tr.terminal_parallel_s
-        )
-        if parallel:
-            off = [x - f for x, f in zip(state.position_m, foot, strict=False)]
-            o_t = sum(a * b for a, b in zip(off, t, strict=False))
-            foot = tuple(f + o - o_t * u for f, o, u in zip(foot, off, t, strict=False))
-        normal = self._cross_track(normal, state, foot, t, dt, close=not parallel)
+        ):
+            foot, normal = self._parallel(normal, state, pt, now_s)
+        else:
+            normal = self._cross_track(normal, state, foot, t, dt)
         along = tuple((a_along + a_speed) * u for u in t)
         # k × v_ref, not × the measured speed: fed back, an over-estimate would push the speed
         # up. Along the path, not the reported velocity (PX4 SIH's is rotated by up to 10° from
@@ -543,9 +541,53 @@ class FlightController:
         self.velocity_bias_m_s = (b[0], b[1], b[2])
         self.max_velocity_bias_m_s = max(self.max_velocity_bias_m_s, min(norm, 1e9))
 
-    def _cross_track(
-        self, normal, state: VehicleState, foot, t, dt: float, close: bool = True
-    ) -> tuple:
+    def _parallel(self, normal, state: VehicleState, pt, now_s: float) -> tuple[tuple, tuple]:
+        """The last terminal_parallel_s before the destination: parallel to the path.
+
+        Closing a cross-track error e there turns the arrival's track by about atan(k e / V)
+        (real PX4: 0.15 m at 1.9 m/s, 3 deg), so the autopilot's position loop is given the
+        vehicle's own offset (position setpoint = the foot point + the offset, every tick) and
+        the daemon holds the track's direction itself, from the positions alone: PX4 SIH's
+        reported velocity wandered 0.1-0.3 m/s across the path within a second (the bias
+        observer lags that), and its frame-fixed velocity integrator, wound up in the turn
+        before, pushed 0.25 m/s across (paper-2d-two). The acceleration across the path is
+        -terminal_kp x the drift since the stretch began - terminal_kd x the track's velocity
+        across it (positions over the bias observer's 0.4 s window); the cross-track integral
+        is held as it was. The offset is handed to the position setpoint over
+        TERMINAL_RAMP_S: at once, the autopilot's velocity setpoint lost its k x e part in
+        one tick and the track swung 0.2 m/s across (real PX4, paper-2d-two).
+        Returns (position setpoint, normal acceleration).
+        """
+        tr = self.cfg.tracking
+        dim = self.plan.dim
+        t = pt.tangent
+        off = [x - f for x, f in zip(state.position_m, pt.position_m, strict=False)]
+        o_t = sum(a * b for a, b in zip(off, t, strict=True))
+        off = [o - o_t * u for o, u in zip(off, t, strict=True)]
+        if self._final_offset is None:
+            self._final_offset = tuple(off)
+            self._final_start_s = now_s
+        w = min(1.0, max(0.0, (now_s - self._final_start_s) / TERMINAL_RAMP_S))
+        drift = [o - o0 for o, o0 in zip(off, self._final_offset, strict=True)]
+        across = [0.0] * dim
+        q = self._samples
+        if len(q) >= 2 and q[-1][0] - q[0][0] > 0.1:
+            span = q[-1][0] - q[0][0]
+            tv = [(q[-1][1][i] - q[0][1][i]) / span for i in range(dim)]
+            tv_t = sum(a * b for a, b in zip(tv, t, strict=True))
+            across = [a - tv_t * b for a, b in zip(tv, t, strict=True)]
+        i = self._xt_int
+        along_i = sum(x * y for x, y in zip(i, t, strict=True))
+        i = [a - along_i * b for a, b in zip(i, t, strict=True)]
+        self._xt_int = i
+        foot = tuple(f + w * o for f, o in zip(pt.position_m, off, strict=True))
+        a = tuple(
+            n + k - w * (tr.terminal_kp_1_s2 * d + tr.terminal_kd_1_s * v)
+            for n, k, d, v in zip(normal, i, drift, across, strict=True)
+        )
+        return foot, a
+
+    def _cross_track(self, normal, state: VehicleState, foot, t, dt: float) -> tuple:
         """normal + a PI(D) on the cross-track error, in the plane normal to the path.
 
         The autopilot's own position loop is soft (PX4 MPC_XY_P 0.95) and a shortfall of the
@@ -557,8 +599,6 @@ class FlightController:
         dim = self.plan.dim
         p, v = state.position_m[:dim], state.velocity_m_s[:dim]
         e = [f - x for f, x in zip(foot, p, strict=True)]
-        if not close:  # flying parallel: no error closed, the integral kept as it is
-            e = [0.0] * dim
         ve = sum(a * b for a, b in zip(v, t, strict=True))
         v_perp = [a - ve * b for a, b in zip(v, t, strict=True)]
         i = self._xt_int

@@ -63,7 +63,7 @@ def test_a_route_that_ends_straight_is_left_alone():
 def test_a_fixed_route_gets_its_approach_where_one_is_clear():
     # GIVEN paper-2d-two's fixed gate (1, 2), from which the destination's direction (east) is
     # 62 deg off the line of sight: its path turned 22 deg in the last 3 m
-    m, plan = _plan("paper-2d-two")
+    _, plan = _plan("paper-2d-two")
     # THEN the gate is kept and a 10 m straight approach from the west is added
     assert len(plan.waypoints) == 3 and plan.waypoints[0].gate is not None
     assert plan.waypoints[1].position_m == (15.0, 45.0)
