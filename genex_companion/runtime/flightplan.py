@@ -123,10 +123,12 @@ def speedup_time_s(speed_m_s: float, cfg: CompanionConfig) -> float:
 
 # The straight final approach added to a route whose last leg is not straight (longest first)
 # [m], and what it needs: its chord from the previous point within APPROACH_CONE_DEG of the
-# destination's direction (GENEX lands 90 deg off the line of sight within 0.2 deg:
-# docs/guidance.md, bench_endgame; the fly-out check decides) and at least half its length long.
+# destination's direction (the planner's entry cone) and at least half its length long. Entered
+# 74-90 deg off (paper-2d-two at 2.7 m/s), real PX4 overshot the turn into it by 0.4 m and
+# arrived 0.52-0.62 m from the destination: a sharp turn just before it costs more than the
+# straight gains.
 APPROACH_LENGTHS_M = (10.0, 5.0, 2.5)
-APPROACH_CONE_DEG = 90.0
+APPROACH_CONE_DEG = 60.0
 # A last leg already within this of the destination's direction (chord and start) is straight.
 STRAIGHT_DEG = 1.0
 
@@ -139,8 +141,7 @@ def _with_final_approach(
 ) -> tuple[Waypoint, ...]:
     """The route with a straight final approach: a point `L` before the destination along its
     direction, entered from the previous point within APPROACH_CONE_DEG (docs/planner.md's
-    approach point, entered within 90 deg here: for fixed routes and for a planned last leg
-    that ends in a curve).
+    approach point, for fixed routes and for a planned last leg that ends in a curve).
 
     Real PX4 arrived 3-9 deg off the destination's heading where the path still curved in the
     last metres (paper-3d-eight: 17 deg of turn in the last 3 m): the autopilot's lag and its

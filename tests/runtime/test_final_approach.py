@@ -60,14 +60,13 @@ def test_a_route_that_ends_straight_is_left_alone():
     assert len(on_line) == 1
 
 
-def test_a_fixed_route_gets_its_approach_where_one_is_clear():
-    # GIVEN paper-2d-two's fixed gate (1, 2), from which the destination's direction (east) is
-    # 62 deg off the line of sight: its path turned 22 deg in the last 3 m
-    _, plan = _plan("paper-2d-two")
-    # THEN the gate is kept and a 10 m straight approach from the west is added
-    assert len(plan.waypoints) == 3 and plan.waypoints[0].gate is not None
-    assert plan.waypoints[1].position_m == (15.0, 45.0)
-    assert _turn_in_last_deg(plan, 8.0) < 0.1
+def test_no_approach_where_it_would_need_a_turn_outside_the_cone():
+    # GIVEN paper-2d-two's fixed gate (1, 2): every approach point (10, 5, 2.5 m west of the
+    # destination) would be entered 74-90 deg off the destination's direction, past the cone
+    m, plan = _plan("paper-2d-two")
+    # THEN the fixed route is flown as it is: the gate's GMP, then the destination
+    assert len(plan.waypoints) == 2 and plan.waypoints[0].gate is not None
+    assert plan.waypoints[-1].position_m == m.destination.position_m
 
 
 def test_no_approach_where_none_is_clear():
