@@ -467,7 +467,7 @@ class FlightController:
         if s_m > ref.s_handover_m and (
             ref.s_destination_m - s_m <= max(v_along, 0.0) * tr.terminal_parallel_s
         ):
-            foot, normal = self._parallel(normal, state, pt, now_s)
+            foot, normal = self._parallel(normal, state, pt, now_s, s_m, v_along)
         else:
             normal = self._cross_track(normal, state, foot, t, dt)
         along = tuple((a_along + a_speed) * u for u in t)
@@ -541,7 +541,9 @@ class FlightController:
         self.velocity_bias_m_s = (b[0], b[1], b[2])
         self.max_velocity_bias_m_s = max(self.max_velocity_bias_m_s, min(norm, 1e9))
 
-    def _parallel(self, normal, state: VehicleState, pt, now_s: float) -> tuple[tuple, tuple]:
+    def _parallel(
+        self, normal, state: VehicleState, pt, now_s: float, s_m: float, v_along: float
+    ) -> tuple[tuple, tuple]:
         """The last terminal_parallel_s before the destination: parallel to the path.
 
         Closing a cross-track error e there turns the arrival's track by about atan(k e / V)
@@ -568,14 +570,22 @@ class FlightController:
             self._final_offset = tuple(off)
             self._final_start_s = now_s
         w = min(1.0, max(0.0, (now_s - self._final_start_s) / TERMINAL_RAMP_S))
-        drift = [o - o0 for o, o0 in zip(off, self._final_offset, strict=True)]
+        # on a curve the offset where the stretch began is taken in today's normal plane, and
+        # the track's velocity (a window's mean) against the path's direction at the window's
+        # middle: against today's, the window's lag reads as velocity across the path
+        o0 = self._final_offset
+        o0_t = sum(a * b for a, b in zip(o0, t, strict=True))
+        drift = [o - (a - o0_t * u) for o, a, u in zip(off, o0, t, strict=True)]
         across = [0.0] * dim
         q = self._samples
         if len(q) >= 2 and q[-1][0] - q[0][0] > 0.1:
             span = q[-1][0] - q[0][0]
             tv = [(q[-1][1][i] - q[0][1][i]) / span for i in range(dim)]
-            tv_t = sum(a * b for a, b in zip(tv, t, strict=True))
-            across = [a - tv_t * b for a, b in zip(tv, t, strict=True)]
+            t_mid = self.plan.reference.at(s_m - max(v_along, 0.0) * 0.5 * span).tangent
+            tv_t = sum(a * b for a, b in zip(tv, t_mid, strict=True))
+            across = [a - tv_t * b for a, b in zip(tv, t_mid, strict=True)]
+            a_t = sum(a * b for a, b in zip(across, t, strict=True))
+            across = [a - a_t * u for a, u in zip(across, t, strict=True)]
         i = self._xt_int
         along_i = sum(x * y for x, y in zip(i, t, strict=True))
         i = [a - along_i * b for a, b in zip(i, t, strict=True)]
