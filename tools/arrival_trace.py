@@ -31,15 +31,15 @@ PVA_MASK = 3072
 
 
 def read(path: str, system_id: int):
-    """(t_s, position, velocity) of the autopilot and (t_s, position, velocity) of the daemon's
-    position+velocity+acceleration setpoints, on the tlog's receive clock, ENU."""
+    """(receive t_s, boot t_s, position, velocity) of the autopilot and (receive t_s, position,
+    velocity) of the daemon's position+velocity+acceleration setpoints, ENU."""
     conn = mavutil.mavlink_connection(path, dialect="common")
     lp, sp = [], []
     while (m := conn.recv_match(type=["LOCAL_POSITION_NED", "SET_POSITION_TARGET_LOCAL_NED"])) \
             is not None:  # fmt: skip
         if m.get_type() == "LOCAL_POSITION_NED":
             if m.get_srcSystem() == system_id and m.get_srcComponent() == 1:
-                lp.append((m._timestamp, m.x, m.y, m.z, m.vx, m.vy, m.vz))
+                lp.append((m._timestamp, m.x, m.y, m.z, m.vx, m.vy, m.vz, m.time_boot_ms / 1e3))
         elif m.type_mask == PVA_MASK:
             sp.append((m._timestamp, m.x, m.y, m.z, m.vx, m.vy, m.vz))
     conn.close()
@@ -50,7 +50,8 @@ def read(path: str, system_id: int):
     def enu(x: np.ndarray) -> np.ndarray:
         return frames.ned_to_enu(x)
 
-    return (a[:, 0], enu(a[:, 1:4]), enu(a[:, 4:7])), (b[:, 0], enu(b[:, 1:4]), enu(b[:, 4:7]))
+    return (a[:, 0], a[:, 7], enu(a[:, 1:4]), enu(a[:, 4:7])), (b[:, 0], enu(b[:, 1:4]),
+                                                               enu(b[:, 4:7]))  # fmt: skip
 
 
 def _perp(x: np.ndarray, u: np.ndarray) -> np.ndarray:
@@ -60,14 +61,16 @@ def _perp(x: np.ndarray, u: np.ndarray) -> np.ndarray:
 def trace(mission_path: str, tlog: str, system_id: int, last_s: float) -> list[str]:
     mission = load_mission(mission_path)
     dim = mission.dim
-    (t, p, v), (ts, ps, vs) = read(tlog, system_id)
+    (t, tb, p, v), (ts, ps, vs) = read(tlog, system_id)
     if dim == 2:
         p, v, ps, vs = p[:, :2], v[:, :2], ps[:, :2], vs[:, :2]
     dest = np.asarray(mission.destination.position_m)
     u_dest = np.asarray(mission.destination.direction)
-    # the flight: up to the first stop after the last setpoint of the path
+    # the flight: up to the last setpoint of the path (the braking after it is not the pass);
+    # the pass and its window on the autopilot's clock, as the daemon and judge_tlog take them
     keep = t <= ts[-1] + 0.05
-    arr = track_arrival(t[keep], p[keep], dest, u_dest, 0.5)
+    arr = track_arrival(tb[keep], p[keep], dest, u_dest, 0.5)
+    t_pass = float(np.interp(arr.pass_time_s, tb[keep], t[keep]))
     fh, fp = heading_pitch_rad(u_dest)
     lines = [
         f"pass: miss {arr.miss_m:.3f} m, heading {math.degrees(arr.heading_error_rad):+.2f} deg"
@@ -76,13 +79,13 @@ def trace(mission_path: str, tlog: str, system_id: int, last_s: float) -> list[s
         "bias_across_m_s (carried)",
     ]
     for dt in np.arange(-last_s, 1e-9, 0.25):
-        tt = arr.pass_time_s + dt
+        tt = t_pass + dt
         i = min(int(np.searchsorted(t, tt)), len(t) - 1)
-        j = int(np.searchsorted(t, t[i] - 0.5))
+        j = int(np.searchsorted(tb, tb[i] - 0.5))
         if i - j < 2:
             continue
         disp = p[i] - p[j]
-        track_v = disp / (t[i] - t[j])
+        track_v = disp / (tb[i] - tb[j])
         rep_v = v[j : i + 1].mean(axis=0)
         s = min(int(np.searchsorted(ts, tt)), len(ts) - 1)
         s0 = int(np.searchsorted(ts, ts[s] - 0.25))
