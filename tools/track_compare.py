@@ -23,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
+from genex_companion.core.arrival import track_arrival
 from genex_companion.core.geometry import clearance_m, heading_pitch_rad, wrap_angle_rad
 from genex_companion.mavlink.autopilot import Autopilot, set_mode_params
 from genex_companion.mavlink.codec import MavCodec
@@ -196,6 +197,11 @@ def judge(mission, plan, ctrl, truth, result) -> dict:
     fh, fp = heading_pitch_rad(mission.destination.direction)
     ref = plan.reference
     track = [ref.distance_m(q[:dim]) for q, f in zip(p, flying, strict=True) if f]
+    # the arrival as the daemon's completion check judges it: the track over 0.5 s before the
+    # pass (ground truth, up to the braking)
+    t_s = np.array([r[0] for r in truth])
+    upto = int(np.nonzero(flying)[0][-1]) + 10 if flying.any() else len(t_s)
+    arr = track_arrival(t_s[:upto], p[:upto, :dim], dest, mission.destination.direction, 0.5)
     t_acc = next((r[0] for r in truth if r[1] is State.ACCELERATING), math.nan)
     t_arr = next((r[0] for r in truth if r[1] is State.BRAKING), math.nan)
     return {
@@ -203,6 +209,8 @@ def judge(mission, plan, ctrl, truth, result) -> dict:
         "reason": result["reason"],
         "miss_m": float(d[k]),
         "heading_err_deg": math.degrees(wrap_angle_rad(h - fh)),
+        "track_heading_err_deg": math.degrees(arr.heading_error_rad),
+        "track_pitch_err_deg": math.degrees(arr.pitch_error_rad),
         "pitch_err_deg": math.degrees(pch - fp) if dim == 3 else 0.0,
         "min_clearance_m": min(clearance_m(q[:dim], mission.obstacles) for q in p),
         "max_track_m": max(track) if track else math.nan,
@@ -232,12 +240,14 @@ def main(argv: list[str] | None = None) -> int:
     cfg = dataclasses.replace(cfg, tracking=tr)
     vcfg = vehicle_config(args.drag, args.lag, not args.no_comp)
     names = args.mission or sorted(p.name for p in MISSIONS.glob("*.yaml"))
-    print("mission               end       miss_m  head°   pitch°  clear_m  track_max/rms  "
-          "time_s  V      a_ach")
+    print("mission               end       miss_m  head°   pitch°  (track's)      clear_m  "
+          "track_max/rms  time_s  V      a_ach")
     for name in names:
         r = fly(MISSIONS / name, Autopilot(args.autopilot), cfg, vcfg)
         print(f"{name:21s} {r['end']:9s} {r['miss_m']:6.3f} {r['heading_err_deg']:6.2f} "
-              f"{r['pitch_err_deg']:6.2f} {r['min_clearance_m']:7.3f}  {r['max_track_m']:5.3f}/"
+              f"{r['pitch_err_deg']:6.2f} ({r['track_heading_err_deg']:6.2f} "
+              f"{r['track_pitch_err_deg']:6.2f}) {r['min_clearance_m']:7.3f}  "
+              f"{r['max_track_m']:5.3f}/"
               f"{r['rms_track_m']:5.3f}  {r['flight_time_s']:6.1f} {r['cruise_m_s']:5.2f} "
               f"{r['peak_achieved_m_s2']:5.2f} {r['reason'][:80]}")
     return 0
