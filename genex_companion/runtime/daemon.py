@@ -4,7 +4,9 @@
                  every decoded message goes to Companion.handle the moment it arrives
     tick task    Companion.tick on absolute deadlines (clock.TickSchedule, phase-locked half a
                  period away from the telemetry); it sleeps, never spins: an asyncio timer to
-                 within tick.precise_sleep_s of the deadline, then one high-resolution OS sleep
+                 within tick.precise_sleep_s of the deadline, then one OS sleep (tick.timer:
+                 sleep); or, on Linux, a timerfd armed for the deadline wakes the event loop's
+                 epoll on the kernel's high-resolution timer (tick.timer: timerfd)
     planning     a forked worker process per StartPlanning job, killed on CancelPlanning or at
                  the end: a planner that never returns cannot keep the process alive
 
@@ -16,10 +18,15 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import ctypes
+import ctypes.util
 import gc
 import multiprocessing
+import os
 import signal
+import sys
 import time
+from collections.abc import Callable
 from typing import Any
 
 import structlog
@@ -28,7 +35,7 @@ from genex_companion.mavlink.codec import MavCodec, RejectReport
 from genex_companion.mavlink.transport import Link, open_link, parse_url
 from genex_companion.mission import Mission
 from genex_companion.runtime.clock import PhaseLock, Samples, TickSchedule
-from genex_companion.runtime.companion import Companion
+from genex_companion.runtime.companion import HANDLED_MESSAGES, Companion
 from genex_companion.runtime.config import CompanionConfig
 from genex_companion.runtime.outputs import (
     CancelPlanning,
@@ -64,13 +71,15 @@ class Daemon:
         self.log = log or structlog.get_logger("genex.daemon")
         c = cfg.connection
         self.endpoint = parse_url(c.url)
+        self.tlog = TlogWriter(tlog_path) if tlog_path else None
+        # only the types the core reads are unpacked; the tlog still gets every frame
         self.codec = MavCodec(
             c.system_id, c.component_id, signing_key=c.signing_key,
-            datagrams=self.endpoint.datagrams,
+            datagrams=self.endpoint.datagrams, accept=HANDLED_MESSAGES,
+            on_ignored=self.tlog.write if self.tlog is not None else None,
         )  # fmt: skip
         self._rejects = RejectReport()  # junk and refused frames: one log line per 5 s at most
         self.core = Companion(mission, cfg, self.codec, clock())
-        self.tlog = TlogWriter(tlog_path) if tlog_path else None
         self.notifier = Notifier.from_env()
         self.link: Link | None = None
         self.internal_error: str | None = None
@@ -80,6 +89,7 @@ class Daemon:
         self._link_closed = asyncio.Event()
         self._crash: BaseException | None = None
         self._sched: TickSchedule | None = None
+        self.timer_kind = "sleep"  # what the tick waits on: timerfd or sleep
         self._phase: PhaseLock | None = None
         # timing, sampled while the vehicle is commanded (what the targets are about)
         self._cpu0 = time.process_time()
@@ -273,48 +283,98 @@ class Daemon:
 
     # ===================================================================== tick
 
+    def _tick_timer(self) -> _TimerFd | None:
+        """The timerfd of tick.timer: timerfd, or None for the portable sleep scheme (asked
+        for, no timerfd on this system, or an injected clock that is not CLOCK_MONOTONIC)."""
+        if self.cfg.tick.timer != "timerfd" or self.clock is not time.monotonic:
+            return None
+        try:
+            return _TimerFd(asyncio.get_running_loop())
+        except (OSError, AttributeError) as exc:
+            self.log.warning("tick_timer_fallback", timer="sleep", reason=f"no timerfd: {exc}")
+            return None
+
     async def _tick_loop(self) -> None:
         t = self.cfg.tick
         period, precise, max_sleep = t.period_s, t.precise_sleep_s, t.max_sleep_s
         clock = self.clock
-        sched = self._sched = TickSchedule(period, clock())
-        lock = self._phase = PhaseLock(period)
-        prev_start: float | None = None
+        self._sched = TickSchedule(period, clock())
+        self._phase = PhaseLock(period)
+        self._prev_start = None
+        timer = self._tick_timer()
+        if timer is not None:
+            # The tick runs in the timerfd's reader callback, the moment epoll returns for the
+            # kernel's hrtimer: no millisecond rounding, no extra loop pass to wake a task.
+            self.timer_kind = "timerfd"
+            try:
+                timer.start(self._sched.deadline_s, self._timer_fired)
+                await self._done.wait()
+            finally:
+                timer.close()
+            return
         while not self._done.is_set():
-            deadline = sched.deadline_s
-            wake_target = deadline - precise
-            delay = wake_target - clock()
-            if delay > 0.0:
-                while delay > max_sleep:
-                    await asyncio.sleep(max_sleep)
-                    delay = wake_target - clock()
-                await asyncio.sleep(max(delay, 0.0))
-                if self.core.sup.engaged:
-                    self.wake_late_s.add(clock() - wake_target)
-            # asyncio's timers wake on whole milliseconds: the last stretch is one OS sleep with
-            # a high-resolution timer (the loop waits at most precise_sleep_s, the CPU idles;
-            # the phase lock keeps the telemetry away from this moment).
-            rest = deadline - clock()
-            if rest > 0.0:
-                time.sleep(rest)
-            start = clock()
+            deadline = self._sched.deadline_s
+            await self._sleep_until(deadline, precise, max_sleep)
             if self._done.is_set():
                 return
-            measure = self.core.sup.engaged
-            if measure:
-                self.lateness_s.add(start - deadline)
-                if prev_start is not None:
-                    self.period_err_s.add(abs(start - prev_start - period))
-            cpu0 = time.thread_time()
-            self._apply(self.core.tick(start))
-            if measure:
-                self.tick_cpu_s.add(time.thread_time() - cpu0)
-            self.notifier.watchdog(start)
-            missed = sched.missed
-            sched.advance(clock())
-            sched.shift(lock.slew(sched))
-            # a skipped deadline is counted in `missed`, not as a huge period error
-            prev_start = start if sched.missed == missed else None
+            self._tick(deadline)
+
+    def _timer_fired(self, timer: _TimerFd) -> None:
+        try:
+            if self._done.is_set():
+                return
+            deadline = self._sched.deadline_s
+            now = self.clock()
+            if now < deadline:  # not ours yet (an expiry of a deadline moved by the phase lock)
+                timer.arm(deadline)
+                return
+            if self.core.sup.engaged:
+                self.wake_late_s.add(now - deadline)
+            self._tick(deadline)
+            if not self._done.is_set():
+                timer.arm(self._sched.deadline_s)
+        except Exception as exc:  # a bug ends the run like one in a task would
+            self._crash = self._crash or exc
+            self._done.set()
+
+    def _tick(self, deadline: float) -> None:
+        """One tick for `deadline` (now reached): the core's tick, its timing, the next one."""
+        clock, sched = self.clock, self._sched
+        start = clock()
+        measure = self.core.sup.engaged
+        if measure:
+            self.lateness_s.add(start - deadline)
+            if self._prev_start is not None:
+                self.period_err_s.add(abs(start - self._prev_start - sched.period_s))
+        cpu0 = time.thread_time()
+        self._apply(self.core.tick(start))
+        if measure:
+            self.tick_cpu_s.add(time.thread_time() - cpu0)
+        self.notifier.watchdog(start)
+        missed = sched.missed
+        sched.advance(clock())
+        sched.shift(self._phase.slew(sched))
+        # a skipped deadline is counted in `missed`, not as a huge period error
+        self._prev_start = start if sched.missed == missed else None
+
+    async def _sleep_until(self, deadline: float, precise: float, max_sleep: float) -> None:
+        """The portable wait: asyncio's timers wake on whole milliseconds, so the asyncio sleep
+        ends `precise` s early and one OS sleep with a high-resolution timer covers the rest
+        (the loop waits at most `precise`, the CPU idles; the phase lock keeps the telemetry
+        away from this moment)."""
+        clock = self.clock
+        wake_target = deadline - precise
+        delay = wake_target - clock()
+        if delay > 0.0:
+            while delay > max_sleep:
+                await asyncio.sleep(max_sleep)
+                delay = wake_target - clock()
+            await asyncio.sleep(max(delay, 0.0))
+            if self.core.sup.engaged:
+                self.wake_late_s.add(clock() - wake_target)
+        rest = deadline - clock()
+        if rest > 0.0:
+            time.sleep(rest)
 
     # ===================================================================== results
 
@@ -323,6 +383,7 @@ class Daemon:
         out["missed_deadlines"] = self._sched.missed if self._sched is not None else 0
         out["tick_lateness_ms"] = self.lateness_s.summary(1e3)
         out["tick_period_error_ms"] = self.period_err_s.summary(1e3)
+        out["tick_timer"] = self.timer_kind
         out["tick_wake_late_ms"] = self.wake_late_s.summary(1e3)
         out["latency_ms"] = self.latency_s.summary(1e3)
         out["latency_cpu_ms"] = self.latency_cpu_s.summary(1e3)
@@ -337,6 +398,78 @@ class Daemon:
             100.0 * self._cpu_engaged_s / max(self._wall_engaged_s, 1e-9), 2
         )
         return out
+
+
+# ========================================================================= tick timer
+
+CLOCK_MONOTONIC = 1
+TFD_NONBLOCK, TFD_CLOEXEC, TFD_TIMER_ABSTIME = os.O_NONBLOCK, os.O_CLOEXEC, 1
+
+
+class _Timespec(ctypes.Structure):
+    _fields_ = [("tv_sec", ctypes.c_long), ("tv_nsec", ctypes.c_long)]
+
+
+class _Itimerspec(ctypes.Structure):
+    _fields_ = [("it_interval", _Timespec), ("it_value", _Timespec)]
+
+
+class _TimerFd:
+    """A one-shot CLOCK_MONOTONIC timerfd (Linux) the event loop watches with add_reader.
+
+    asyncio rounds its epoll timeout to whole milliseconds and a tick woken by it is up to 1 ms
+    late; a timerfd armed for the absolute deadline makes epoll return when the kernel's
+    high-resolution timer fires. os.timerfd_* on Python >= 3.13, libc through ctypes before.
+    """
+
+    def __init__(self, loop: asyncio.AbstractEventLoop) -> None:
+        self._loop = loop
+        if hasattr(os, "timerfd_create"):
+            self._fd = os.timerfd_create(CLOCK_MONOTONIC, flags=TFD_NONBLOCK | TFD_CLOEXEC)
+            self._libc = None
+        else:
+            if not sys.platform.startswith("linux"):
+                raise OSError(f"timerfd is Linux only (this is {sys.platform})")
+            self._libc = ctypes.CDLL(ctypes.util.find_library("c"), use_errno=True)
+            self._fd = self._libc.timerfd_create(CLOCK_MONOTONIC, TFD_NONBLOCK | TFD_CLOEXEC)
+            if self._fd < 0:
+                err = ctypes.get_errno()
+                raise OSError(err, f"timerfd_create: {os.strerror(err)}")
+        self._spec = _Itimerspec()
+        self._on_fire: Callable[[_TimerFd], None] | None = None
+
+    def arm(self, deadline_s: float) -> None:
+        """(Re)arm the one-shot timer for the absolute monotonic time deadline_s [s] (a
+        deadline already past fires at once)."""
+        if self._libc is None:
+            os.timerfd_settime(self._fd, flags=TFD_TIMER_ABSTIME, initial=deadline_s + 1e-9)
+            return
+        ns = int(deadline_s * 1e9) + 1  # never before the float deadline
+        self._spec.it_value.tv_sec, self._spec.it_value.tv_nsec = divmod(ns, 1_000_000_000)
+        if self._libc.timerfd_settime(self._fd, TFD_TIMER_ABSTIME, ctypes.byref(self._spec), None):
+            err = ctypes.get_errno()
+            raise OSError(err, f"timerfd_settime: {os.strerror(err)}")
+
+    def start(self, deadline_s: float, on_fire: Callable[[_TimerFd], None]) -> None:
+        """Call on_fire(self) from the loop once the monotonic time deadline_s [s] is reached
+        (at once when it has passed); on_fire re-arms with `arm` for the next deadline."""
+        self._on_fire = on_fire
+        self._loop.add_reader(self._fd, self._fired)
+        self.arm(deadline_s)
+
+    def _fired(self) -> None:
+        try:
+            os.read(self._fd, 8)  # the expiry count; clears the readable state
+        except BlockingIOError:
+            return
+        if self._on_fire is not None:
+            self._on_fire(self)
+
+    def close(self) -> None:
+        with contextlib.suppress(Exception):
+            self._loop.remove_reader(self._fd)
+        with contextlib.suppress(OSError):
+            os.close(self._fd)
 
 
 # ========================================================================= planning worker
