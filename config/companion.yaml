@@ -170,3 +170,5 @@ monitor:
   max_arrival_heading_error_deg: 2.0  # the track (its displacement over arrival_window_s
   arrival_window_s: 0.5      # before the pass) arrives within this of the destination's heading
                              # and pitch, or the flight is not "complete" (exit 1)
+  arrival_max_se_deg: 0.35   # that direction: a least-squares fit of the positions over the
+                             # shortest span around the pass with this standard error or less

@@ -8,8 +8,9 @@ Figures, over the flight (first motion to the first stop after it): closest appr
 destination (interpolated between samples), the heading and pitch error of the track there
 (the displacement over the 0.5 s before it; the reported velocity's too), the smallest
 clearance to every obstacle surface and which obstacle, the speed-up start to closest-approach
-time. Pass/fail with the acceptance bounds: destination within 0.5 m, clearance above 0.1 m,
-heading (and pitch in 3D) within 2 degrees.
+time. The track's direction is core/arrival.py's least-squares fit, as the daemon's (its
+standard error and span given). Pass/fail with the acceptance bounds: destination within
+0.5 m, clearance above 0.1 m, heading (and pitch in 3D) within 2 degrees.
 """
 
 from __future__ import annotations
@@ -30,6 +31,7 @@ from genex_companion.mission import load_mission
 
 MISS_M, CLEARANCE_M, ANGLE_DEG = 0.5, 0.1, 2.0
 WINDOW_S = 0.5  # the track's direction: its displacement over this before the pass
+MAX_SE_DEG = 0.35  # its fit's span: the shortest with this standard error (monitor.*)
 
 
 def positions(path: str, system_id: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -73,11 +75,11 @@ def judge(mission_path: str, tlog: str, system_id: int = 1) -> dict:
         k1 = k0 + int(slow[0]) + 1 if len(slow) else len(t)
         t, p, v = t[: max(k1, 2)], p[: max(k1, 2)], v[: max(k1, 2)]
     # The closest approach (between samples) and the heading judged there are the track's:
-    # the displacement over the 0.5 s before the pass (after it the vehicle brakes), computed
+    # the fitted displacement over the 0.5 s before the pass, computed
     # by the daemon's own completion check (core/arrival.py). The reported velocity's heading
     # is given too; on PX4 SIH it is rotated by up to 19 deg from the track the positions draw
     # (an estimator artefact), so it does not say where the vehicle went.
-    arr = track_arrival(t, p[:, :dim], dest, mission.destination.direction, WINDOW_S)
+    arr = track_arrival(t, p[:, :dim], dest, mission.destination.direction, WINDOW_S, MAX_SE_DEG)
     k = arr.pass_index
     w = (arr.pass_time_s - t[k]) / (t[k + 1] - t[k]) if t[k + 1] > t[k] else 0.0
     vel = (1.0 - w) * v[k, :dim] + w * v[k + 1, :dim]
@@ -91,6 +93,8 @@ def judge(mission_path: str, tlog: str, system_id: int = 1) -> dict:
         "miss_m": round(arr.miss_m, 3),
         "heading_error_deg": round(math.degrees(arr.heading_error_rad), 2),
         "pitch_error_deg": round(math.degrees(arr.pitch_error_rad), 2) if dim == 3 else None,
+        "arrival_se_deg": round(arr.error_se_deg, 2) if math.isfinite(arr.error_se_rad) else None,
+        "fit_span_s": list(arr.fit_span_s),
         "velocity_heading_error_deg": round(math.degrees(wrap_angle_rad(hv - fh)), 2),
         "velocity_pitch_error_deg": round(math.degrees(pv - fp), 2) if dim == 3 else None,
         "min_clearance_m": round(float(clear[j]), 3) if per else None,

@@ -1,11 +1,19 @@
 """How a flight arrived, from its positions alone: the pass and the track's direction there.
 
 The daemon's completion check and tools/judge_tlog.py both use this, so a flight is judged the
-same way in the air and afterwards. The direction is the track's, the displacement over the
+same way in the air and afterwards. The direction is the track's mean direction over the
 `window_s` before the pass, never the reported velocity: an estimator can report a velocity
 rotated from its own positions (PX4 SIH: up to 19 deg off, measured), and the positions are
-what the vehicle drew. Pure: numpy, no I/O; math frame (x east, y north, z up), 2 or 3
-components.
+what the vehicle drew.
+
+It is the displacement of a least-squares fit of the positions (`fit_track`), not of two
+samples: a reported position with 5 cm of noise turns a two-sample 0.5 s displacement at
+2.7 m/s by 3 deg (1 sigma) and a good arrival measured -3.5 deg. The fit is a cubic in time
+before the pass joined at the pass, position and velocity continuous (a velocity cannot jump),
+to a free acceleration after it (the braking begins there), over the shortest span of
+FIT_EXTRA_S whose standard error (from the fit's residuals, white noise) is within the
+caller's `max_se_deg`; on an autopilot's smooth estimate that is the first, the window
+itself. Pure: numpy, no I/O; math frame (x east, y north, z up), 2 or 3 components.
 """
 
 from __future__ import annotations
@@ -18,6 +26,17 @@ import numpy as np
 
 from genex_companion.core.geometry import heading_pitch_rad, wrap_angle_rad
 
+# The fit's span around the pass [s]: (before, after) = (window_s + extra before, extra after),
+# tried in order. The first is the window itself; the longer ones are for noisy positions
+# (measured: the real PX4 and ArduCopter tlogs, noise-free, all take the first; 5 cm of
+# noise on the built-in vehicle at 2.7 m/s needs 1.5-2.5 s before and 1 s after).
+FIT_EXTRA_S = ((0.0, 0.0), (0.1, 0.1), (0.2, 0.2), (0.3, 0.3), (0.5, 0.5), (0.75, 0.75),
+               (1.0, 1.0), (1.5, 1.0), (2.0, 1.0))  # fmt: skip
+FIT_MAX_BEFORE_S = max(b for b, _ in FIT_EXTRA_S)  # beyond the window
+FIT_MAX_AFTER_S = max(a for _, a in FIT_EXTRA_S)
+MIN_AFTER_SAMPLES = 2  # fewer after the pass: the fit uses the samples before it only
+MIN_DOF = 2  # samples beyond the fit's parameters, for its residual variance
+
 
 @dataclass(frozen=True)
 class Arrival:
@@ -25,7 +44,9 @@ class Arrival:
     (the samples' clock) [s]. pass_index: the segment (samples k, k+1) it lies on.
     heading_error_rad / pitch_error_rad: the track's direction over the window before the
     pass minus the destination's (pitch: 0 in 2D). window_m: the length of that displacement
-    [m] (0: no motion before the pass, the direction is undefined and the errors are nan)."""
+    [m] (0: no motion before the pass, the direction is undefined and the errors are nan).
+    error_se_rad: the standard error of the larger of the two errors (nan: too few samples for
+    a fit, the two-sample displacement). fit_span_s: the fit's (before, after) the pass [s]."""
 
     miss_m: float
     pass_time_s: float
@@ -33,11 +54,63 @@ class Arrival:
     heading_error_rad: float
     pitch_error_rad: float
     window_m: float
+    error_se_rad: float = math.nan
+    fit_span_s: tuple[float, float] = (0.0, 0.0)
 
     @property
     def worst_error_deg(self) -> float:
         """max(|heading error|, |pitch error|) [deg] (nan when undefined)."""
         return math.degrees(max(abs(self.heading_error_rad), abs(self.pitch_error_rad)))
+
+    @property
+    def error_se_deg(self) -> float:
+        return math.degrees(self.error_se_rad)
+
+
+@dataclass(frozen=True)
+class TrackFit:
+    """displacement_m: the fitted track's displacement over the window before the pass (dim
+    components) [m]; se_m: its standard error per component [m]; span_s: (before, after)."""
+
+    displacement_m: np.ndarray
+    se_m: float
+    span_s: tuple[float, float]
+
+
+def fit_track(
+    t_s: np.ndarray, p_m: np.ndarray, pass_t_s: float, window_s: float,
+    before_s: float, after_s: float,
+) -> TrackFit | None:  # fmt: skip
+    """The least-squares track over [pass - before_s, pass + after_s] and its displacement
+    over [pass - window_s, pass] (None: too few samples for the fit)."""
+    m = (t_s >= pass_t_s - before_s) & (t_s <= pass_t_s + after_s)
+    tau = (t_s[m] - pass_t_s) / window_s  # in windows: a well-conditioned design
+    p = p_m[m]
+    post = int(np.count_nonzero(tau > 0.0))
+    if post < MIN_AFTER_SAMPLES:
+        keep = tau <= 0.0
+        tau, p, post = tau[keep], p[keep], 0
+    neg = np.minimum(tau, 0.0)
+    cols = [np.ones_like(tau), tau, neg * neg, neg * neg * neg]
+    if post:
+        pos = np.maximum(tau, 0.0)
+        cols.append(pos * pos)
+    x = np.stack(cols, axis=1)
+    n, k = x.shape
+    if n < k + MIN_DOF:
+        return None
+    xtx = x.T @ x
+    if np.linalg.matrix_rank(xtx) < k:
+        return None
+    inv = np.linalg.inv(xtx)
+    coef = inv @ (x.T @ p)
+    r = p - x @ coef
+    s2 = float(np.einsum("ij,ij->", r, r)) / (p.shape[1] * (n - k))
+    # displacement = fit(0) - fit(-1 window): (0, 1, -1, 1, 0) . coef
+    g = np.zeros(k)
+    g[1], g[2], g[3] = 1.0, -1.0, 1.0
+    se = math.sqrt(max(0.0, s2 * float(g @ inv @ g)))
+    return TrackFit(g @ coef, se, (before_s, after_s))
 
 
 def track_arrival(
@@ -46,13 +119,15 @@ def track_arrival(
     destination_m: Sequence[float],
     direction: Sequence[float],
     window_s: float = 0.5,
+    max_se_deg: float = 0.35,
 ) -> Arrival:
     """The pass of the destination in a sampled track and the track's direction before it.
 
     t_s: increasing sample times [s]; positions_m: (n, dim) with n >= 2; destination_m,
-    direction: dim components (direction: the destination's unit direction). The track's
-    direction is the displacement from the sample at (pass time - window_s) to the pass point;
-    after the pass the vehicle brakes, so nothing after it counts.
+    direction: dim components (direction: the destination's unit direction). The direction is
+    the fitted track's displacement over the window_s before the pass, from the first span of
+    FIT_EXTRA_S whose standard error is within max_se_deg (none: the span with the least);
+    with too few samples for any fit, the displacement between two samples.
     """
     t = np.asarray(t_s, dtype=float)
     p = np.asarray(positions_m, dtype=float)
@@ -69,23 +144,38 @@ def track_arrival(
     k = int(np.argmin(d))
     pass_m = a[k] + w[k] * ab[k]
     pass_t = float(t[k] + w[k] * (t[k + 1] - t[k]))
-    lo = int(np.searchsorted(t, pass_t - window_s))
-    lo = min(lo, k)
+    fh, fp = heading_pitch_rad(direction)
+
+    def errors(disp: np.ndarray, se_m: float) -> tuple[float, float, float, float]:
+        length = float(np.linalg.norm(disp))
+        h, pch = heading_pitch_rad(disp)
+        se = se_m / max(float(np.linalg.norm(disp[:2])), 1e-12)
+        if dim == 3:
+            se = max(se, se_m / max(length, 1e-12))
+        return wrap_angle_rad(h - fh), (pch - fp) if dim == 3 else 0.0, length, se
+
+    best = None
+    for extra_before, after in FIT_EXTRA_S:
+        fit = fit_track(t, p, pass_t, window_s, window_s + extra_before, after)
+        if fit is None or float(np.linalg.norm(fit.displacement_m)) <= 1e-9:
+            continue
+        e = errors(fit.displacement_m, fit.se_m)
+        if best is None or e[3] < best[0][3]:
+            best = (e, fit.span_s)
+        if math.degrees(e[3]) <= max_se_deg:
+            best = (e, fit.span_s)
+            break
+    if best is not None:
+        (h_err, p_err, length, se), span = best
+        return Arrival(float(d[k]), pass_t, k, h_err, p_err, length, se, span)
+    lo = min(int(np.searchsorted(t, pass_t - window_s)), k)
     disp = pass_m - p[lo]
     length = float(np.linalg.norm(disp))
     if length <= 1e-9:
         nan = math.nan
         return Arrival(float(d[k]), pass_t, k, nan, nan, 0.0)
-    h, pch = heading_pitch_rad(disp)
-    fh, fp = heading_pitch_rad(direction)
-    return Arrival(
-        miss_m=float(d[k]),
-        pass_time_s=pass_t,
-        pass_index=k,
-        heading_error_rad=wrap_angle_rad(h - fh),
-        pitch_error_rad=(pch - fp) if dim == 3 else 0.0,
-        window_m=length,
-    )
+    h_err, p_err, length, _ = errors(disp, 0.0)
+    return Arrival(float(d[k]), pass_t, k, h_err, p_err, length)
 
 
 class ArrivalTrack:
@@ -93,13 +183,15 @@ class ArrivalTrack:
 
     add() every new trusted sample while flying (its own clock, seconds); arrived(t_s) when the
     destination is passed; samples more than `keep_s` older than the newest are dropped, and
-    none is kept from `after_s` past the arrival on (the vehicle is braking by then).
+    none is kept from `after_s` past the arrival on (the fit takes at most FIT_MAX_AFTER_S
+    after the pass, and the braking ends the flight's track).
     """
 
     def __init__(self, keep_s: float = 3.0, after_s: float = 1.0) -> None:
         self.keep_s = keep_s
         self.after_s = after_s
         self.arrived_s: float | None = None
+        self.closed = False  # a sample came after_s past the arrival: nothing more is kept
         self._t: list[float] = []
         self._p: list[tuple[float, ...]] = []
 
@@ -107,6 +199,7 @@ class ArrivalTrack:
         if self._t and t_s <= self._t[-1]:
             return  # not a new sample
         if self.arrived_s is not None and t_s > self.arrived_s + self.after_s:
+            self.closed = True
             return
         self._t.append(t_s)
         self._p.append(tuple(position_m))
@@ -122,9 +215,13 @@ class ArrivalTrack:
             self.arrived_s = t_s
 
     def arrival(
-        self, destination_m: Sequence[float], direction: Sequence[float], window_s: float
+        self,
+        destination_m: Sequence[float],
+        direction: Sequence[float],
+        window_s: float,
+        max_se_deg: float = 0.35,
     ) -> Arrival | None:
         """The arrival judged from the kept samples (None: fewer than two)."""
         if len(self._t) < 2:
             return None
-        return track_arrival(self._t, self._p, destination_m, direction, window_s)
+        return track_arrival(self._t, self._p, destination_m, direction, window_s, max_se_deg)

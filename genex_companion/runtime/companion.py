@@ -20,7 +20,7 @@ import traceback
 from collections import deque
 from typing import Any
 
-from genex_companion.core.arrival import Arrival, ArrivalTrack
+from genex_companion.core.arrival import FIT_MAX_AFTER_S, FIT_MAX_BEFORE_S, Arrival, ArrivalTrack
 from genex_companion.mavlink.autopilot import (
     MAV_FRAME_LOCAL_NED,
     POLICIES,
@@ -91,6 +91,13 @@ HANDLED_MESSAGES = frozenset(
 )  # fmt: skip
 
 
+
+def _arrival_track(cfg: CompanionConfig) -> ArrivalTrack:
+    """The flight's last positions, as many as core/arrival.py's longest fit takes."""
+    return ArrivalTrack(
+        keep_s=cfg.monitor.arrival_window_s + FIT_MAX_BEFORE_S + 0.5, after_s=FIT_MAX_AFTER_S
+    )
+
 class Companion:
     """One mission flown over one MAVLink link, without I/O. `codec` is the shared MavCodec
     (it only encodes and decodes)."""
@@ -143,7 +150,7 @@ class Companion:
         self.finished: Finished | None = None
         self._out: list = []
         # the flight's last positions: its arrival heading is judged from the track
-        self._track = ArrivalTrack(keep_s=cfg.monitor.arrival_window_s + 2.5)
+        self._track = _arrival_track(cfg)
         self._arrival: Arrival | None = None
 
     # ================================================================== inputs
@@ -338,7 +345,7 @@ class Companion:
     def _new_controller(self) -> None:
         assert self.plan is not None
         self.controller = FlightController(self.mission, self.plan, self.cfg)
-        self._track = ArrivalTrack(keep_s=self.cfg.monitor.arrival_window_s + 2.5)
+        self._track = _arrival_track(self.cfg)
         self._arrival = None
 
     # ================================================================== connecting, planning
@@ -741,6 +748,8 @@ class Companion:
                     "miss_m": _r(arrival.miss_m),
                     "judged_from": f"the track over {self.cfg.monitor.arrival_window_s:g} s "
                     "before the pass",
+                    "se_deg": _r(arrival.error_se_deg, 2),
+                    "fit_span_s": list(arrival.fit_span_s),
                 }
                 if self.controller.plan.dim == 3:
                     fields["pitch_error_deg"] = _r(math.degrees(arrival.pitch_error_rad), 2)
@@ -754,12 +763,16 @@ class Companion:
         ctrl = self.controller
         if ctrl is None or ctrl.record.arrived_s is None or self._track.arrived_s is None:
             return None
-        if self._arrival is None:
-            dest = ctrl.plan.waypoints[-1]
-            self._arrival = self._track.arrival(
-                dest.position_m, dest.direction, self.cfg.monitor.arrival_window_s
-            )
-        return self._arrival
+        if self._arrival is not None:
+            return self._arrival
+        dest = ctrl.plan.waypoints[-1]
+        m = self.cfg.monitor
+        arrival = self._track.arrival(
+            dest.position_m, dest.direction, m.arrival_window_s, m.arrival_max_se_deg
+        )
+        if self._track.closed:  # kept once no sample after the pass can come any more
+            self._arrival = arrival
+        return arrival
 
     def _arrival_off(self) -> str | None:
         """Why the arrival's direction fails monitor.max_arrival_heading_error_deg (None:
@@ -773,6 +786,8 @@ class Companion:
         what = f"heading {math.degrees(a.heading_error_rad):+.2f} deg"
         if self.controller is not None and self.controller.plan.dim == 3:
             what += f", pitch {math.degrees(a.pitch_error_rad):+.2f} deg"
+        if math.isfinite(a.error_se_rad):
+            what += f" (± {a.error_se_deg:.2f} deg, 1 s.e.)"
         return (
             f"arrived off the destination's direction: {what} (the track over "
             f"{self.cfg.monitor.arrival_window_s:g} s before the pass; bound "
@@ -1005,6 +1020,7 @@ class Companion:
             if ctrl.plan.dim == 3:
                 out["final_pitch_error_deg"] = _r(p)
             out["arrival_bound_deg"] = self.cfg.monitor.max_arrival_heading_error_deg
+            out["final_heading_se_deg"] = _r(arrival.error_se_deg) if arrival is not None else None
             out["velocity_heading_error_deg"] = _r(rec.final_heading_error_deg)
             if ctrl.plan.dim == 3:
                 out["velocity_pitch_error_deg"] = _r(rec.final_pitch_error_deg)

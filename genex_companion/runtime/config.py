@@ -316,7 +316,9 @@ class MonitorConfig(MonitorLimits):
     allowed while climbing; takeoff_max_overshoot_m: above the take-off altitude.
     max_arrival_heading_error_deg: a flight whose track (the displacement over the
     arrival_window_s before the pass) arrives further than this off the destination's heading
-    (or pitch, 3D) is not "complete" and exits 1 (core/arrival.py).
+    (or pitch, 3D) is not "complete" and exits 1 (core/arrival.py). arrival_max_se_deg: that
+    direction is a least-squares fit of the positions over the shortest span around the pass
+    whose standard error is within this (noisy telemetry takes a longer span).
     """
 
     tracking_confirm_s: float = 1.5
@@ -327,6 +329,7 @@ class MonitorConfig(MonitorLimits):
     takeoff_max_overshoot_m: float = 1.5
     max_arrival_heading_error_deg: float = 2.0
     arrival_window_s: float = 0.5
+    arrival_max_se_deg: float = 0.35
 
 
 @dataclass(frozen=True)
@@ -451,6 +454,7 @@ _RULES: dict[str, tuple[Any, str]] = {
         "an angle in (0, 180] degrees",
     ),
     "monitor.arrival_window_s": (lambda v: 0.1 <= v <= 5.0, "a time between 0.1 and 5 s"),
+    "monitor.arrival_max_se_deg": (lambda v: 0.0 < v <= 10.0, "an angle in (0, 10] degrees"),
 }
 
 

@@ -95,3 +95,55 @@ def test_arrival_track_keeps_the_last_seconds_and_stops_after_the_arrival():
     assert a is not None and math.degrees(a.heading_error_rad) == pytest.approx(-5.0, abs=1e-6)
     # AND with fewer than two samples there is no arrival
     assert ArrivalTrack().arrival((0.0, 0.0), (1.0, 0.0), 0.5) is None
+
+
+def _noisy_line(angle_deg: float, seed: int, std_m: float = 0.05):
+    """The 50 Hz straight track of _line at 2.7 m/s, each position with std_m of white noise
+    (the built-in vehicle's `noise.position_std_m`), braking along the line after the pass."""
+    t = np.arange(-3.0, 1.0, 0.02)
+    u = np.array([math.cos(math.radians(angle_deg)), math.sin(math.radians(angle_deg))])
+    s = np.where(t <= 0.0, 2.7 * t, 2.7 * t - 1.0 * t * t)  # 2 m/s² braking after the pass
+    rng = np.random.default_rng(seed)
+    return t, s[:, None] * u + rng.normal(0.0, std_m, (len(t), 2))
+
+
+def test_noisy_positions_are_fitted_over_a_longer_span_within_the_standard_error():
+    # GIVEN a track 1 deg off the destination's direction, positions with 5 cm of noise
+    errors, two_sample, ses = [], [], []
+    for seed in range(60):
+        t, p = _noisy_line(1.0, seed)
+        # WHEN judged by the fit, and by the two-sample displacement (no fit span)
+        a = track_arrival(t, p, (0.0, 0.0), (1.0, 0.0), window_s=0.5, max_se_deg=0.35)
+        errors.append(math.degrees(a.heading_error_rad))
+        ses.append(a.error_se_deg)
+        assert a.fit_span_s[0] > 0.5  # noise: a span longer than the window
+        lo = int(np.searchsorted(t, a.pass_time_s - 0.5))
+        d = p[a.pass_index + 1] - p[lo]
+        two_sample.append(math.degrees(math.atan2(d[1], d[0])))
+    errors, two_sample = np.array(errors), np.array(two_sample)
+    # THEN the fit finds the 1 deg within its standard error (about 0.35 deg) on average, and
+    # never 2 deg off (the bound) where two samples are 3 deg off at 1 sigma
+    assert abs(errors.mean() - 1.0) < 0.15
+    assert abs(errors - 1.0).max() < 1.0
+    assert errors.std() == pytest.approx(np.mean(ses), rel=0.35)
+    assert two_sample.std() > 2.0
+
+
+def test_a_noisy_track_three_degrees_off_is_still_three_degrees_off():
+    # GIVEN the same noise on a track 3 deg off  WHEN judged  THEN it is beyond the 2 deg bound
+    for seed in range(20):
+        t, p = _noisy_line(3.0, seed)
+        a = track_arrival(t, p, (0.0, 0.0), (1.0, 0.0), window_s=0.5, max_se_deg=0.35)
+        assert a.worst_error_deg > 2.0
+
+
+def test_smooth_positions_use_the_window_itself():
+    # GIVEN a noise-free curved track (turning 10 deg/s through the pass)
+    t = np.arange(-3.0, 1.0, 0.02)
+    rate = math.radians(10.0)
+    p = np.stack([np.sin(rate * t) / rate, (1.0 - np.cos(rate * t)) / rate], axis=1) * 2.0
+    # WHEN judged THEN the fit spans the 0.5 s window alone, its error the chord's: the mean
+    # direction over the window is 2.5 deg (half the 5 deg turned in it)
+    a = track_arrival(t, p, (0.0, 0.0), (1.0, 0.0), window_s=0.5)
+    assert a.fit_span_s == (0.5, 0.0) and a.error_se_deg < 0.01
+    assert math.degrees(a.heading_error_rad) == pytest.approx(-2.5, abs=0.01)

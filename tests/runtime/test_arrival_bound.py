@@ -6,11 +6,19 @@ the shared codec, simulated time). The heading is judged from the track the posi
 from __future__ import annotations
 
 import math
+from dataclasses import replace
+from pathlib import Path
 
 import pytest
 
 from genex_companion.mavlink.autopilot import POLICIES, Autopilot
-from tests.runtime.pair import CorePair, companion_config
+from genex_sitl.config import Noise
+from tests.runtime.memflight import fly_in_memory
+from tests.runtime.pair import CorePair, companion_config, vehicle_config
+
+# test_loopback.py's sensor-noise flight: 5 cm / 5 cm/s of white noise on what the vehicle
+# reports (the ground truth exact)
+NOISE = {"position_std_m": 0.05, "velocity_std_m_s": 0.05}
 
 FLAVORS = [Autopilot.PX4, Autopilot.ARDUPILOT]
 
@@ -78,3 +86,49 @@ def test_the_bound_is_configurable():
     s = p.core.summary()
     assert abs(s["final_heading_error_deg"]) > 2.0
     assert p.states()[-1] == "complete" and p.finished.exit_code == 0
+
+
+def _noisy_vehicle_yaml(tmp_path: Path, seed: int) -> Path:
+    text = Path("config/vehicle.yaml").read_text()
+    for old, new in (
+        ("seed: null", f"seed: {seed}"),
+        ("position_std_m: 0.0", "position_std_m: 0.05"),
+        ("velocity_std_m_s: 0.0", "velocity_std_m_s: 0.05"),
+    ):
+        assert old in text
+        text = text.replace(old, new)
+    path = tmp_path / f"noisy-{seed}.yaml"
+    path.write_text(text)
+    return path
+
+
+@pytest.mark.parametrize("seed", [1, 2, 7])
+def test_a_good_arrival_with_noisy_telemetry_completes(tmp_path, seed):
+    # GIVEN test_loopback's noise flight (PX4 flavor, paper-2d-two, 5 cm / 5 cm/s), in memory;
+    # seeds 1 and 2 were judged 3.6 and 2.4 deg off from two samples 0.5 s apart
+    vehicle = _noisy_vehicle_yaml(tmp_path, seed)
+    # WHEN flown to its end
+    f = fly_in_memory("px4", "config/missions/paper-2d-two.yaml", tmp_path / "truth.csv",
+                      sitl_extra=["--config", str(vehicle)])  # fmt: skip
+    # THEN it completes, exit 0: the track's fitted heading is within the bound, with its
+    # standard error in the summary near the configured 0.35 deg
+    assert f.exit_code == 0 and f.states[-1] == "complete", f.summary.get("reason")
+    s = f.summary
+    assert abs(s["final_heading_error_deg"]) < 2.0
+    assert 0.0 < s["final_heading_se_deg"] < 0.5
+
+
+@pytest.mark.parametrize("seed", [1, 7])
+def test_a_gust_that_turns_the_arrival_is_caught_through_noisy_telemetry(seed):
+    # GIVEN the gust flight, the vehicle reporting 5 cm / 5 cm/s of noise
+    vcfg = replace(vehicle_config(), noise=Noise(seed=seed, **NOISE))
+    p = CorePair(Autopilot.PX4, vehicle_cfg=vcfg)
+    _gust_near_the_destination(p, lateral_m_s=0.6, within_m=1.2)
+    # WHEN it passes the destination and brakes
+    p.run(60.0)
+    # THEN the fit still finds it off: aborted, hold, exit 1
+    s = p.core.summary()
+    assert abs(s["final_heading_error_deg"]) > 2.0, s
+    assert p.states()[-1] == "aborted" and p.finished.exit_code == 1
+    assert "arrived off the destination's direction" in s["reason"]
+    assert "1 s.e." in s["reason"]
