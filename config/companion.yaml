@@ -146,12 +146,9 @@ tracking:
   cross_track_max_int_m_s2: 1.5  # ... its integral at most this
   min_handover_speed_fraction: 0.5  # slower than this x V at the end of the speed-up: hold
   runout_s: 1.0              # the path goes on this long past the destination
-  velocity_bias_tau_s: 1.0   # reported velocity minus the track's (PX4 SIH: up to 10 deg off),
+  velocity_bias_tau_s: 0.15  # reported velocity minus the track's (PX4 SIH: up to 10 deg off),
   max_velocity_bias_m_s: 1.0 # low-passed (0: off) and bounded; corrected and carried back
-  terminal_parallel_s: 1.5   # the last 1.5 s before the destination: parallel to the path, the
-                             # cross-track error no longer closed (closing it turns the track)
-  terminal_kp_1_s2: 2.0      # there: across the path -kp x the drift since it began ...
-  terminal_kd_1_s: 3.0       # ... - kd x the track's velocity across (from the positions)
+  velocity_bias_window_s: 0.2  # ... both as means over windows of at least this
 
 monitor:
   # Bounds of every phase and of the flight (docs/safety.md). Leaving one: brake, hold, exit 1.

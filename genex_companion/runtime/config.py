@@ -272,11 +272,7 @@ class TrackingConfig:
     velocity_bias_tau_s / max_velocity_bias_m_s: the reported velocity minus the velocity of the
     track the reported positions draw (PX4 SIH: up to 10° of rotation), low-passed with this
     time constant (0: off) and bounded; the controller uses the corrected velocity.
-    terminal_parallel_s: over this much flight time before the destination the vehicle flies
-    parallel to the path: the cross-track error is no longer closed (closing an error e there
-    turns the arrival's track by about atan(k e / V): 0.15 m at 1.9 m/s was 3 deg on real PX4);
-    terminal_kp_1_s2 / terminal_kd_1_s: there the acceleration across the path is -kp x the
-    drift since the stretch began - kd x the track's velocity across it (from the positions).
+    velocity_bias_window_s: both velocities are means over windows of at least this.
     """
 
     setpoint_mode: str = "reference"
@@ -293,11 +289,9 @@ class TrackingConfig:
     cross_track_max_int_m_s2: float = 1.5
     min_handover_speed_fraction: float = 0.5
     runout_s: float = 1.0
-    velocity_bias_tau_s: float = 1.0
+    velocity_bias_tau_s: float = 0.15
+    velocity_bias_window_s: float = 0.2
     max_velocity_bias_m_s: float = 1.0
-    terminal_parallel_s: float = 1.5
-    terminal_kp_1_s2: float = 2.0
-    terminal_kd_1_s: float = 3.0
 
 
 @dataclass(frozen=True)
@@ -436,13 +430,11 @@ _RULES: dict[str, tuple[Any, str]] = {
     "tracking.feedforward_lead_s": (lambda v: 0.0 <= v <= 2.0, "a number between 0 and 2"),
     "tracking.velocity_lead_s": (lambda v: 0.0 <= v <= 2.0, "a number between 0 and 2"),
     "tracking.velocity_bias_tau_s": (lambda v: v >= 0.0, _NONNEG),
-    "tracking.terminal_parallel_s": (lambda v: 0.0 <= v <= 5.0, "a number between 0 and 5"),
-    "tracking.terminal_kp_1_s2": (lambda v: v >= 0.0, _NONNEG),
-    "tracking.terminal_kd_1_s": (lambda v: v >= 0.0, _NONNEG),
     "tracking.cross_track_kp_1_s2": (lambda v: v >= 0.0, _NONNEG),
     "tracking.cross_track_ki_1_s3": (lambda v: v >= 0.0, _NONNEG),
     "tracking.cross_track_kd_1_s": (lambda v: v >= 0.0, _NONNEG),
     "tracking.min_handover_speed_fraction": (lambda v: 0.0 <= v <= 1.0, "a fraction in [0, 1]"),
+    "tracking.velocity_bias_window_s": (lambda v: 0.05 <= v <= 2.0, "a time between 0.05 and 2 s"),
     "monitor.min_clearance_m": (lambda v: v >= 0.0, _NONNEG),
     "monitor.tracking_confirm_s": (lambda v: v >= 0.0, _NONNEG),
     "monitor.min_predicted_clearance_m": (lambda v: math.isfinite(v), "a number"),

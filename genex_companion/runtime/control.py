@@ -62,10 +62,6 @@ TYPE_MASK_POS_VEL_ACCEL = YAW_IGNORE_BIT | YAW_RATE_IGNORE_BIT
 assert TYPE_MASK_POS_VEL_ACCEL == 3072
 
 
-# The last stretch hands the vehicle's offset to the position setpoint over this long [s].
-TERMINAL_RAMP_S = 0.5
-
-
 @dataclass(frozen=True, slots=True)
 class Setpoint:
     """One SET_POSITION_TARGET_LOCAL_NED in NED (x north, y east, z down), all three axes set.
@@ -209,8 +205,6 @@ class FlightController:
         self._v_ref_m_s: float | None = None  # reference mode: the speed along the path
         self._drag_1_s = 0.0  # reference mode: the drag learned from the speed error
         self._xt_int: list[float] = [0.0] * plan.dim  # reference mode: cross-track integral
-        self._final_offset: tuple[float, ...] | None = None  # offset where the last stretch began
-        self._final_start_s = 0.0
         self._samples: deque[tuple[float, Vec3, Vec3]] = deque()  # (sample s, position, velocity)
         self._sample_v_sum = [0.0, 0.0, 0.0]  # the velocities in _samples, summed
         self.velocity_bias_m_s: Vec3 = (0.0, 0.0, 0.0)  # reported velocity - the track's
@@ -446,13 +440,7 @@ class FlightController:
         tv = ref.tangent_at(s_m + max(v_along, 0.0) * tr.velocity_lead_s)
         v_n = min(max(v_along, 0.0), 1.2 * speed)
         normal = tuple([v_n * v_n * k for k in curv])
-        foot = pt.position_m
-        if s_m > ref.s_handover_m and (
-            ref.s_destination_m - s_m <= max(v_along, 0.0) * tr.terminal_parallel_s
-        ):
-            foot, normal = self._parallel(normal, state, pt, now_s, s_m, v_along)
-        else:
-            normal = self._cross_track(normal, state, foot, t, dt)
+        normal = self._cross_track(normal, state, pt, dt)
         along = tuple((a_along + a_speed) * u for u in t)
         # k × v_ref, not × the measured speed: fed back, an over-estimate would push the speed
         # up. Along the path, not the reported velocity (PX4 SIH's is rotated by up to 10° from
@@ -462,12 +450,12 @@ class FlightController:
         dim = self.plan.dim
         if dim == 2:
             alt = self.plan.altitude_m if self.plan.altitude_m is not None else state.position_m[2]
-            pos: Vec3 = (foot[0], foot[1], alt)
+            pos: Vec3 = (pt.position_m[0], pt.position_m[1], alt)
             vel: Vec3 = (v_cmd * tv[0], v_cmd * tv[1], 0.0)
             n3: Vec3 = (normal[0], normal[1], 0.0)
             e3: Vec3 = (along[0], along[1], 0.0)
         else:
-            pos = (foot[0], foot[1], foot[2])
+            pos = (pt.position_m[0], pt.position_m[1], pt.position_m[2])
             vel = (v_cmd * tv[0], v_cmd * tv[1], v_cmd * tv[2])
             n3 = (normal[0], normal[1], normal[2])
             e3 = (along[0], along[1], along[2])
@@ -511,14 +499,15 @@ class FlightController:
         vs[0] += v[0]
         vs[1] += v[1]
         vs[2] += v[2]
-        while len(q) > 2 and t_s - q[1][0] >= 0.4:
+        window = tr.velocity_bias_window_s
+        while len(q) > 2 and t_s - q[1][0] >= window:
             old = q.popleft()[2]
             vs[0] -= old[0]
             vs[1] -= old[1]
             vs[2] -= old[2]
         t0, p0, _ = q[0]
         span = t_s - t0
-        if span < 0.4 or span > 1.0 or tr.velocity_bias_tau_s <= 0.0:
+        if span < window or span > window + 0.6 or tr.velocity_bias_tau_s <= 0.0:
             return
         n = len(q)
         mean_v = [vs[0] / n, vs[1] / n, vs[2] / n]
@@ -532,63 +521,7 @@ class FlightController:
         self.velocity_bias_m_s = (b[0], b[1], b[2])
         self.max_velocity_bias_m_s = max(self.max_velocity_bias_m_s, min(norm, 1e9))
 
-    def _parallel(
-        self, normal, state: VehicleState, pt, now_s: float, s_m: float, v_along: float
-    ) -> tuple[tuple, tuple]:
-        """The last terminal_parallel_s before the destination: parallel to the path.
-
-        Closing a cross-track error e there turns the arrival's track by about atan(k e / V)
-        (real PX4: 0.15 m at 1.9 m/s, 3 deg), so the autopilot's position loop is given the
-        vehicle's own offset (position setpoint = the foot point + the offset, every tick) and
-        the daemon holds the track's direction itself, from the positions alone: PX4 SIH's
-        reported velocity wandered 0.1-0.3 m/s across the path within a second (the bias
-        observer lags that), and its frame-fixed velocity integrator, wound up in the turn
-        before, pushed 0.25 m/s across (paper-2d-two). The acceleration across the path is
-        -terminal_kp x the drift since the stretch began - terminal_kd x the track's velocity
-        across it (positions over the bias observer's 0.4 s window); the cross-track integral
-        is held as it was. The offset is handed to the position setpoint over
-        TERMINAL_RAMP_S: at once, the autopilot's velocity setpoint lost its k x e part in
-        one tick and the track swung 0.2 m/s across (real PX4, paper-2d-two).
-        Returns (position setpoint, normal acceleration).
-        """
-        tr = self.cfg.tracking
-        dim = self.plan.dim
-        t = pt.tangent
-        off = [x - f for x, f in zip(state.position_m, pt.position_m, strict=False)]
-        o_t = sum(a * b for a, b in zip(off, t, strict=True))
-        off = [o - o_t * u for o, u in zip(off, t, strict=True)]
-        if self._final_offset is None:
-            self._final_offset = tuple(off)
-            self._final_start_s = now_s
-        w = min(1.0, max(0.0, (now_s - self._final_start_s) / TERMINAL_RAMP_S))
-        # on a curve the offset where the stretch began is taken in today's normal plane, and
-        # the track's velocity (a window's mean) against the path's direction at the window's
-        # middle: against today's, the window's lag reads as velocity across the path
-        o0 = self._final_offset
-        o0_t = sum(a * b for a, b in zip(o0, t, strict=True))
-        drift = [o - (a - o0_t * u) for o, a, u in zip(off, o0, t, strict=True)]
-        across = [0.0] * dim
-        q = self._samples
-        if len(q) >= 2 and q[-1][0] - q[0][0] > 0.1:
-            span = q[-1][0] - q[0][0]
-            tv = [(q[-1][1][i] - q[0][1][i]) / span for i in range(dim)]
-            t_mid = self.plan.reference.at(s_m - max(v_along, 0.0) * 0.5 * span).tangent
-            tv_t = sum(a * b for a, b in zip(tv, t_mid, strict=True))
-            across = [a - tv_t * b for a, b in zip(tv, t_mid, strict=True)]
-            a_t = sum(a * b for a, b in zip(across, t, strict=True))
-            across = [a - a_t * u for a, u in zip(across, t, strict=True)]
-        i = self._xt_int
-        along_i = sum(x * y for x, y in zip(i, t, strict=True))
-        i = [a - along_i * b for a, b in zip(i, t, strict=True)]
-        self._xt_int = i
-        foot = tuple(f + w * o for f, o in zip(pt.position_m, off, strict=True))
-        a = tuple(
-            n + k - w * (tr.terminal_kp_1_s2 * d + tr.terminal_kd_1_s * v)
-            for n, k, d, v in zip(normal, i, drift, across, strict=True)
-        )
-        return foot, a
-
-    def _cross_track(self, normal, state: VehicleState, foot, t, dt: float) -> tuple:
+    def _cross_track(self, normal, state: VehicleState, pt, dt: float) -> tuple:
         """normal + a PI(D) on the cross-track error, in the plane normal to the path.
 
         The autopilot's own position loop is soft (PX4 MPC_XY_P 0.95) and a shortfall of the
@@ -598,8 +531,9 @@ class FlightController:
         """
         tr = self.cfg.tracking
         dim = self.plan.dim
+        t = pt.tangent
         p, v = state.position_m[:dim], state.velocity_m_s[:dim]
-        e = [f - x for f, x in zip(foot, p, strict=True)]
+        e = [f - x for f, x in zip(pt.position_m, p, strict=True)]
         ve = _dot(v, t)
         v_perp = [a - ve * b for a, b in zip(v, t, strict=True)]
         i = self._xt_int
