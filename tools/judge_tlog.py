@@ -69,17 +69,29 @@ def judge(mission_path: str, tlog: str, system_id: int = 1) -> dict:
     closest_at = [round(float(x), 2) for x in p[j, :dim]] if per else None
     speed = np.linalg.norm(v[:, :dim], axis=1)
     fast = np.nonzero(speed > 0.5)[0]
+    pass_by = None
     if len(fast):
         k0 = int(fast[0])
         slow = np.nonzero(speed[k0:] < 0.2)[0]
         k1 = k0 + int(slow[0]) + 1 if len(slow) else len(t)
         t, p, v = t[: max(k1, 2)], p[: max(k1, 2)], v[: max(k1, 2)]
+        # the pass is sought while the vehicle still flies along the destination's direction
+        # (> 0.5 m/s): a braking that overshoots comes back over the destination, slowly and
+        # the other way, and that is not the pass
+        fwd = v[:, :dim] @ np.asarray(mission.destination.direction) > 0.5
+        if fwd.any():
+            near = np.where(fwd, np.linalg.norm(p[:, :dim] - dest, axis=1), np.inf)
+            k_near = int(np.argmin(near))
+            after = np.nonzero(~fwd[k_near:])[0]
+            pass_by = float(t[k_near + int(after[0])]) if len(after) else None
     # The closest approach (between samples) and the heading judged there are the track's:
     # the fitted displacement over the 0.5 s before the pass, computed
     # by the daemon's own completion check (core/arrival.py). The reported velocity's heading
     # is given too; on PX4 SIH it is rotated by up to 19 deg from the track the positions draw
     # (an estimator artefact), so it does not say where the vehicle went.
-    arr = track_arrival(t, p[:, :dim], dest, mission.destination.direction, WINDOW_S, MAX_SE_DEG)
+    arr = track_arrival(
+        t, p[:, :dim], dest, mission.destination.direction, WINDOW_S, MAX_SE_DEG, pass_by
+    )
     k = arr.pass_index
     w = (arr.pass_time_s - t[k]) / (t[k + 1] - t[k]) if t[k + 1] > t[k] else 0.0
     vel = (1.0 - w) * v[k, :dim] + w * v[k + 1, :dim]

@@ -34,6 +34,8 @@ FIT_EXTRA_S = ((0.0, 0.0), (0.1, 0.1), (0.2, 0.2), (0.3, 0.3), (0.5, 0.5), (0.75
                (1.0, 1.0), (1.5, 1.0), (2.0, 1.0))  # fmt: skip
 FIT_MAX_BEFORE_S = max(b for b, _ in FIT_EXTRA_S)  # beyond the window
 FIT_MAX_AFTER_S = max(a for _, a in FIT_EXTRA_S)
+# the daemon's arrival (its foot point passing the destination) comes at or just after the pass
+PASS_AFTER_ARRIVED_S = 0.2
 MIN_AFTER_SAMPLES = 2  # fewer after the pass: the fit uses the samples before it only
 MIN_DOF = 2  # samples beyond the fit's parameters, for its residual variance
 
@@ -120,6 +122,7 @@ def track_arrival(
     direction: Sequence[float],
     window_s: float = 0.5,
     max_se_deg: float = 0.35,
+    pass_by_s: float | None = None,
 ) -> Arrival:
     """The pass of the destination in a sampled track and the track's direction before it.
 
@@ -127,7 +130,9 @@ def track_arrival(
     direction: dim components (direction: the destination's unit direction). The direction is
     the fitted track's displacement over the window_s before the pass, from the first span of
     FIT_EXTRA_S whose standard error is within max_se_deg (none: the span with the least);
-    with too few samples for any fit, the displacement between two samples.
+    with too few samples for any fit, the displacement between two samples. pass_by_s: the pass
+    is sought among the samples up to this time only (a braking that overshoots and comes back
+    over the destination, or a hold returning to it, is not the pass).
     """
     t = np.asarray(t_s, dtype=float)
     p = np.asarray(positions_m, dtype=float)
@@ -136,7 +141,8 @@ def track_arrival(
         raise ValueError("track_arrival: expected >= 2 samples of matching times and positions")
     p = p[:, :dim]
     dest = np.asarray(destination_m, dtype=float)
-    a, b = p[:-1], p[1:]
+    n_seek = len(t) if pass_by_s is None else max(2, int(np.searchsorted(t, pass_by_s, "right")))
+    a, b = p[: n_seek - 1], p[1:n_seek]
     ab = b - a
     den = np.einsum("ij,ij->i", ab, ab)
     w = np.clip(np.einsum("ij,ij->i", dest - a, ab) / np.where(den > 0, den, 1.0), 0.0, 1.0)
@@ -224,4 +230,7 @@ class ArrivalTrack:
         """The arrival judged from the kept samples (None: fewer than two)."""
         if len(self._t) < 2:
             return None
-        return track_arrival(self._t, self._p, destination_m, direction, window_s, max_se_deg)
+        by = None if self.arrived_s is None else self.arrived_s + PASS_AFTER_ARRIVED_S
+        return track_arrival(
+            self._t, self._p, destination_m, direction, window_s, max_se_deg, pass_by_s=by
+        )
