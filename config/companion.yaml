@@ -146,9 +146,9 @@ tracking:
   cross_track_max_int_m_s2: 1.5  # ... its integral at most this
   min_handover_speed_fraction: 0.5  # slower than this x V at the end of the speed-up: hold
   runout_s: 1.0              # the path goes on this long past the destination
-  velocity_bias_tau_s: 0.15  # reported velocity minus the track's (PX4 SIH: up to 10 deg off),
+  velocity_bias_tau_s: 1.0   # reported velocity minus the track's (PX4 SIH: up to 10 deg off),
   max_velocity_bias_m_s: 1.0 # low-passed (0: off) and bounded; corrected and carried back
-  velocity_bias_window_s: 0.2  # ... both as means over windows of at least this
+  velocity_bias_window_s: 0.4  # ... both as means over windows of at least this
 
 monitor:
   # Bounds of every phase and of the flight (docs/safety.md). Leaving one: brake, hold, exit 1.

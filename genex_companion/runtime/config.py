@@ -289,8 +289,8 @@ class TrackingConfig:
     cross_track_max_int_m_s2: float = 1.5
     min_handover_speed_fraction: float = 0.5
     runout_s: float = 1.0
-    velocity_bias_tau_s: float = 0.15
-    velocity_bias_window_s: float = 0.2
+    velocity_bias_tau_s: float = 1.0
+    velocity_bias_window_s: float = 0.4
     max_velocity_bias_m_s: float = 1.0
 
 
