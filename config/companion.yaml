@@ -148,6 +148,7 @@ tracking:
   runout_s: 1.0              # the path goes on this long past the destination
   velocity_bias_tau_s: 1.0   # reported velocity minus the track's (PX4 SIH: up to 10 deg off),
   max_velocity_bias_m_s: 1.0 # low-passed (0: off) and bounded; corrected and carried back
+  velocity_bias_window_s: 0.4  # ... both as means over windows of at least this
 
 monitor:
   # Bounds of every phase and of the flight (docs/safety.md). Leaving one: brake, hold, exit 1.
@@ -163,3 +164,8 @@ monitor:
   accel_window_s: 0.2        # achieved acceleration: velocity difference over >= this
   tracking_confirm_s: 1.5    # the path bound trips once left this long (a disarm or take-over
                              # shows in the next 1 Hz HEARTBEAT first); clearance trips at once
+  max_arrival_heading_error_deg: 2.0  # the track (its displacement over arrival_window_s
+  arrival_window_s: 0.5      # before the pass) arrives within this of the destination's heading
+                             # and pitch, or the flight is not "complete" (exit 1)
+  arrival_max_se_deg: 0.35   # that direction: a least-squares fit of the positions over the
+                             # shortest span around the pass with this standard error or less

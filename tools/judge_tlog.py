@@ -8,8 +8,9 @@ Figures, over the flight (first motion to the first stop after it): closest appr
 destination (interpolated between samples), the heading and pitch error of the track there
 (the displacement over the 0.5 s before it; the reported velocity's too), the smallest
 clearance to every obstacle surface and which obstacle, the speed-up start to closest-approach
-time. Pass/fail with the acceptance bounds: destination within 0.5 m, clearance above 0.1 m,
-heading (and pitch in 3D) within 2 degrees.
+time. The track's direction is core/arrival.py's least-squares fit, as the daemon's (its
+standard error and span given). Pass/fail with the acceptance bounds: destination within
+0.5 m, clearance above 0.1 m, heading (and pitch in 3D) within 2 degrees.
 """
 
 from __future__ import annotations
@@ -23,11 +24,14 @@ import numpy as np
 from pymavlink import mavutil
 
 from genex_companion import frames
+from genex_companion.core.arrival import track_arrival
 from genex_companion.core.geometry import heading_pitch_rad, wrap_angle_rad
 from genex_companion.core.simulator import clearance_along
 from genex_companion.mission import load_mission
 
 MISS_M, CLEARANCE_M, ANGLE_DEG = 0.5, 0.1, 2.0
+WINDOW_S = 0.5  # the track's direction: its displacement over this before the pass
+MAX_SE_DEG = 0.35  # its fit's span: the shortest with this standard error (monitor.*)
 
 
 def positions(path: str, system_id: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -65,43 +69,51 @@ def judge(mission_path: str, tlog: str, system_id: int = 1) -> dict:
     closest_at = [round(float(x), 2) for x in p[j, :dim]] if per else None
     speed = np.linalg.norm(v[:, :dim], axis=1)
     fast = np.nonzero(speed > 0.5)[0]
+    pass_by = None
     if len(fast):
         k0 = int(fast[0])
         slow = np.nonzero(speed[k0:] < 0.2)[0]
         k1 = k0 + int(slow[0]) + 1 if len(slow) else len(t)
         t, p, v = t[: max(k1, 2)], p[: max(k1, 2)], v[: max(k1, 2)]
-    # closest approach on the segments between samples
-    a, b = p[:-1, :dim], p[1:, :dim]
-    ab = b - a
-    den = np.einsum("ij,ij->i", ab, ab)
-    w = np.clip(np.einsum("ij,ij->i", dest - a, ab) / np.where(den > 0, den, 1.0), 0.0, 1.0)
-    d = np.linalg.norm(a + w[:, None] * ab - dest, axis=1)
-    k = int(np.argmin(d))
-    vel = (1.0 - w[k]) * v[k, :dim] + w[k] * v[k + 1, :dim]
+        # the pass is sought while the vehicle still flies along the destination's direction
+        # (> 0.5 m/s): a braking that overshoots comes back over the destination, slowly and
+        # the other way, and that is not the pass
+        fwd = v[:, :dim] @ np.asarray(mission.destination.direction) > 0.5
+        if fwd.any():
+            near = np.where(fwd, np.linalg.norm(p[:, :dim] - dest, axis=1), np.inf)
+            k_near = int(np.argmin(near))
+            after = np.nonzero(~fwd[k_near:])[0]
+            pass_by = float(t[k_near + int(after[0])]) if len(after) else None
+    # The closest approach (between samples) and the heading judged there are the track's:
+    # the fitted displacement over the 0.5 s before the pass, computed
+    # by the daemon's own completion check (core/arrival.py). The reported velocity's heading
+    # is given too; on PX4 SIH it is rotated by up to 19 deg from the track the positions draw
+    # (an estimator artefact), so it does not say where the vehicle went.
+    arr = track_arrival(
+        t, p[:, :dim], dest, mission.destination.direction, WINDOW_S, MAX_SE_DEG, pass_by
+    )
+    k = arr.pass_index
+    w = (arr.pass_time_s - t[k]) / (t[k + 1] - t[k]) if t[k + 1] > t[k] else 0.0
+    vel = (1.0 - w) * v[k, :dim] + w * v[k + 1, :dim]
     fh, fp = heading_pitch_rad(mission.destination.direction)
-    # The heading judged is the track's: the displacement over the 0.5 s before the pass (after
-    # it the vehicle brakes). The
-    # reported velocity's heading is given too; on PX4 SIH it is rotated by up to 8° from the
-    # track the positions draw (an estimator artefact), so it does not say where the vehicle went.
-    lo = int(np.searchsorted(t, t[k] - 0.5))
-    pass_m = a[k] + w[k] * ab[k]
-    h, pch = heading_pitch_rad(pass_m - p[lo, :dim])
     hv, pv = heading_pitch_rad(vel)
     moving = np.nonzero(np.linalg.norm(v[:, :2], axis=1) > 0.3)[0]
     out = {
         "mission": mission.name,
         "tlog": tlog,
         "samples": len(t),
-        "miss_m": round(float(d[k]), 3),
-        "heading_error_deg": round(math.degrees(wrap_angle_rad(h - fh)), 2),
-        "pitch_error_deg": round(math.degrees(pch - fp), 2) if dim == 3 else None,
+        "miss_m": round(arr.miss_m, 3),
+        "heading_error_deg": round(math.degrees(arr.heading_error_rad), 2),
+        "pitch_error_deg": round(math.degrees(arr.pitch_error_rad), 2) if dim == 3 else None,
+        "arrival_se_deg": round(arr.error_se_deg, 2) if math.isfinite(arr.error_se_rad) else None,
+        "fit_span_s": list(arr.fit_span_s),
         "velocity_heading_error_deg": round(math.degrees(wrap_angle_rad(hv - fh)), 2),
         "velocity_pitch_error_deg": round(math.degrees(pv - fp), 2) if dim == 3 else None,
         "min_clearance_m": round(float(clear[j]), 3) if per else None,
         "closest_obstacle": nearest,
         "closest_at_m": closest_at,
         "speed_at_destination_m_s": round(float(np.linalg.norm(vel)), 2),
-        "flight_time_s": round(float(t[k] - t[moving[0]]), 1) if len(moving) else None,
+        "flight_time_s": round(arr.pass_time_s - float(t[moving[0]]), 1) if len(moving) else None,
     }
     ok = out["miss_m"] <= MISS_M and abs(out["heading_error_deg"]) <= ANGLE_DEG
     ok = ok and (out["min_clearance_m"] is None or out["min_clearance_m"] > CLEARANCE_M)

@@ -272,6 +272,7 @@ class TrackingConfig:
     velocity_bias_tau_s / max_velocity_bias_m_s: the reported velocity minus the velocity of the
     track the reported positions draw (PX4 SIH: up to 10° of rotation), low-passed with this
     time constant (0: off) and bounded; the controller uses the corrected velocity.
+    velocity_bias_window_s: both velocities are means over windows of at least this.
     """
 
     setpoint_mode: str = "reference"
@@ -289,6 +290,7 @@ class TrackingConfig:
     min_handover_speed_fraction: float = 0.5
     runout_s: float = 1.0
     velocity_bias_tau_s: float = 1.0
+    velocity_bias_window_s: float = 0.4
     max_velocity_bias_m_s: float = 1.0
 
 
@@ -306,6 +308,11 @@ class MonitorConfig(MonitorLimits):
     margin. phase_distance_margin_m: the speed-up may run this far past its planned length,
     the GENEX phase this far past the destination. takeoff_max_drift_m: horizontal drift
     allowed while climbing; takeoff_max_overshoot_m: above the take-off altitude.
+    max_arrival_heading_error_deg: a flight whose track (the displacement over the
+    arrival_window_s before the pass) arrives further than this off the destination's heading
+    (or pitch, 3D) is not "complete" and exits 1 (core/arrival.py). arrival_max_se_deg: that
+    direction is a least-squares fit of the positions over the shortest span around the pass
+    whose standard error is within this (noisy telemetry takes a longer span).
     """
 
     tracking_confirm_s: float = 1.5
@@ -314,6 +321,9 @@ class MonitorConfig(MonitorLimits):
     phase_distance_margin_m: float = 2.0
     takeoff_max_drift_m: float = 2.0
     takeoff_max_overshoot_m: float = 1.5
+    max_arrival_heading_error_deg: float = 2.0
+    arrival_window_s: float = 0.5
+    arrival_max_se_deg: float = 0.35
 
 
 @dataclass(frozen=True)
@@ -424,12 +434,19 @@ _RULES: dict[str, tuple[Any, str]] = {
     "tracking.cross_track_ki_1_s3": (lambda v: v >= 0.0, _NONNEG),
     "tracking.cross_track_kd_1_s": (lambda v: v >= 0.0, _NONNEG),
     "tracking.min_handover_speed_fraction": (lambda v: 0.0 <= v <= 1.0, "a fraction in [0, 1]"),
+    "tracking.velocity_bias_window_s": (lambda v: 0.05 <= v <= 2.0, "a time between 0.05 and 2 s"),
     "monitor.min_clearance_m": (lambda v: v >= 0.0, _NONNEG),
     "monitor.tracking_confirm_s": (lambda v: v >= 0.0, _NONNEG),
     "monitor.min_predicted_clearance_m": (lambda v: math.isfinite(v), "a number"),
     "monitor.phase_time_factor": (lambda v: v >= 1.0, "a number >= 1"),
     "monitor.phase_time_margin_s": (lambda v: v >= 0.0, _NONNEG),
     "monitor.phase_distance_margin_m": (lambda v: v >= 0.0, _NONNEG),
+    "monitor.max_arrival_heading_error_deg": (
+        lambda v: 0.0 < v <= 180.0,
+        "an angle in (0, 180] degrees",
+    ),
+    "monitor.arrival_window_s": (lambda v: 0.1 <= v <= 5.0, "a time between 0.1 and 5 s"),
+    "monitor.arrival_max_se_deg": (lambda v: 0.0 < v <= 10.0, "an angle in (0, 10] degrees"),
 }
 
 

@@ -502,14 +502,15 @@ class FlightController:
         vs[0] += v[0]
         vs[1] += v[1]
         vs[2] += v[2]
-        while len(q) > 2 and t_s - q[1][0] >= 0.4:
+        window = tr.velocity_bias_window_s
+        while len(q) > 2 and t_s - q[1][0] >= window:
             old = q.popleft()[2]
             vs[0] -= old[0]
             vs[1] -= old[1]
             vs[2] -= old[2]
         t0, p0, _ = q[0]
         span = t_s - t0
-        if span < 0.4 or span > 1.0 or tr.velocity_bias_tau_s <= 0.0:
+        if span < window or span > window + 0.6 or tr.velocity_bias_tau_s <= 0.0:
             return
         # plain floats (this runs on every sample): the bias moves toward mean - track velocity
         n = len(q)
