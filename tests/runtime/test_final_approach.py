@@ -8,7 +8,7 @@ import numpy as np
 
 from genex_companion.mission import load_mission
 from genex_companion.runtime.config import CompanionConfig
-from genex_companion.runtime.flightplan import APPROACH_CONE_DEG, prepare_flight
+from genex_companion.runtime.flightplan import APPROACH_CONE_DEG, APPROACH_LENGTHS_M, prepare_flight
 
 CFG = CompanionConfig()
 
@@ -30,12 +30,15 @@ def test_a_planned_route_that_ends_in_a_curve_gets_a_straight_approach():
     # off the destination's direction (17 deg of turn in its last 3 m)
     # WHEN the flight is prepared
     m, plan = _plan("paper-3d-eight")
-    # THEN the route ends with an approach point on the destination's line, 5 m before it ...
+    # THEN the route ends with an approach point on the destination's line, one of the approach
+    # lengths before it (the longest that fits the route the planner found) ...
     a, dest = plan.waypoints[-2], plan.waypoints[-1]
     u = np.asarray(m.destination.direction)
     off = np.asarray(dest.position_m) - np.asarray(a.position_m)
+    length_m = float(np.linalg.norm(off))
     assert a.gate is None and np.allclose(a.direction, u)
-    assert math.isclose(float(np.linalg.norm(off)), 5.0) and np.allclose(off / 5.0, u)
+    assert any(math.isclose(length_m, x) for x in APPROACH_LENGTHS_M)
+    assert np.allclose(off / length_m, u)
     # ... entered within the cone from the gate before it
     chord = np.asarray(a.position_m) - np.asarray(plan.waypoints[-3].position_m)
     cos_in = float(chord @ u / np.linalg.norm(chord))
