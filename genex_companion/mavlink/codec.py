@@ -20,6 +20,8 @@ from __future__ import annotations
 
 import hashlib
 import hmac
+import operator
+import struct
 import time
 from collections import OrderedDict
 from collections.abc import Callable, Hashable
@@ -205,6 +207,7 @@ class MavCodec:
             self.mav.signing.timestamp = signing.local_timestamp()
             self.mav.signing.sign_outgoing = True
         self._unsigned_allowed_ids = unsigned_allowed_ids
+        self._msgid = 0  # the message being encoded (read by _frame)
 
     @property
     def system_id(self) -> int:
@@ -231,6 +234,9 @@ class MavCodec:
         byte stream. Rejections are added to `self.counters`.
         """
         if self.datagrams:
+            one = self._one_frame(data)
+            if one is not None:
+                return one
             return self._parse(bytearray(data), _Stream(), final=True)
         stream = self._streams.get(source)
         if stream is None:
@@ -241,6 +247,48 @@ class MavCodec:
             self._streams.move_to_end(source)
         buf = stream.pending + data if stream.pending else bytearray(data)
         return self._parse(buf, stream, final=False)
+
+    def _one_frame(self, data: bytes) -> list[MAVLinkMessage] | None:
+        """The common datagram, handled without the parser: exactly one well-formed MAVLink 2
+        frame of a known type, its CRC good. Judged and counted as `_parse` would (signature,
+        rx_ignored and the tlog for a type outside `accept`); None leaves anything else (junk,
+        a bad CRC, several frames, MAVLink 1) to `_parse`."""
+        n = len(data)
+        if n < 12 or data[0] != _V2:
+            return None
+        flags = data[2]
+        if flags & ~_IFLAG_SIGNED:
+            return None
+        sig = _SIG_LEN if flags else 0
+        if n != 12 + data[1] + sig:
+            return None
+        msgid = data[7] | (data[8] << 8) | (data[9] << 16)
+        extra = _CRC_EXTRA.get(msgid)
+        if extra is None:
+            return None
+        end = n - 2 - sig
+        crc = data[end] | (data[end + 1] << 8)
+        if _crc16(data[1:end] + extra) != crc:
+            return None
+        accept = self._accept_ids
+        msg = None
+        if accept is None or msgid in accept:
+            try:
+                msg = _unpack_plain(data, msgid, sig, crc) or self._unpacker.decode(bytearray(data))
+            except Exception:  # a payload pymavlink cannot unpack: the parser calls it junk
+                return None
+        refused, verified = self._judge(data, msgid)
+        if refused is not None:
+            setattr(self.counters, refused, getattr(self.counters, refused) + 1)
+            return []
+        if msg is None:
+            self.counters.rx_ignored += 1
+            if self.on_ignored is not None:
+                self.on_ignored(bytes(data))
+            return []
+        msg._signed = verified
+        self.counters.rx_messages += 1
+        return [msg]
 
     def forget(self, source: Hashable) -> None:
         """Drop a source's partial frame (a TCP client that went away)."""
@@ -375,16 +423,84 @@ class MavCodec:
             self.mav.signing.timestamp = max(
                 self.mav.signing.timestamp, self.signing.local_timestamp()
             )
-        buf = msg.pack(self.mav)
+        if self.signing is None:
+            # pymavlink packs the payload (its field order, arrays, strings); the frame around
+            # it is built here without pymavlink's per-frame header and checksum objects
+            self._msgid = msg._header.msgId  # (not msg.id: STATUSTEXT has a field "id")
+            msg._pack = self._frame  # an instance attribute: msg.pack() calls it
+            buf = msg.pack(self.mav)
+        else:
+            buf = msg.pack(self.mav)
         self.mav.seq = (self.mav.seq + 1) % 256
         self.counters.tx_messages += 1
         return buf
+
+    def _frame(self, mav, crc_extra: int, payload: bytes, force_mavlink1: bool = False) -> bytes:
+        """An unsigned MAVLink 2 frame around `payload`, byte for byte as pymavlink's
+        MAVLink_message._pack builds it (trailing zeros cut, at least one payload byte)."""
+        if force_mavlink1:
+            raise ValueError("MavCodec encodes MAVLink 2 only")
+        body = payload.rstrip(b"\0") or payload[:1]
+        msgid = self._msgid
+        frame = _HEADER_V2.pack(
+            _V2, len(body), 0, 0, mav.seq, mav.srcSystem, mav.srcComponent,
+            msgid & 0xFFFF, msgid >> 16,
+        ) + body  # fmt: skip
+        crc = _crc16(frame[1:] + bytes((crc_extra,)))
+        return frame + bytes((crc & 0xFF, crc >> 8))
 
     def __getattr__(self, name: str) -> Callable[..., MAVLinkMessage]:
         """`codec.heartbeat_encode(...)` etc.: the dialect's message constructors."""
         if name.endswith("_encode"):
             return getattr(self.mav, name)
         raise AttributeError(name)
+
+
+# Each known type's CRC_EXTRA as the byte appended to the checksummed bytes.
+_CRC_EXTRA = {i: bytes((cls.crc_extra,)) for i, cls in mavlink2.mavlink_map.items()}
+# magic, length, incompat and compat flags, sequence, system, component, message id (24 bit)
+_HEADER_V2 = struct.Struct("<BBBBBBBHB")
+_PLAIN: dict[int, tuple] = {}  # filled below, once the helpers exist
+
+
+def _plain_types() -> dict[int, tuple]:
+    """Types whose fields are all single numbers (no arrays, no strings): (class, payload size,
+    the wire-to-field order), for `_unpack_plain`."""
+    out = {}
+    for i, cls in mavlink2.mavlink_map.items():
+        if all(n == 1 for n in cls.lengths) and "char" not in cls.fieldtypes:
+            out[i] = (cls, cls.unpacker.size, operator.itemgetter(*cls.orders))
+    return out
+
+
+def _unpack_plain(frame: bytes, msgid: int, sig: int, crc: int) -> MAVLinkMessage | None:
+    """The message in `frame` (one whole checked MAVLink 2 frame) as pymavlink's decode builds
+    it, for a type of numbers only; None for other types (pymavlink decodes those)."""
+    plain = _PLAIN.get(msgid)
+    if plain is None:
+        return None
+    cls, size, order = plain
+    payload = frame[10 : 10 + frame[1]]
+    if len(payload) < size:  # MAVLink 2 cuts trailing zeros
+        payload += bytes(size - len(payload))
+    fields = order(cls.unpacker.unpack(payload))
+    msg = cls(*fields) if len(cls.orders) > 1 else cls(fields)
+    buf = bytearray(frame)
+    msg._msgbuf = buf
+    msg._payload = buf[6 : len(buf) - 2 - sig]  # (sic: from index 6, as pymavlink sets it)
+    msg._crc = crc
+    msg._header = mavlink2.MAVLink_header(
+        msgid, frame[2], frame[3], frame[1], frame[4], frame[5], frame[6]
+    )
+    return msg
+
+
+def _crc16_python(buf: bytes) -> int:
+    return mavlink2.x25crc(buf).crc
+
+
+# MAVLink's X.25 checksum (CRC-16/MCRF4XX) of a bytes object: in C when pymavlink has fastcrc.
+_crc16 = mavlink2.mcrf4xx or _crc16_python
 
 
 def _crc_ok(frame: bytearray, msgid: int) -> bool:
@@ -452,3 +568,6 @@ class RejectReport:
         self._last = now
         self._next_s = now_s + self.period_s
         return delta
+
+
+_PLAIN.update(_plain_types())

@@ -36,7 +36,9 @@ OnData = Callable[[bytes, object], None]
 OnLost = Callable[[str], None]
 
 _KINDS = ("udpin", "udpout", "tcp", "tcpin", "serial")
-_MAX_BUFFERED_BYTES = 1 << 20  # per socket link, beyond which send() drops (counted)
+_MAX_BUFFERED_BYTES = 1 << 20  # per stream link, beyond which send() drops (counted)
+_MAX_DATAGRAM_BYTES = 65536  # a UDP datagram never exceeds this
+_MAX_DATAGRAMS_PER_WAKE = 64  # UDP: read at most this many per reader callback
 # A bound udpin peer silent this long may be replaced (the daemon's default link timeout).
 PEER_TIMEOUT_S = 3.0
 
@@ -177,7 +179,13 @@ class Link:
                 self._close()
 
 
-class _Udp(asyncio.DatagramProtocol):
+class _Udp:
+    """A UDP socket watched by the event loop's reader callback, which drains it: every
+    datagram already queued is handled in one wake-up (asyncio's datagram transport reads one
+    per loop pass, each pass a trip through the selector). A send goes straight to the
+    non-blocking socket: a full socket buffer drops the datagram (counted) instead of queueing
+    it, since a stale setpoint is worse than a lost one, as on the TCP links."""
+
     def __init__(
         self,
         link: Link,
@@ -192,11 +200,31 @@ class _Udp(asyncio.DatagramProtocol):
         self.allow = allow
         self.peer_timeout_s = peer_timeout_s
         self.peer_heard_s = float("-inf")
-        self.transport: asyncio.DatagramTransport | None = None
-        self._clock = asyncio.get_running_loop().time
+        self.sock: socket.socket | None = None
+        self._loop = asyncio.get_running_loop()
+        self._clock = self._loop.time
 
-    def connection_made(self, transport: asyncio.BaseTransport) -> None:
-        self.transport = transport  # type: ignore[assignment]
+    def attach(self, sock: socket.socket) -> None:
+        sock.setblocking(False)
+        self.sock = sock
+        self._loop.add_reader(sock.fileno(), self._readable)
+
+    def _readable(self) -> None:
+        sock = self.sock
+        # Bounded: a flood cannot keep the loop (and the tick) from running; the rest is read
+        # on the next pass (the socket stays readable).
+        for _ in range(_MAX_DATAGRAMS_PER_WAKE):
+            if sock is None or self.link.closed:
+                return
+            try:
+                data, addr = sock.recvfrom(_MAX_DATAGRAM_BYTES)
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError as exc:
+                self.error_received(exc)
+                return
+            self.datagram_received(data, addr)
+            sock = self.sock
 
     def _peer_alive(self) -> bool:
         return self._clock() - self.peer_heard_s < self.peer_timeout_s
@@ -232,14 +260,38 @@ class _Udp(asyncio.DatagramProtocol):
         self.link.stats.tx_dropped += 1
 
     def send(self, data: bytes) -> bool:
-        if self.transport is None or self.peer is None or self.transport.is_closing():
+        if self.sock is None or self.peer is None or self.link.closed:
             return False
-        # asyncio queues datagrams without bound when the socket buffer is full: drop instead
-        # (a stale setpoint is worse than a lost one), as the TCP links do.
-        if self.transport.get_write_buffer_size() > _MAX_BUFFERED_BYTES:
-            return False
-        self.transport.sendto(data, self.peer)
+        try:
+            self.sock.sendto(data, self.peer)
+        except (BlockingIOError, InterruptedError):
+            return False  # the socket buffer is full: dropped, never queued
+        except OSError as exc:
+            self.error_received(exc)
         return True
+
+    def close(self) -> None:
+        sock, self.sock = self.sock, None
+        if sock is not None:
+            with contextlib.suppress(Exception):
+                self._loop.remove_reader(sock.fileno())
+            sock.close()
+
+
+async def _udp_socket(host: str, port: int) -> socket.socket:
+    """A UDP socket bound to (host, port), as create_datagram_endpoint(local_addr=) binds."""
+    loop = asyncio.get_running_loop()
+    infos = await loop.getaddrinfo(host, port, type=socket.SOCK_DGRAM)
+    error: OSError | None = None
+    for family, kind, proto, _, addr in infos:
+        sock = socket.socket(family, kind, proto)
+        try:
+            sock.bind(addr)
+            return sock
+        except OSError as exc:
+            sock.close()
+            error = exc
+    raise error or OSError(f"cannot bind UDP {host}:{port}")
 
 
 async def _open_udp(
@@ -253,25 +305,21 @@ async def _open_udp(
     link = Link(ep)
     if ep.kind == "udpin":
         proto = _Udp(link, on_data, None, allow, peer_timeout_s)
-        transport, _ = await loop.create_datagram_endpoint(
-            lambda: proto, local_addr=(ep.host, ep.port)
-        )
+        sock = await _udp_socket(ep.host, ep.port)
     else:
         # Resolved once, so replies can be matched against the address we send to.
         infos = await loop.getaddrinfo(
             ep.host, ep.port, family=socket.AF_INET, type=socket.SOCK_DGRAM
         )
         proto = _Udp(link, on_data, infos[0][4][:2], None, peer_timeout_s)
-        local = (
-            "0.0.0.0" if ep.host not in ("127.0.0.1", "localhost") else "127.0.0.1",
-            local_port or 0,
-        )
-        transport, _ = await loop.create_datagram_endpoint(lambda: proto, local_addr=local)
+        local = "0.0.0.0" if ep.host not in ("127.0.0.1", "localhost") else "127.0.0.1"
+        sock = await _udp_socket(local, local_port or 0)
+    proto.attach(sock)
     link._send = proto.send
-    link._close = transport.close
+    link._close = proto.close
     link._bind = proto.bind
     link._peer = lambda: proto.peer
-    link.local_port = transport.get_extra_info("sockname")[1]
+    link.local_port = sock.getsockname()[1]
     return link
 
 

@@ -265,17 +265,16 @@ class Daemon:
         now = self.clock()
         cpu0 = time.thread_time()
         core = self.core
-        msgs = self.codec.decode(data, source)
-        if (rejected := self._rejects.due(now, self.codec.counters)) is not None:
-            self.log.warning("link_input_rejected", **rejected)
-        for msg in msgs:
+        for msg in self.codec.decode(data, source):
             if self.tlog is not None:
                 self.tlog.write(msg.get_msgbuf())
             outputs = core.handle(msg, now)
-            if self.link is not None and msg.get_type() == "HEARTBEAT" and core.is_target(msg):
+            kind = msg.get_type()
+            if kind == "LOCAL_POSITION_NED":
+                if self._sched is not None:
+                    self._phase.arrival(now, self._sched)
+            elif kind == "HEARTBEAT" and self.link is not None and core.is_target(msg):
                 self.link.bind_peer(source)  # udpin: answer the autopilot only
-            if msg.get_type() == "LOCAL_POSITION_NED" and self._sched is not None:
-                self._phase.arrival(now, self._sched)
             self._apply(outputs)
             if core.sup.engaged and any(isinstance(o, Send) and o.setpoint for o in outputs):
                 self.latency_s.add(self.clock() - now)
@@ -348,6 +347,9 @@ class Daemon:
                 self.period_err_s.add(abs(start - self._prev_start - sched.period_s))
         cpu0 = time.thread_time()
         self._apply(self.core.tick(start))
+        # junk and refused frames, at most one line per 5 s (checked here, not per datagram)
+        if (rejected := self._rejects.due(start, self.codec.counters)) is not None:
+            self.log.warning("link_input_rejected", **rejected)
         if measure:
             self.tick_cpu_s.add(time.thread_time() - cpu0)
         self.notifier.watchdog(start)
