@@ -13,6 +13,14 @@ the vehicle (arming to complete) and reports in its --summary:
   commanding (receive, compute, send, heartbeat, logs, the wait before each deadline).
 Targets: p99 jitter < 1 ms, p99 latency < 2 ms and < 2 % of a core at 50 Hz.
 
+`--breakdown`: the daemon runs under bench/daemon_breakdown.py, which sums the thread CPU of
+each part of the per-tick path (event loop passes, the selector's wake-up, the socket reader,
+decode, the core, the controller, encode, send, the tick) while commanding, and prints it.
+
+`--floor`: what waking up costs a Python process on this machine, before any MAVLink: a child
+process sends datagrams at the PX4-flavored vehicle's rate (~155/s) to (a) a bare blocking
+recvfrom loop and (b) the daemon's event loop (its UDP link and a timerfd tick doing nothing).
+
 `--step`: instead, the per-tick cost of FlightController.step alone (the logic the daemon runs
 for each LOCAL_POSITION_NED and the campaign for each of its 50 Hz ticks), in memory against
 the built-in vehicle's PX4 model (tools/track_compare.fly, reference setpoints, take-off to
@@ -46,7 +54,12 @@ from tools.loopback import (
 
 
 def run_once(
-    rate_hz: float, autopilot: str, workdir: Path, config: str | None = None, prefix: str = ""
+    rate_hz: float,
+    autopilot: str,
+    workdir: Path,
+    config: str | None = None,
+    prefix: str = "",
+    breakdown: Path | None = None,
 ) -> dict:
     import socket
 
@@ -59,29 +72,110 @@ def run_once(
             "sitl", sitl_args(autopilot, port), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
         )
         time.sleep(0.3)
+        args = daemon_args(
+            mission,
+            daemon_url(autopilot, port),
+            extra=[
+                "--rate-hz",
+                str(rate_hz),
+                "--summary",
+                str(summary),
+                "--log-format",
+                "json",
+                *(["--config", config] if config else []),
+            ],
+        )
+        if breakdown is not None:  # python -m genex_companion run ... under the accumulators
+            wrapper = str(Path(__file__).with_name("daemon_breakdown.py"))
+            args = [args[0], wrapper, str(breakdown), *args[3:]]
         d = procs.start(
-            "daemon",
-            prefix.split()
-            + daemon_args(
-                mission,
-                daemon_url(autopilot, port),
-                extra=[
-                    "--rate-hz",
-                    str(rate_hz),
-                    "--summary",
-                    str(summary),
-                    "--log-format",
-                    "json",
-                    *(["--config", config] if config else []),
-                ],
-            ),
-            stdout=subprocess.DEVNULL,
-            stderr=subprocess.DEVNULL,
+            "daemon", prefix.split() + args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
         )
         code = d.wait(180)
     s = json.loads(summary.read_text())
     s["exit"] = code
     return s
+
+
+def _floor_sender(port: int, rate_hz: float, seconds: float) -> None:
+    """Send `rate_hz` 60-byte datagrams per second to loopback `port` for `seconds`."""
+    import socket
+
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    t0 = time.monotonic()
+    for k in range(int(rate_hz * seconds)):
+        delay = t0 + k / rate_hz - time.monotonic()
+        if delay > 0:
+            time.sleep(delay)
+        s.sendto(b"x" * 60, ("127.0.0.1", port))
+    s.close()
+
+
+def bench_floor(rate_hz: float = 155.0, tick_hz: float = 50.0, seconds: float = 10.0) -> dict:
+    """What waking up costs a Python process here, before any MAVLink: a child sends datagrams
+    at the rate the PX4-flavored vehicle sends the daemon (~155/s); the receiver is (a) a bare
+    blocking recvfrom loop, (b) the daemon's event loop: the transport's UDP link and a
+    timerfd tick at tick_hz that do nothing. Process CPU per datagram and % of a core."""
+    import asyncio
+    import multiprocessing
+    import socket
+
+    from genex_companion.mavlink.transport import open_link
+    from genex_companion.runtime.daemon import _TimerFd
+    from tools.loopback import free_port
+
+    out = {}
+    ctx = multiprocessing.get_context("fork")
+    # (a) bare
+    port = free_port()
+    rx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    rx.bind(("127.0.0.1", port))
+    rx.settimeout(0.5)
+    child = ctx.Process(target=_floor_sender, args=(port, rate_hz, seconds))
+    child.start()
+    n, cpu0, wall0 = 0, time.process_time(), time.monotonic()
+    while True:
+        try:
+            rx.recvfrom(65536)
+        except TimeoutError:
+            break
+        n += 1
+    cpu, wall = time.process_time() - cpu0, time.monotonic() - wall0 - 0.5
+    child.join()
+    rx.close()
+    out["bare"] = {"datagrams": n, "us_per_datagram": round(cpu / max(n, 1) * 1e6, 1),
+                   "percent": round(100 * cpu / wall, 2)}  # fmt: skip
+
+    # (b) the daemon's loop: its UDP link and a timerfd tick, no work
+    async def loop_floor() -> dict:
+        loop = asyncio.get_running_loop()
+        got = [0]
+        link = await open_link("udpin:127.0.0.1:0", lambda d, s: got.__setitem__(0, got[0] + 1))
+        timer = _TimerFd(loop)
+        period = 1.0 / tick_hz
+        ticks = [0, time.monotonic() + period]
+
+        def fired(t: _TimerFd) -> None:
+            ticks[0] += 1
+            ticks[1] += period
+            t.arm(ticks[1])
+
+        child = ctx.Process(target=_floor_sender, args=(link.local_port, rate_hz, seconds))
+        child.start()
+        timer.start(ticks[1], fired)
+        cpu0, wall0 = time.process_time(), time.monotonic()
+        await asyncio.sleep(seconds)
+        cpu, wall = time.process_time() - cpu0, time.monotonic() - wall0
+        timer.close()
+        link.close()
+        child.join()
+        wakes = got[0] + ticks[0]
+        return {"datagrams": got[0], "ticks": ticks[0],
+                "us_per_wakeup": round(cpu / max(wakes, 1) * 1e6, 1),
+                "percent": round(100 * cpu / wall, 2)}  # fmt: skip
+
+    out["event_loop"] = asyncio.run(loop_floor())
+    return out
 
 
 STEP_MISSIONS = ("paper-2d-two.yaml", "paper-2d-five.yaml", "paper-3d-eight.yaml")
@@ -137,12 +231,38 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--step", action="store_true", help="only FlightController.step's cost per tick"
     )
+    ap.add_argument(
+        "--breakdown",
+        action="store_true",
+        help="run the daemon under bench/daemon_breakdown.py: thread CPU per part of the "
+        "per-tick path (event loop, receive, codec, core, send, tick) while commanding",
+    )
+    ap.add_argument(
+        "--floor",
+        action="store_true",
+        help="only the cost of waking up for the vehicle's datagram rate (no MAVLink)",
+    )
     args = ap.parse_args(argv)
     print(
         f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
         f"Python {platform.python_version()}, {platform.system()} {platform.release()}, "
         f"load average {os.getloadavg()[0]:.2f}"
     )
+    if args.floor:
+        f = bench_floor()
+        b, e = f["bare"], f["event_loop"]
+        print(
+            f"floor, bare recvfrom loop: {b['datagrams']} datagrams, {b['us_per_datagram']} us "
+            f"of process CPU each, {b['percent']} % of a core"
+        )
+        print(
+            f"floor, the daemon's event loop (UDP link + timerfd tick, no work): "
+            f"{e['datagrams']} datagrams + {e['ticks']} ticks, {e['us_per_wakeup']} us each, "
+            f"{e['percent']} % of a core"
+        )
+        if args.json:
+            Path(args.json).write_text(json.dumps(f, indent=2) + "\n")
+        return 0
     if args.step:
         rows = bench_step()
         for r in rows:
@@ -157,7 +277,10 @@ def main(argv: list[str] | None = None) -> int:
     status = 0
     with tempfile.TemporaryDirectory() as tmp:
         for rate in args.rates:
-            s = run_once(rate, args.autopilot, Path(tmp), args.config, args.prefix)
+            parts = Path(tmp) / f"breakdown-{int(rate)}.json" if args.breakdown else None
+            s = run_once(rate, args.autopilot, Path(tmp), args.config, args.prefix, parts)
+            if parts is not None and parts.exists():
+                s["breakdown"] = json.loads(parts.read_text())
             results.append({"rate_hz": rate, **s})
             pe, la, lat = s["tick_period_error_ms"], s["tick_lateness_ms"], s["latency_ms"]
             wake = s["tick_wake_late_ms"]
@@ -182,6 +305,19 @@ def main(argv: list[str] | None = None) -> int:
                 f"whole process while commanding {s['engaged_cpu_per_tick_us']} us/tick "
                 f"({s['engaged_cpu_percent']} % of a core)"
             )
+            if "breakdown" in s:
+                b = s["breakdown"]
+                print(
+                    f"  breakdown (thread CPU, take-off to braking, {b['window_s']} s; "
+                    f"process {b['process_cpu_us_per_tick']} us/tick, "
+                    f"{b['process_cpu_percent']} % with the accumulators):"
+                )
+                for name, r in b["rows"].items():
+                    print(
+                        f"    {'  ' * r['depth']}{name:{58 - 2 * r['depth']}s} "
+                        f"{r['per_s']:7.1f}/s {r['us_per_call']:7.1f} us/call "
+                        f"{r['us_per_tick']:7.1f} us/tick"
+                    )
             if rate == 50.0 and (pe.get("p99", 99) >= 1.0 or lat.get("p99", 99) >= 2.0):
                 status = 1
     if args.json:

@@ -90,6 +90,7 @@ class Daemon:
         self._crash: BaseException | None = None
         self._sched: TickSchedule | None = None
         self.timer_kind = "sleep"  # what the tick waits on: timerfd or sleep
+        self._timer: _TimerFd | None = None  # the running timerfd, if the tick waits on one
         self._phase: PhaseLock | None = None
         # timing, sampled while the vehicle is commanded (what the targets are about)
         self._cpu0 = time.process_time()
@@ -256,6 +257,11 @@ class Daemon:
 
     def _on_data(self, data: bytes, source: object) -> None:
         try:
+            timer = self._timer
+            if timer is not None and self.clock() >= self._sched.deadline_s:
+                # The deadline passed while this datagram waited: the tick first (its timerfd
+                # callback may come after this one in the same loop pass).
+                self._timer_fired(timer)
             self._receive(data, source)
         except Exception as exc:
             self._crash = self._crash or exc
@@ -305,10 +311,12 @@ class Daemon:
             # The tick runs in the timerfd's reader callback, the moment epoll returns for the
             # kernel's hrtimer: no millisecond rounding, no extra loop pass to wake a task.
             self.timer_kind = "timerfd"
+            self._timer = timer
             try:
                 timer.start(self._sched.deadline_s, self._timer_fired)
                 await self._done.wait()
             finally:
+                self._timer = None
                 timer.close()
             return
         while not self._done.is_set():
