@@ -38,12 +38,13 @@ engage:
 
 tick:
   rate_hz: 50.0              # the guidance tick (sustainable at 200 Hz)
-  timer: sleep               # the two sleeps below; timerfd (Linux): a timerfd wakes the loop
-                             # at each deadline on the kernel's hrtimer (docs/benchmarks.md)
-  precise_sleep_s: 0.002     # asyncio timers are 1 ms granular: its sleep ends this early and
-                             # one high-resolution OS sleep covers the rest (never a spin)
-  max_sleep_s: 1.0           # the asyncio part of the wait in pieces of at most this (each
-                             # piece is a wake-up, i.e. CPU; 1.0 = one per tick)
+  timer: timerfd             # Linux: a timerfd wakes the loop at each deadline on the kernel's
+                             # hrtimer, one wake-up per tick (elsewhere: sleep); sleep: the two
+                             # sleeps below (docs/benchmarks.md)
+  precise_sleep_s: 0.002     # sleep: asyncio timers are 1 ms granular: its sleep ends this early
+                             # and one high-resolution OS sleep covers the rest (never a spin)
+  max_sleep_s: 1.0           # sleep: the asyncio part of the wait in pieces of at most this
+                             # (each piece is a wake-up, i.e. CPU; 1.0 = one per tick)
   status_period_s: 1.0       # periodic status log line
 
 telemetry:

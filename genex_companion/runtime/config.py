@@ -89,10 +89,10 @@ class EngageConfig:
 
 @dataclass(frozen=True)
 class TickConfig:
-    """rate_hz: the fixed guidance tick (50 default, 200 sustainable). timer: sleep (default,
-    portable: the two sleeps below) or timerfd (Linux: a timerfd armed for each deadline wakes
-    the event loop on the kernel's high-resolution timer and the tick runs in that callback;
-    falls back to sleep where there is none; docs/benchmarks.md#daemon compares them).
+    """rate_hz: the fixed guidance tick (50 default, 200 sustainable). timer: timerfd (default;
+    Linux: a timerfd armed for each deadline wakes the event loop on the kernel's
+    high-resolution timer and the tick runs in that callback; falls back to sleep where there
+    is none) or sleep (portable: the two sleeps below); docs/benchmarks.md#daemon compares them.
     precise_sleep_s (sleep): asyncio timers have 1 ms granularity, so the tick's asyncio sleep
     ends this much before the deadline and one high-resolution OS sleep covers the rest (no
     busy-wait); 0 disables. max_sleep_s (sleep): the asyncio part of the wait is cut into
@@ -100,7 +100,7 @@ class TickConfig:
     status_period_s: periodic status log."""
 
     rate_hz: float = 50.0
-    timer: str = "sleep"
+    timer: str = "timerfd"
     precise_sleep_s: float = 0.002
     max_sleep_s: float = 1.0
     status_period_s: float = 1.0

@@ -3,10 +3,10 @@
     link task    opens the URL, reopens it after a loss (stream links) every reconnect_period_s;
                  every decoded message goes to Companion.handle the moment it arrives
     tick task    Companion.tick on absolute deadlines (clock.TickSchedule, phase-locked half a
-                 period away from the telemetry); it sleeps, never spins: an asyncio timer to
-                 within tick.precise_sleep_s of the deadline, then one OS sleep (tick.timer:
-                 sleep); or, on Linux, a timerfd armed for the deadline wakes the event loop's
-                 epoll on the kernel's high-resolution timer (tick.timer: timerfd)
+                 period away from the telemetry); it sleeps, never spins: on Linux a timerfd
+                 armed for the deadline wakes the event loop's epoll on the kernel's
+                 high-resolution timer (tick.timer: timerfd, the default); elsewhere an asyncio
+                 timer to within tick.precise_sleep_s of the deadline, then one OS sleep
     planning     a forked worker process per StartPlanning job, killed on CancelPlanning or at
                  the end: a planner that never returns cannot keep the process alive
 

@@ -9,6 +9,8 @@ import time
 
 import pytest
 
+from genex_companion.mavlink.codec import MavCodec
+from genex_companion.runtime.clock import PhaseLock, TickSchedule
 from genex_companion.runtime.config import ConfigError, load_config
 from genex_companion.runtime.daemon import Daemon, _TimerFd
 from tests.runtime.pair import companion_config, low_mission
@@ -118,3 +120,36 @@ def test_an_exception_in_the_tick_ends_the_run_whichever_timer_drives_it(timer):
         assert len(calls) == 5
 
     asyncio.run(scenario())
+
+
+@linux
+def test_a_datagram_that_waited_past_the_deadline_lets_the_tick_run_first():
+    async def scenario():
+        # GIVEN a daemon on the timerfd whose tick deadline has just passed (its timer callback
+        # not run yet: the loop is busy with the datagram that arrived at the same time)
+        cfg = companion_config(tick=dict(timer="timerfd"))
+        d = Daemon(low_mission(), cfg)
+        order: list[str] = []
+        tick, handle = d.core.tick, d.core.handle
+        d.core.tick = lambda now_s: (order.append("tick"), tick(now_s))[1]
+        d.core.handle = lambda msg, now_s: (order.append(msg.get_type()), handle(msg, now_s))[1]
+        period = cfg.tick.period_s
+        d._sched = TickSchedule(period, time.monotonic() - 0.002)
+        d._phase = PhaseLock(period)
+        d._prev_start = None
+        d._timer = _TimerFd(asyncio.get_running_loop())
+        late = d._sched.deadline_s
+        vehicle = MavCodec(1, 1)
+        hb = vehicle.encode(vehicle.heartbeat_encode(2, 12, 0, 0, 4))
+        try:
+            # WHEN the datagram is handled
+            d._on_data(hb, ("127.0.0.1", 14580))
+        finally:
+            d._timer.close()
+        return order, late, d._sched.deadline_s, d._crash
+
+    order, late, next_deadline, crash = asyncio.run(scenario())
+    # THEN the overdue tick ran before the message was handled, and the schedule moved on
+    assert crash is None
+    assert order == ["tick", "HEARTBEAT"]
+    assert next_deadline > late
