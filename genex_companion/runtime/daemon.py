@@ -91,6 +91,7 @@ class Daemon:
         self._sched: TickSchedule | None = None
         self.timer_kind = "sleep"  # what the tick waits on: timerfd or sleep
         self._timer: _TimerFd | None = None  # the running timerfd, if the tick waits on one
+        self._timer_next_s = 0.0  # the timerfd's next expiry (monotonic s)
         self._phase: PhaseLock | None = None
         # timing, sampled while the vehicle is commanded (what the targets are about)
         self._cpu0 = time.process_time()
@@ -312,8 +313,9 @@ class Daemon:
             # kernel's hrtimer: no millisecond rounding, no extra loop pass to wake a task.
             self.timer_kind = "timerfd"
             self._timer = timer
+            self._timer_next_s = self._sched.deadline_s
             try:
-                timer.start(self._sched.deadline_s, self._timer_fired)
+                timer.start(self._sched.deadline_s, self._timer_fired, self._sched.period_s)
                 await self._done.wait()
             finally:
                 self._timer = None
@@ -330,16 +332,25 @@ class Daemon:
         try:
             if self._done.is_set():
                 return
-            deadline = self._sched.deadline_s
+            sched = self._sched
+            deadline = sched.deadline_s
             now = self.clock()
             if now < deadline:  # not ours yet (an expiry of a deadline moved by the phase lock)
-                timer.arm(deadline)
+                timer.arm(deadline, sched.period_s)
+                self._timer_next_s = deadline
                 return
             if self.core.sup.engaged:
                 self.wake_late_s.add(now - deadline)
             self._tick(deadline)
             if not self._done.is_set():
-                timer.arm(self._sched.deadline_s)
+                # The timer is periodic: re-armed only when the next deadline is not its next
+                # expiry (a phase-lock slew, skipped deadlines), not once per tick.
+                expected = self._timer_next_s + sched.period_s
+                nxt = sched.deadline_s
+                if abs(nxt - expected) > 1e-6:
+                    timer.arm(nxt, sched.period_s)
+                    expected = nxt
+                self._timer_next_s = expected
         except Exception as exc:  # a bug ends the run like one in a task would
             self._crash = self._crash or exc
             self._done.set()
@@ -448,24 +459,32 @@ class _TimerFd:
         self._spec = _Itimerspec()
         self._on_fire: Callable[[_TimerFd], None] | None = None
 
-    def arm(self, deadline_s: float) -> None:
-        """(Re)arm the one-shot timer for the absolute monotonic time deadline_s [s] (a
-        deadline already past fires at once)."""
+    def arm(self, deadline_s: float, period_s: float = 0.0) -> None:
+        """(Re)arm the timer for the absolute monotonic time deadline_s [s] (a deadline already
+        past fires at once), then every period_s [s] after it (0: once)."""
         if self._libc is None:
-            os.timerfd_settime(self._fd, flags=TFD_TIMER_ABSTIME, initial=deadline_s + 1e-9)
+            os.timerfd_settime(
+                self._fd, flags=TFD_TIMER_ABSTIME, initial=deadline_s + 1e-9, interval=period_s
+            )
             return
         ns = int(deadline_s * 1e9) + 1  # never before the float deadline
         self._spec.it_value.tv_sec, self._spec.it_value.tv_nsec = divmod(ns, 1_000_000_000)
+        self._spec.it_interval.tv_sec, self._spec.it_interval.tv_nsec = divmod(
+            round(period_s * 1e9), 1_000_000_000
+        )
         if self._libc.timerfd_settime(self._fd, TFD_TIMER_ABSTIME, ctypes.byref(self._spec), None):
             err = ctypes.get_errno()
             raise OSError(err, f"timerfd_settime: {os.strerror(err)}")
 
-    def start(self, deadline_s: float, on_fire: Callable[[_TimerFd], None]) -> None:
+    def start(
+        self, deadline_s: float, on_fire: Callable[[_TimerFd], None], period_s: float = 0.0
+    ) -> None:
         """Call on_fire(self) from the loop once the monotonic time deadline_s [s] is reached
-        (at once when it has passed); on_fire re-arms with `arm` for the next deadline."""
+        (at once when it has passed), then every period_s [s] (0: once); on_fire may re-arm
+        with `arm` for another deadline."""
         self._on_fire = on_fire
         self._loop.add_reader(self._fd, self._fired)
-        self.arm(deadline_s)
+        self.arm(deadline_s, period_s)
 
     def _fired(self) -> None:
         try:

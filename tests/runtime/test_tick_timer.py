@@ -52,6 +52,36 @@ def test_timerfd_wakes_the_loop_at_each_deadline_not_before():
 
 
 @linux
+def test_a_periodic_timerfd_fires_every_period_without_being_rearmed():
+    # GIVEN a timerfd started for a deadline 2 ms ahead with a 3 ms period
+    async def main() -> list[float]:
+        loop = asyncio.get_running_loop()
+        timer = _TimerFd(loop)
+        done = loop.create_future()
+        first = time.monotonic() + 0.002
+        fired_at: list[float] = []
+
+        def fired(t: _TimerFd) -> None:
+            fired_at.append(time.monotonic())
+            if len(fired_at) == 5:
+                done.set_result(None)
+
+        # WHEN the callback never re-arms it
+        timer.start(first, fired, 0.003)
+        try:
+            await asyncio.wait_for(done, 5.0)
+        finally:
+            timer.close()
+        return [t - (first + 0.003 * k) for k, t in enumerate(fired_at)]
+
+    late = asyncio.run(main())
+    # THEN it fired five times, each on or after its deadline first + k * period (a slow
+    # callback may make a later one coalesce, never come early)
+    assert len(late) == 5
+    assert min(late) >= 0.0
+
+
+@linux
 def test_closing_the_timerfd_releases_its_descriptor():
     async def main() -> int:
         timer = _TimerFd(asyncio.get_running_loop())
