@@ -9,6 +9,8 @@ import time
 
 import pytest
 
+from genex_companion.mavlink.codec import MavCodec
+from genex_companion.runtime.clock import PhaseLock, TickSchedule
 from genex_companion.runtime.config import ConfigError, load_config
 from genex_companion.runtime.daemon import Daemon, _TimerFd
 from tests.runtime.pair import companion_config, low_mission
@@ -47,6 +49,36 @@ def test_timerfd_wakes_the_loop_at_each_deadline_not_before():
     # THEN every deadline fired once and none before its time (the kernel timer, not a rounded
     # epoll timeout ahead of it); the past one fired at once
     assert len(early) == 6 and max(early) <= 0.0
+
+
+@linux
+def test_a_periodic_timerfd_fires_every_period_without_being_rearmed():
+    # GIVEN a timerfd started for a deadline 2 ms ahead with a 3 ms period
+    async def main() -> list[float]:
+        loop = asyncio.get_running_loop()
+        timer = _TimerFd(loop)
+        done = loop.create_future()
+        first = time.monotonic() + 0.002
+        fired_at: list[float] = []
+
+        def fired(t: _TimerFd) -> None:
+            fired_at.append(time.monotonic())
+            if len(fired_at) == 5:
+                done.set_result(None)
+
+        # WHEN the callback never re-arms it
+        timer.start(first, fired, 0.003)
+        try:
+            await asyncio.wait_for(done, 5.0)
+        finally:
+            timer.close()
+        return [t - (first + 0.003 * k) for k, t in enumerate(fired_at)]
+
+    late = asyncio.run(main())
+    # THEN it fired five times, each on or after its deadline first + k * period (a slow
+    # callback may make a later one coalesce, never come early)
+    assert len(late) == 5
+    assert min(late) >= 0.0
 
 
 @linux
@@ -118,3 +150,36 @@ def test_an_exception_in_the_tick_ends_the_run_whichever_timer_drives_it(timer):
         assert len(calls) == 5
 
     asyncio.run(scenario())
+
+
+@linux
+def test_a_datagram_that_waited_past_the_deadline_lets_the_tick_run_first():
+    async def scenario():
+        # GIVEN a daemon on the timerfd whose tick deadline has just passed (its timer callback
+        # not run yet: the loop is busy with the datagram that arrived at the same time)
+        cfg = companion_config(tick=dict(timer="timerfd"))
+        d = Daemon(low_mission(), cfg)
+        order: list[str] = []
+        tick, handle = d.core.tick, d.core.handle
+        d.core.tick = lambda now_s: (order.append("tick"), tick(now_s))[1]
+        d.core.handle = lambda msg, now_s: (order.append(msg.get_type()), handle(msg, now_s))[1]
+        period = cfg.tick.period_s
+        d._sched = TickSchedule(period, time.monotonic() - 0.002)
+        d._phase = PhaseLock(period)
+        d._prev_start = None
+        d._timer = _TimerFd(asyncio.get_running_loop())
+        late = d._sched.deadline_s
+        vehicle = MavCodec(1, 1)
+        hb = vehicle.encode(vehicle.heartbeat_encode(2, 12, 0, 0, 4))
+        try:
+            # WHEN the datagram is handled
+            d._on_data(hb, ("127.0.0.1", 14580))
+        finally:
+            d._timer.close()
+        return order, late, d._sched.deadline_s, d._crash
+
+    order, late, next_deadline, crash = asyncio.run(scenario())
+    # THEN the overdue tick ran before the message was handled, and the schedule moved on
+    assert crash is None
+    assert order == ["tick", "HEARTBEAT"]
+    assert next_deadline > late
