@@ -91,12 +91,12 @@ HANDLED_MESSAGES = frozenset(
 )  # fmt: skip
 
 
-
 def _arrival_track(cfg: CompanionConfig) -> ArrivalTrack:
     """The flight's last positions, as many as core/arrival.py's longest fit takes."""
     return ArrivalTrack(
         keep_s=cfg.monitor.arrival_window_s + FIT_MAX_BEFORE_S + 0.5, after_s=FIT_MAX_AFTER_S
     )
+
 
 class Companion:
     """One mission flown over one MAVLink link, without I/O. `codec` is the shared MavCodec
