@@ -51,6 +51,19 @@ class EndGame:
     length_m: float
 
 
+def turn_plane_normals(dest_dir: np.ndarray) -> list[np.ndarray]:
+    """Unit normals of the planes a turn onto dest_dir (unit) lies in: 2D the one normal; 3D
+    the horizontal and the vertical plane through dest_dir (a vertical dest_dir takes +x as
+    its horizontal normal)."""
+    if dest_dir.size == 2:
+        return [np.array([-dest_dir[1], dest_dir[0]])]
+    h = np.array([-dest_dir[1], dest_dir[0], 0.0])
+    if float(np.linalg.norm(h)) < 1e-6:
+        h = np.array([1.0, 0.0, 0.0])
+    h /= np.linalg.norm(h)
+    return [h, np.cross(dest_dir, h)]
+
+
 def end_games(
     index: ObstacleIndex,
     dest: np.ndarray,
@@ -65,15 +78,7 @@ def end_games(
     whose arc is not tighter than min_radius_m, in the order of the END_* tables. 2D: both
     turns; 3D: both turns in the horizontal and the vertical plane through the destination's
     direction."""
-    dim = dest.size
-    if dim == 2:
-        normals = [np.array([-dest_dir[1], dest_dir[0]])]
-    else:
-        h = np.array([-dest_dir[1], dest_dir[0], 0.0])
-        if float(np.linalg.norm(h)) < 1e-6:
-            h = np.array([1.0, 0.0, 0.0])
-        h /= np.linalg.norm(h)
-        normals = [h, np.cross(dest_dir, h)]
+    normals = turn_plane_normals(dest_dir)
     combos = [
         c for c in itertools.product(
             END_STRAIGHT_M, END_RADII_M, END_SWEEPS_DEG, END_LEAD_M, range(len(normals)),

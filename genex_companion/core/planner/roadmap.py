@@ -29,6 +29,7 @@ from scipy.sparse.csgraph import dijkstra
 from scipy.spatial import cKDTree
 
 from genex_companion.core.gates import Gate
+from genex_companion.core.planner.endgame import turn_plane_normals
 from genex_companion.core.planner.obstacle_index import ObstacleIndex
 
 # Nearest nodes looked at per node (3x in 3D; one edge kept per direction sector among them),
@@ -691,15 +692,9 @@ def arc_approaches(
     approach fits: the leg from the point to the destination has its chord half the sweep off
     both ends, which GENEX flies as about that arc, turning onto the destination's direction
     in the room there is."""
-    dim = dest.size
-    if dim == 2:
-        normals = [np.array([-dest_dir[1], dest_dir[0]])]
-    else:
-        h = np.array([-dest_dir[1], dest_dir[0], 0.0])
-        if float(np.linalg.norm(h)) < 1e-6:
-            return []
-        h /= np.linalg.norm(h)
-        normals = [h, np.cross(dest_dir, h)]
+    if dest.size == 3 and math.hypot(dest_dir[0], dest_dir[1]) < 1e-6:
+        return []  # a vertical destination direction: no arc approach
+    normals = turn_plane_normals(dest_dir)
     out = []
     for frac, sweep_deg, n, side in itertools.product(ARC_RADII, ARC_SWEEPS_DEG, normals, (1, -1)):
         rho = frac * approach_m
