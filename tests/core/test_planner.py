@@ -333,6 +333,26 @@ def test_an_obstacle_just_behind_the_destination_is_no_reason_to_refuse(speed_m_
         assert abs(math.degrees(flight.final_heading_error_rad)) <= 0.5
 
 
+@pytest.mark.parametrize("speed_m_s", [5.5, 7.0])
+def test_an_obstacle_closer_behind_the_destination_is_landed_by_a_tighter_end_game(speed_m_s):
+    """GIVEN the map the 2D property drew after the campaign test (a 7 m obstacle whose surface
+    is 2.3 m behind the destination, 1 m closer than the map above)
+    WHEN planned at speed_m_s
+    THEN a route is accepted at that speed, and flown at 0.2 m and 5 cm steps it keeps the
+    margin and lands within 0.5 deg (before the 1-1.25 m end-game arcs: refused "too tight",
+    807 routes flown, the best 0.51 deg off)."""
+    obstacles = [Obstacle((37.96875, 38.96875), 7.0)]
+    start, sdir = (0.0, 0.0), (1.0, 0.0)
+    dest, ddir = (45.0, 45.0), (math.cos(1.0), math.sin(1.0))
+    report = plan(start, sdir, dest, ddir, obstacles, PARAMS, speed_m_s=speed_m_s)
+    assert report.flyout_speed_m_s == speed_m_s
+    for step_m in (0.2, 0.05):
+        flight = fly(start, (speed_m_s, 0.0), report.waypoints, obstacles, PARAMS,
+                     step_m / speed_m_s)  # fmt: skip
+        assert flight.reached and flight.min_clearance_m > 0.2
+        assert abs(math.degrees(flight.final_heading_error_rad)) <= 0.5
+
+
 @pytest.mark.parametrize("speed_m_s", [4.0, 8.0])
 def test_a_start_facing_an_obstacle_turns_away_through_a_wider_start_cone(speed_m_s):
     """GIVEN a start 1.4 m from a 5 m obstacle and heading 19 deg off its centre (no segment

@@ -28,12 +28,13 @@ from genex_companion.core.planner.obstacle_index import ObstacleIndex
 
 # The straight piece before the destination [m], the arc's radius [m] and sweep [deg], the
 # legs on the arc, the lead-in before the arc [m] (the most often passing first, from the scan
-# in docs/planner.md).
+# in docs/planner.md; the 1-1.25 m radii and the 6 m lead-in last: a 7 m obstacle 2.3 m behind
+# the destination, flown at 5.5 and 7 m/s, lands within 0.5 deg only with them, docs/planner.md).
 END_STRAIGHT_M = (1.0, 1.5, 0.0, 0.5, 2.0)
-END_RADII_M = (2.0, 2.5, 1.5, 3.0, 4.0, 5.0)
+END_RADII_M = (2.0, 2.5, 1.5, 3.0, 4.0, 5.0, 1.0, 1.25)
 END_SWEEPS_DEG = (90.0, 120.0, 150.0, 60.0, 45.0)
 END_ARC_LEGS = (1, 2, 3, 4, 6)
-END_LEAD_M = (3.0, 10.0)
+END_LEAD_M = (3.0, 10.0, 6.0)
 # Samples per arc for the clearance check.
 ARC_SAMPLES = 25
 
