@@ -268,6 +268,9 @@ def _prepare_flight(
                     min_gap_m=mission.vehicle.min_gap_m,
                     clearance_margin_m=margin,
                     slower_ok=True,
+                    # no route that the fit below could fly only under the minimum speed
+                    # (1.5: the 2 cm check below peaks a little above the planner's 5 cm one)
+                    min_turn_radius_m=1.5 * cfg.speed.min_speed_m_s**2 / budget,
                 )
                 waypoints = report.waypoints
                 # a route whose end-game the planner could fly exactly only slower

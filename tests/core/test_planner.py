@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -411,3 +412,39 @@ def test_a_start_boxed_in_is_refused_with_the_kinematic_proof():
     assert not report.wall
     assert "the start is boxed in" in str(info.value) and "obstacle(s) 1 " in str(info.value)
     assert all(c.outcome != ACCEPTED for c in report.candidates)
+
+
+def test_a_minimum_turn_radius_keeps_hairpins_out_of_the_accepted_route():
+    """GIVEN campaign map 2D 429 as the daemon plans it (unsaturated, 10 m/s): the destination
+    faces back the way the vehicle comes, and the shortest route turns round its approach point
+    in a hairpin (peak command 102-123 m/s² at 10 m/s: the daemon's 2 m/s² budget only at
+    1.4 m/s; from the next handover point the route's hairpin fitted 0.34 m/s, refused)
+    WHEN planned with min_turn_radius_m = 1.5 m
+    THEN the accepted fly-out's peak command is within V² / 1.5 m, flown again at 5 cm and
+    2 cm steps it stays there (within 10 %) and lands within 0.5 deg; without the option the
+    same map is accepted with a peak above it (the limit is what changed the route)."""
+    from genex_companion.commands.campaign import START_ALTITUDE_M, mission_text
+    from genex_companion.core.scenarios import MapSpec, draw_scenario
+    from genex_companion.mission import parse_mission_text
+
+    m = parse_mission_text(mission_text(draw_scenario(MapSpec(dim=2), 429), START_ALTITUDE_M),
+                           "<seed 429>")  # fmt: skip
+    unsat = dataclasses.replace(m.guidance, accel_limit_m_s2=math.inf)
+    v, radius = 10.0, 1.5
+    args = (m.start.position_m, m.start.direction, m.destination.position_m,
+            m.destination.direction, m.obstacles, unsat)  # fmt: skip
+    velocity = tuple(v * d for d in m.start.direction)
+
+    def peak(report, step_m):
+        f = fly(m.start.position_m, velocity, report.waypoints, m.obstacles, unsat, step_m / v)
+        return f, f.peak_accel_m_s2
+
+    loose = plan(*args, speed_m_s=v, slower_ok=True)
+    assert peak(loose, 0.05)[1] > v * v / radius
+    report = plan(*args, speed_m_s=v, slower_ok=True, min_turn_radius_m=radius)
+    assert report.flyout_speed_m_s == v
+    for step_m in (0.05, 0.02):
+        flight, top = peak(report, step_m)
+        assert top <= 1.1 * v * v / radius
+        assert flight.reached and flight.min_clearance_m > 0.2
+        assert abs(math.degrees(flight.final_heading_error_rad)) <= 0.5

@@ -16,11 +16,13 @@ from genex_companion.runtime.config import CompanionConfig
 from genex_companion.runtime.flightplan import prepare_flight
 
 
-@pytest.mark.parametrize(("dim", "seed"), [(2, 189), (3, 79)])
+@pytest.mark.parametrize(("dim", "seed"), [(2, 189), (3, 79), (2, 429), (3, 624)])
 def test_a_map_the_campaign_refused_is_planned_and_flown_clear(dim, seed):
-    # GIVEN the campaign's default map of this seed: the destination has an obstacle a few
-    # metres behind it, so no straight approach fits (refused before: "too tight" / "the
-    # fly-out does not reach the destination")
+    # GIVEN the campaign's default map of this seed: 189, 79: the destination has an obstacle a
+    # few metres behind it, so no straight approach fits (refused before: "too tight" / "the
+    # fly-out does not reach the destination"); 429, 624: the destination faces back the way
+    # the vehicle comes (refused before: "fits the vehicle's limits only at 0.34 / 0.40 m/s",
+    # the planner's route turned round the approach point in a hairpin only a crawl fits)
     sc = draw_scenario(MapSpec(dim=dim), seed)
     mission = parse_mission_text(mission_text(sc, START_ALTITUDE_M), f"<seed {seed}>")
     cfg = CompanionConfig()

@@ -31,6 +31,7 @@ from genex_companion.core.planner.report import (
     ACCEPTED,
     FLOWN_HIT,
     FLOWN_NOT_REACHED,
+    FLOWN_TOO_TIGHT,
     FLOWN_WRONG_DIRECTION,
     Candidate,
     NoRouteError,
@@ -48,6 +49,7 @@ __all__ = [
     "FINAL_DIRECTION_TOLERANCE_DEG",
     "FLOWN_HIT",
     "FLOWN_NOT_REACHED",
+    "FLOWN_TOO_TIGHT",
     "FLOWN_WRONG_DIRECTION",
     "Candidate",
     "NoRouteError",
@@ -114,6 +116,7 @@ def plan(
     neighbours: int | None = None,
     final_direction_tolerance_deg: float = FINAL_DIRECTION_TOLERANCE_DEG,
     slower_ok: bool = False,
+    min_turn_radius_m: float = 0.0,
 ) -> PlanReport:
     """Plan a route and report how (see the module docstring and docs/planner.md).
 
@@ -131,6 +134,11 @@ def plan(
     slower_ok: a route may be accepted on a fly-out at half, a quarter ... of speed_m_s (down
     to MIN_LADDER_SPEED_M_S) when no route passes at speed_m_s (the speed ladder, see below);
     report.flyout_speed_m_s says which, and the caller must not fly it faster.
+    min_turn_radius_m: the accepted fly-out's peak command stays within V² / this at its speed
+    V [m] (0: no limit). Unsaturated, the command scales with V², so the route can be flown at
+    any V' with V'² <= budget x this within a command budget [m/s²]: the daemon's speed fit
+    passes min speed² / budget, and a route with a hairpin that only a crawl would fit is not
+    accepted while the search has others.
     Raises NoRouteError (with .report) when there is no route.
     """
     start = inputs.vector("start_position_m", start_position_m)
@@ -145,6 +153,7 @@ def plan(
     inputs.positive("flyout_step_m", flyout_step_m)
     inputs.positive("verify_step_m", verify_step_m, allow_none=True)
     inputs.positive("final_direction_tolerance_deg", final_direction_tolerance_deg)
+    inputs.finite("min_turn_radius_m", min_turn_radius_m)
     index = ObstacleIndex(centres, radii)
     min_gap = max(float(min_gap_m), 0.0)
     margin = float(clearance_margin_m)
@@ -179,7 +188,9 @@ def plan(
         FlyOutCheck(start, start_dir, obstacles, index, params, speed_m_s=speed,
                     step_m=float(flyout_step_m), margin_m=margin,
                     verify_step_m=None if verify_step_m is None else float(verify_step_m),
-                    tolerance_rad=tolerance)
+                    tolerance_rad=tolerance,
+                    max_accel_m_s2=(speed**2 / min_turn_radius_m if min_turn_radius_m > 0.0
+                                    else math.inf))
         for speed in speeds
     ]  # fmt: skip
     result = search(start, start_dir, dest, dest_dir, obstacles, index, params, checks, settings)

@@ -30,6 +30,8 @@ class FlyOut:
     ok: passed. reached: the destination was reached. min_clearance_m [m]. hit_leg / hit_obstacle:
     where the clearance was first lost (0-based), or None. end_error_rad: max(|heading error|,
     |pitch error|) at arrival [rad] (nan unless reached). path_m: the sampled positions flown.
+    too_tight: reached clear, but the peak command exceeded the check's limit (hit_leg: the leg
+    of the peak, hit_obstacle None).
     """
 
     ok: bool
@@ -39,6 +41,7 @@ class FlyOut:
     hit_obstacle: int | None
     end_error_rad: float
     path_m: np.ndarray
+    too_tight: bool = False
 
 
 # An empty clearance table: kernel.flight_summary then skips the clearance (taken here).
@@ -56,6 +59,7 @@ class _Flight:
     reached: bool
     final_heading_error_rad: float
     final_pitch_error_rad: float
+    accel_m_s2: np.ndarray
 
 
 class FlyOutCheck:
@@ -74,6 +78,7 @@ class FlyOutCheck:
         verify_step_m: float | None,
         margin_m: float,
         tolerance_rad: float,
+        max_accel_m_s2: float = math.inf,
     ) -> None:
         self.start = tuple(float(x) for x in start)
         self.velocity = tuple(float(speed_m_s * d) for d in start_dir)
@@ -85,6 +90,8 @@ class FlyOutCheck:
         self.verify_dt = None if verify_step_m is None else verify_step_m / speed_m_s
         self.margin = margin_m
         self.tolerance = tolerance_rad
+        # the peak command a passing flight may have (a route the caller's speed fit can fly)
+        self.max_accel = max_accel_m_s2
         self.flights = 0
         # the barrier table and parameters of core/kernel.fly_loop, built on the first flight
         self._bar = None
@@ -142,6 +149,7 @@ class FlyOutCheck:
             reached=bool(complete and miss <= DEFAULT_REACH_TOLERANCE_M),
             final_heading_error_rad=wrap_angle_rad(float(angles[-1, 0]) - fh),
             final_pitch_error_rad=float(angles[-1, 1]) - fp if dim == 3 else 0.0,
+            accel_m_s2=rows[:, kernel.ROW_A : kernel.ROW_A + 3],
         )
 
     def _fly(self, wps: Sequence[Waypoint], dt: float) -> FlyOut:
@@ -172,4 +180,9 @@ class FlyOutCheck:
         if not flight.complete or not flight.reached:
             return FlyOut(False, False, min_clear, int(leg_of[-1]), None, math.nan, path)
         err = max(abs(flight.final_heading_error_rad), abs(flight.final_pitch_error_rad))
+        if len(path) and math.isfinite(self.max_accel):
+            a = np.einsum("ij,ij->i", flight.accel_m_s2, flight.accel_m_s2)
+            k = int(np.argmax(a))
+            if a[k] > self.max_accel**2:
+                return FlyOut(False, True, min_clear, int(leg_of[k]), None, err, path, True)
         return FlyOut(err <= self.tolerance, True, min_clear, None, None, err, path)

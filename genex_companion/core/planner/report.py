@@ -17,6 +17,7 @@ ACCEPTED = "accepted"
 FLOWN_HIT = "fly-out comes within the clearance margin of an obstacle"
 FLOWN_NOT_REACHED = "fly-out did not reach the destination"
 FLOWN_WRONG_DIRECTION = "fly-out reaches the destination off the destination's direction"
+FLOWN_TOO_TIGHT = "fly-out reaches the destination clear but turns tighter than min_turn_radius_m"
 
 
 class NoRouteError(ValueError):
@@ -142,6 +143,8 @@ def no_route_message(report: PlanReport, obstacles: Sequence[Obstacle]) -> str:
         )
     elif wrong:
         why = f"the fly-out arrives {min(wrong):.2f} deg off the destination's direction"
+    elif any(c.outcome == FLOWN_TOO_TIGHT for c in report.candidates):
+        why = "every fly-out that reaches the destination clear turns tighter than asked"
     else:
         why = "the fly-out does not reach the destination"
     return f"no route to the destination: {why} ({tried})"

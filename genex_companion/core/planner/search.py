@@ -31,6 +31,7 @@ from genex_companion.core.planner.report import (
     ACCEPTED,
     FLOWN_HIT,
     FLOWN_NOT_REACHED,
+    FLOWN_TOO_TIGHT,
     FLOWN_WRONG_DIRECTION,
     Candidate,
 )
@@ -359,7 +360,10 @@ def _rounds(
             candidates.append(_candidate(pts, start, result))
             if result.ok:
                 return wps, result, False
-            if result.reached and result.hit_obstacle is None and not fallback:
+            # (a too tight route is as tight slower: the command scales with V²)
+            if result.reached and result.hit_obstacle is None and not fallback and not (
+                result.too_tight
+            ):
                 for slower in checks[1:]:
                     again = slower.fly(wps)
                     if again.ok:
@@ -396,6 +400,8 @@ def _candidate(pts: list[shaping.RoutePoint], start: np.ndarray, r: FlyOut) -> C
         outcome = ACCEPTED
     elif r.hit_obstacle is not None:
         outcome = FLOWN_HIT
+    elif r.too_tight:
+        outcome = FLOWN_TOO_TIGHT
     elif r.reached:
         outcome = FLOWN_WRONG_DIRECTION
     else:
