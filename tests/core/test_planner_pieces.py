@@ -14,7 +14,7 @@ from scipy.spatial import Delaunay
 from genex_companion.core.geometry import Obstacle
 from genex_companion.core.guidance import GuidanceParams, Waypoint
 from genex_companion.core.planner import inputs
-from genex_companion.core.planner.boxedin import start_boxed_in
+from genex_companion.core.planner.boxedin import destination_boxed_in, start_boxed_in
 from genex_companion.core.planner.dualmap import _locate, build_dual_roadmap
 from genex_companion.core.planner.enclosure import enclosure
 from genex_companion.core.planner.endgame import end_games
@@ -479,6 +479,48 @@ def test_no_boxed_in_proof_where_a_turn_gets_out():
     way_out = np.concatenate([slow * np.stack([np.sin(arc), 1.0 - np.cos(arc)], axis=1),
                               np.stack([np.full(50, slow), np.linspace(slow, 10.0, 50)], axis=1)])
     assert float(np.linalg.norm(way_out - centre, axis=1).min()) - radius > margin
+
+
+@pytest.mark.parametrize("speed_m_s", [12.0, 15.0])
+def test_a_destination_boxed_in_is_proved_and_every_arrival_within_the_limit_loses_the_margin(
+    speed_m_s,
+):
+    """GIVEN a destination at (45, 45) heading east with a 6 m obstacle whose surface is 1.5 m
+    behind it, at 12 / 15 m/s (tightest turn radius 2.4 / 3.75 m)
+    WHEN the proof flown backwards is asked (0.5 deg arrival tolerance)
+    THEN it proves the destination boxed in by that obstacle, and (a check of the argument)
+    every one of 2000 random curvature-bounded paths flown backwards from arrival states within
+    the 0.5 m reach tolerance and 0.5 deg of east comes within the 0.2 m margin of the obstacle
+    in its last quarter turn; at 4 m/s (0.27 m) there is no proof."""
+    centre, radius, margin = np.array([37.5, 45.0]), 6.0, 0.2
+    index = index_of([Obstacle(tuple(centre), radius)])
+    dest, east = np.array([45.0, 45.0]), np.array([1.0, 0.0])
+    turn = speed_m_s**2 / 60.0
+    tol = math.radians(0.5)
+    got = destination_boxed_in(index, np.zeros(2), dest, east, turn, margin, tol)
+    assert got == (0,)
+    rng = np.random.default_rng(4)
+    for k in range(8):
+        # backwards = heading west (pi) from an arrival point within 0.5 m, 0.5 deg off
+        off = rng.uniform(-1.0, 1.0, 2) * 0.5 / math.sqrt(2.0)
+        paths = _curvature_bounded_paths(math.pi + rng.uniform(-tol, tol), turn, 250, seed=k)
+        clearance = np.linalg.norm(paths + dest + off - centre, axis=-1).min(axis=1) - radius
+        assert (clearance <= margin).all()
+    assert destination_boxed_in(index, np.zeros(2), dest, east, 4.0**2 / 60.0, margin, tol) is None
+
+
+def test_a_destination_boxed_in_is_refused_with_the_proof():
+    """GIVEN the same destination and obstacle, the start at the origin heading east, 15 m/s
+    WHEN planned
+    THEN NoRouteError saying the destination is boxed in and naming obstacle 1, with the proof
+    in the report (before: "too tight for the guidance", no proof)."""
+    from genex_companion.core.planner import NoRouteError, plan
+
+    said = r"it is boxed in: every arrival .* obstacle\(s\) 1"
+    with pytest.raises(NoRouteError, match=said) as e:
+        plan((0.0, 0.0), (1.0, 0.0), (45.0, 45.0), (1.0, 0.0), [Obstacle((37.5, 45.0), 6.0)],
+             GuidanceParams(), speed_m_s=15.0)  # fmt: skip
+    assert e.value.report.boxed_in == (0,) and e.value.report.boxed_in_at == "destination"
 
 
 def test_sorted_unique_is_numpys_unique():

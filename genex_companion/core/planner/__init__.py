@@ -22,7 +22,7 @@ import genex_companion.core.planner.inputs as inputs
 from genex_companion.core.gates import Gate
 from genex_companion.core.geometry import Obstacle
 from genex_companion.core.guidance import GuidanceParams, Waypoint
-from genex_companion.core.planner.boxedin import start_boxed_in
+from genex_companion.core.planner.boxedin import destination_boxed_in, start_boxed_in
 from genex_companion.core.planner.enclosure import enclosure
 from genex_companion.core.planner.flyout import FlyOutCheck
 from genex_companion.core.planner.gategraph import candidate_gates as _candidate_gates
@@ -200,13 +200,19 @@ def plan(
     speed = result.speed_m_s
     wall: tuple[int, ...] = ()
     boxed: tuple[int, ...] = ()
+    boxed_at = ""
     if result.waypoints is None:
         wall = enclosure(index, start, dest, min_gap) or ()
         if not wall:
             # the slowest speed flown turns tightest: the proof must hold at every speed tried
             slowest = speeds[-1]
-            boxed = start_boxed_in(index, start, start_dir, dest,
-                                   slowest**2 / params.accel_limit_m_s2, margin) or ()  # fmt: skip
+            radius = slowest**2 / params.accel_limit_m_s2
+            boxed = start_boxed_in(index, start, start_dir, dest, radius, margin) or ()
+            boxed_at = "start" if boxed else ""
+            if not boxed:
+                boxed = destination_boxed_in(index, start, dest, dest_dir, radius, margin,
+                                             tolerance) or ()  # fmt: skip
+                boxed_at = "destination" if boxed else ""
     accepted = result.waypoints is not None
     report = PlanReport(
         waypoints=result.waypoints or (),
@@ -223,6 +229,7 @@ def plan(
         flyout_speed_m_s=speed if accepted else math.nan,
         boxed_in=boxed,
         boxed_in_speed_m_s=speeds[-1] if boxed else math.nan,
+        boxed_in_at=boxed_at,
     )  # fmt: skip
     if not accepted:
         message = no_route_message(report, obstacles)

@@ -87,6 +87,8 @@ def start_boxed_in(
 
     def far_corner(px: float, py: float, r: float) -> np.ndarray:
         """Cells whose farthest corner lies within r - SLACK_M of (px, py): inside the disk."""
+        if r <= SLACK_M:
+            return np.zeros(cx0.shape, dtype=bool)  # (an obstacle shrunk to nothing)
         d2 = np.max([(x - px) ** 2 + (y - py) ** 2 for x, y in corners], axis=0)
         return d2 <= (r - SLACK_M) ** 2
 
@@ -107,3 +109,30 @@ def start_boxed_in(
                                     structure=np.ones((3, 3), dtype=bool))  # fmt: skip
     named = sorted({int(k) for k in blockers[touch & shut].tolist() if k >= 0})
     return tuple(named) if named else tuple(sorted(set(blockers[blockers >= 0].tolist())))
+
+
+def destination_boxed_in(
+    index: ObstacleIndex,
+    start: np.ndarray,
+    dest: np.ndarray,
+    dest_dir: np.ndarray,
+    turn_radius_m: float,
+    margin_m: float,
+    tolerance_rad: float,
+) -> tuple[int, ...] | None:
+    """The same proof flown backwards from the destination: the obstacles (0-based) that every
+    arrival within the tightest turn radius meets, or None. A flight reversed in time is a path
+    of the same curvature bound, from its arrival state back to the start; the arrival is judged
+    where the flight first passes within the reach tolerance of the destination, heading within
+    tolerance_rad [rad] of dest_dir, so the reversed path starts from any such state. Each is a
+    rigid motion of the exact one (dest, -dest_dir) that moves the wedge's points (within
+    R sqrt 2 of its apex) by at most tol + R sqrt 2 tolerance_rad; so the proof runs from the
+    exact state with every obstacle shrunk by that much (margin_m less it), and a route that
+    keeps the margin from an arrival inside it would, moved back, keep the shrunk margin in the
+    exact wedge."""
+    radius = float(turn_radius_m)
+    if not (math.isfinite(radius) and radius > 0.0):
+        return None
+    moved = DEFAULT_REACH_TOLERANCE_M + radius * math.sqrt(2.0) * float(tolerance_rad)
+    return start_boxed_in(index, dest, -np.asarray(dest_dir, dtype=float), start, radius,
+                          margin_m - moved)  # fmt: skip

@@ -71,7 +71,8 @@ class PlanReport:
     slower; nan on failure.
     boxed_in: when the kinematic proof (planner/boxedin.py) shows that every turn from the
     start within the acceleration limit at boxed_in_speed_m_s (the slowest speed tried) loses
-    the margin, the obstacles it meets (0-based); else empty.
+    the margin, the obstacles it meets (0-based); else empty. boxed_in_at: "start", or
+    "destination" when the proof flown backwards shows that every arrival does.
     """
 
     waypoints: tuple[Waypoint, ...]
@@ -86,6 +87,7 @@ class PlanReport:
     flyout_speed_m_s: float = float("nan")
     boxed_in: tuple[int, ...] = ()
     boxed_in_speed_m_s: float = float("nan")
+    boxed_in_at: str = ""
 
 
 def fmt_point(point: Sequence[float]) -> str:
@@ -117,6 +119,13 @@ def no_route_message(report: PlanReport, obstacles: Sequence[Obstacle]) -> str:
     if report.boxed_in:
         shown = ", ".join(str(k + 1) for k in report.boxed_in[:12])
         more = f" and {len(report.boxed_in) - 12} more" if len(report.boxed_in) > 12 else ""
+        if report.boxed_in_at == "destination":
+            return (
+                f"no route to the destination: it is boxed in: every arrival along its "
+                f"direction within the acceleration limit at {report.boxed_in_speed_m_s:.2f} "
+                f"m/s comes out of obstacle(s) {shown}{more} (within the clearance margin) in "
+                f"its last tightest turn radius ({tried})"
+            )
         return (
             f"no route to the destination: the start is boxed in: every turn within the "
             f"acceleration limit at {report.boxed_in_speed_m_s:.2f} m/s meets obstacle(s) "
