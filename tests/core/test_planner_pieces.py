@@ -533,3 +533,41 @@ def test_sorted_unique_is_numpys_unique():
     for values in (np.zeros(0, dtype=np.int64), np.array([7]), rng.integers(0, 50, 400),
                    rng.integers(0, 10**9, 3000)):  # fmt: skip
         assert np.array_equal(sorted_unique(values), np.unique(values))
+
+
+def test_the_compiled_dijkstra_finds_scipys_shortest_paths():
+    """GIVEN random directed graphs in CSR form (400 nodes, 0-3000 edges, some nodes
+    unreachable, duplicate lengths)
+    WHEN gridkernel.dijkstra_csr runs from node 0
+    THEN its lengths are scipy's dijkstra's (to 1e-12, inf where unreachable), and every
+    predecessor is on a shortest path (its length plus the edge's is the node's; -9999 at the
+    source and where unreachable)."""
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import dijkstra
+
+    from genex_companion.core.planner.gridkernel import dijkstra_csr
+
+    rng = np.random.default_rng(5)
+    n = 400
+    for m in (0, 50, 800, 3000):
+        src, dst = rng.integers(0, n, m), rng.integers(0, n, m)
+        w = np.round(rng.uniform(0.1, 5.0, m), 1)  # repeated lengths: ties
+        codes = np.unique(src.astype(np.int64) * n + dst)
+        src, dst = codes // n, codes % n
+        keep = src != dst
+        src, dst = src[keep], dst[keep]
+        w = w[: src.size] if src.size <= w.size else np.ones(src.size)
+        indptr = np.zeros(n + 1, dtype=np.int64)
+        np.cumsum(np.bincount(src, minlength=n), out=indptr[1:])
+        got, pred = dijkstra_csr(indptr, dst.astype(np.int64), w.astype(float), 0)
+        want = dijkstra(csr_matrix((w, dst, indptr), shape=(n, n)), directed=True, indices=0)
+        assert np.allclose(got, want, rtol=0.0, atol=1e-12, equal_nan=False)
+        assert np.array_equal(np.isinf(got), np.isinf(want))
+        weight = {(int(a), int(b)): float(x) for a, b, x in zip(src, dst, w, strict=True)}
+        assert pred[0] == -9999
+        for v in range(1, n):
+            if np.isinf(got[v]):
+                assert pred[v] == -9999
+            else:
+                u = int(pred[v])
+                assert got[u] + weight[(u, v)] == pytest.approx(got[v], abs=1e-12)

@@ -195,3 +195,63 @@ class CentreGrid:
         return sector_edges_of(rows, p3, near, dist, s3, skip, need, float(reach_m),
                                self.centres, self.radii, self.r_max, self.lo, self.cell,
                                self.shape, self.start)  # fmt: skip
+
+
+@_jit("Tuple((float64[::1], int64[::1]))(int64[::1], int64[::1], float64[::1], int64)")
+def dijkstra_csr(indptr, indices, weights, source):
+    """Shortest path lengths from `source` over the directed graph in CSR form (row u's edges
+    indices[indptr[u]:indptr[u + 1]] with their weights, all > 0), and the predecessors
+    (-9999: none, as scipy's dijkstra): a binary heap of (length, node) with lazy deletion.
+    scipy's own (csr_matrix, then csgraph.dijkstra's input checks and copies) took 0.5 ms per
+    100-obstacle plan, several times the search."""
+    n = indptr.shape[0] - 1
+    dist = np.full(n, np.inf)
+    pred = np.full(n, -9999, dtype=np.int64)
+    done = np.zeros(n, dtype=np.bool_)
+    cap = indices.shape[0] + 1
+    hk = np.empty(cap, dtype=np.float64)
+    hv = np.empty(cap, dtype=np.int64)
+    size = 1
+    hk[0], hv[0] = 0.0, source
+    dist[source] = 0.0
+    while size > 0:
+        d, u = hk[0], hv[0]
+        # pop: the last entry sifted down from the root
+        size -= 1
+        if size > 0:
+            kk, vv = hk[size], hv[size]
+            i = 0
+            while True:
+                c = 2 * i + 1
+                if c >= size:
+                    break
+                r = c + 1
+                if r < size and (hk[r] < hk[c] or (hk[r] == hk[c] and hv[r] < hv[c])):
+                    c = r
+                if hk[c] < kk or (hk[c] == kk and hv[c] < vv):
+                    hk[i], hv[i] = hk[c], hv[c]
+                    i = c
+                else:
+                    break
+            hk[i], hv[i] = kk, vv
+        if done[u]:
+            continue
+        done[u] = True
+        for e in range(indptr[u], indptr[u + 1]):
+            v = indices[e]
+            nd = d + weights[e]
+            if nd < dist[v]:
+                dist[v] = nd
+                pred[v] = u
+                # push (nd, v): sift up
+                i = size
+                size += 1
+                while i > 0:
+                    p = (i - 1) // 2
+                    if hk[p] > nd or (hk[p] == nd and hv[p] > v):
+                        hk[i], hv[i] = hk[p], hv[p]
+                        i = p
+                    else:
+                        break
+                hk[i], hv[i] = nd, v
+    return dist, pred

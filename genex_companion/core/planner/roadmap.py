@@ -24,12 +24,11 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import dijkstra
 from scipy.spatial import cKDTree
 
 from genex_companion.core.gates import Gate
 from genex_companion.core.planner.endgame import turn_plane_normals
+from genex_companion.core.planner.gridkernel import dijkstra_csr
 from genex_companion.core.planner.obstacle_index import ObstacleIndex
 
 # Nearest nodes looked at per node (3x in 3D; one edge kept per direction sector among them),
@@ -280,8 +279,8 @@ class Roadmap:
         return out
 
     def distances(self) -> tuple[np.ndarray, np.ndarray]:
-        """Shortest path lengths from the start to every node and the predecessors (scipy's
-        dijkstra; segments in `blocked` left out; -9999: none)."""
+        """Shortest path lengths from the start to every node and the predecessors (compiled
+        Dijkstra, gridkernel.dijkstra_csr; segments in `blocked` left out; -9999: none)."""
         if self._graph is None:
             self._graph = self._edges()
         src, dst, w = self._graph
@@ -294,8 +293,8 @@ class Roadmap:
         # the edges come sorted by (src, dst) (`_edges`): the CSR rows directly, no COO sort
         indptr = np.zeros(n + 1, dtype=np.int64)
         np.cumsum(np.bincount(src, minlength=n), out=indptr[1:])
-        graph = csr_matrix((w, dst, indptr), shape=(n, n))
-        dist, pred = dijkstra(graph, directed=True, indices=self.start, return_predecessors=True)
+        dist, pred = dijkstra_csr(indptr, np.ascontiguousarray(dst, dtype=np.int64),
+                                  np.ascontiguousarray(w, dtype=float), int(self.start))
         self.expanded += int(np.isfinite(dist).sum())
         return dist, pred
 
