@@ -571,3 +571,19 @@ def test_the_compiled_dijkstra_finds_scipys_shortest_paths():
             else:
                 u = int(pred[v])
                 assert got[u] + weight[(u, v)] == pytest.approx(got[v], abs=1e-12)
+
+
+def test_sorted_unique_inverse_is_numpys_unique_with_inverse():
+    """GIVEN integer arrays with repeats (empty, one value, random codes)
+    WHEN deduplicated by the roadmap's one-argsort form with the inverse
+    THEN the values and the inverse are np.unique's (values[inverse] gives the input back)."""
+    from genex_companion.core.planner.roadmap import sorted_unique_inverse
+
+    rng = np.random.default_rng(6)
+    for values in (np.zeros(0, dtype=np.int64), np.array([7]), rng.integers(0, 50, 400),
+                   rng.integers(0, 10**9, 3000)):  # fmt: skip
+        got, inverse = sorted_unique_inverse(values)
+        want, want_inverse = np.unique(values, return_inverse=True)
+        assert np.array_equal(got, want)
+        assert np.array_equal(inverse, want_inverse.reshape(-1))
+        assert np.array_equal(got[inverse], values)

@@ -31,6 +31,7 @@ from genex_companion.core.planner.roadmap import (
     NodeKind,
     NodeList,
     Roadmap,
+    sorted_unique_inverse,
     special_nodes,
     unit_directions,
 )
@@ -88,8 +89,9 @@ def build_dual_roadmap(
     # sides: side k of a triangle is opposite its vertex k
     sides = np.sort(np.stack([simp[:, [1, 2]], simp[:, [0, 2]], simp[:, [0, 1]]], axis=1), axis=2)
     nv = len(verts)
-    codes, side_of = np.unique(sides[:, :, 0].astype(np.int64) * nv + sides[:, :, 1],
-                               return_inverse=True)  # fmt: skip
+    codes, side_of = sorted_unique_inverse(
+        (sides[:, :, 0].astype(np.int64) * nv + sides[:, :, 1]).reshape(-1)
+    )
     side_of = side_of.reshape(n_tri, 3)
     si, sj = (codes // nv).astype(int), (codes % nv).astype(int)
     # make i the real one when only one is

@@ -120,6 +120,18 @@ def sorted_unique(values: np.ndarray) -> np.ndarray:
     return out[np.concatenate(([True], out[1:] != out[:-1]))]
 
 
+def sorted_unique_inverse(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """np.unique(values, return_inverse=True) of a 1-D integer array by one stable argsort
+    (the same reason as sorted_unique: 170 us against about 30 us per plan)."""
+    order = np.argsort(values, kind="stable")
+    ordered = values[order]
+    first = np.ones(ordered.size, dtype=bool)
+    first[1:] = ordered[1:] != ordered[:-1]
+    inverse = np.empty(values.size, dtype=np.intp)
+    inverse[order] = np.cumsum(first) - 1
+    return ordered[first], inverse
+
+
 def unit_directions(dim: int) -> np.ndarray:
     """8 unit vectors at 45 deg steps in 2D; the 26 of the unit cube's grid in 3D."""
     if dim == 2:
@@ -516,7 +528,7 @@ class Roadmap:
         else:
             n = len(self.points)
             lo, hi = np.minimum(rows, cols), np.maximum(rows, cols)
-            codes, inverse = np.unique(lo.astype(np.int64) * n + hi, return_inverse=True)
+            codes, inverse = sorted_unique_inverse(lo.astype(np.int64) * n + hi)
             a, b = (codes // n).astype(int), (codes % n).astype(int)
         need = np.full(a.size, self.need_m)
         for end, clear in self.end_clearance.items():
