@@ -587,3 +587,27 @@ def test_sorted_unique_inverse_is_numpys_unique_with_inverse():
         assert np.array_equal(got, want)
         assert np.array_equal(inverse, want_inverse.reshape(-1))
         assert np.array_equal(got[inverse], values)
+
+
+def test_gates_crossed_by_many_segments_at_once_are_those_crossed_one_by_one():
+    """GIVEN 120 random obstacles (gaps of all widths) and 300 random segments of 0-40 m
+    WHEN the gates they cross are found in one call (GateFinder.crossed_many)
+    THEN each segment's list is the one-segment query's: the same gates at the same fractions,
+    in the same order."""
+    rng = np.random.default_rng(7)
+    obstacles, centres = [], []
+    while len(obstacles) < 120:
+        c, r = rng.uniform(0.0, 100.0, 2), float(rng.uniform(1.0, 3.0))
+        if all(np.linalg.norm(c - q) > r + rq + 0.2 for q, rq in centres):
+            obstacles.append(Obstacle(tuple(c), r))
+            centres.append((c, r))
+    index = index_of(obstacles)
+    finder = GateFinder(obstacles, index, 1.0, 6.0)
+    p0 = rng.uniform(0.0, 100.0, (300, 2))
+    p1 = p0 + rng.uniform(-20.0, 20.0, (300, 2))
+    many = finder.crossed_many(p0, p1)
+    assert sum(len(x) for x in many) > 50  # the case is not empty
+    for k in range(300):
+        one = finder.crossed(p0[k], p1[k])
+        assert [g for _, g in many[k]] == [g for _, g in one]
+        assert np.allclose([t for t, _ in many[k]], [t for t, _ in one], rtol=0.0, atol=1e-12)

@@ -103,6 +103,40 @@ class GateFinder:
         out.sort(key=lambda item: (item[0], item[1].i, item[1].j))
         return out
 
+    def crossed_many(self, p0: np.ndarray, p1: np.ndarray) -> list[list[tuple[float, Gate]]]:
+        """`crossed` of every segment p0[k] -> p1[k] ((m, dim) arrays), with one k-d tree query
+        and one numpy pass for all of them (a path's segments: a query per segment cost
+        about 70 us of fixed numpy and scipy overhead each)."""
+        m = len(p0)
+        if self.index.n < 2 or not m:
+            return [[] for _ in range(m)]
+        if self._balls is None:
+            self._balls = self._gate_balls()
+        ia, ib, gmp, half_gap, tree = self._balls
+        if tree is None:
+            return [[] for _ in range(m)]
+        d = p1 - p0
+        dd = np.einsum("ij,ij->i", d, d)
+        reach = 0.5 * np.sqrt(dd) + 0.5 * self.max_gap_m
+        near = tree.query_ball_point(0.5 * (p0 + p1), reach)
+        seg = np.repeat(np.arange(m), [len(x) for x in near])
+        if not seg.size:
+            return [[] for _ in range(m)]
+        ball = np.fromiter((b for x in near for b in x), dtype=np.intp, count=seg.size)
+        ddk = np.maximum(dd[seg], 1e-18)
+        t = np.clip(np.einsum("ij,ij->i", gmp[ball] - p0[seg], d[seg]) / ddk, 0.0, 1.0)
+        off = gmp[ball] - (p0[seg] + t[:, None] * d[seg])
+        crossing = np.sqrt(np.einsum("ij,ij->i", off, off)) < half_gap[ball]
+        out: list[list[tuple[float, Gate]]] = [[] for _ in range(m)]
+        for k, b, tk in zip(seg[crossing].tolist(), ball[crossing].tolist(),
+                            t[crossing].tolist(), strict=True):  # fmt: skip
+            gate = self.gate(int(ia[b]), int(ib[b]))
+            if gate is not None:
+                out[k].append((float(tk), gate))
+        for row in out:
+            row.sort(key=lambda item: (item[0], item[1].i, item[1].j))
+        return out
+
     def _gate_balls(self):
         """Every pair of obstacles with a gap in (min_gap_m, max_gap_m]: (i, j, GMP, GAP/2,
         a k-d tree of the GMPs or None), found once per query with the k-d tree's

@@ -60,10 +60,12 @@ def shortcut(rm: Roadmap, path: list[int]) -> list[int]:
 def route_points(rm: Roadmap, path: list[int], finder: GateFinder) -> list[RoutePoint]:
     """The points after the start (the last is the destination), with the gates inserted."""
     pts: list[RoutePoint] = []
-    for a, b in itertools.pairwise(path):
+    ids = np.asarray(path, dtype=np.intp)
+    crossings = finder.crossed_many(rm.points[ids[:-1]], rm.points[ids[1:]])
+    for (a, b), crossing in zip(itertools.pairwise(path), crossings, strict=True):
         p0, p1 = rm.points[a], rm.points[b]
         prev = p0
-        for _, gate in finder.crossed(p0, p1):
+        for _, gate in crossing:
             gmp = np.asarray(gate.gmp_m, dtype=float)
             if any(p.gate is gate for p in pts) or min(
                 float(np.linalg.norm(gmp - p0)), float(np.linalg.norm(gmp - p1))
