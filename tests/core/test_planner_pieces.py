@@ -611,30 +611,3 @@ def test_gates_crossed_by_many_segments_at_once_are_those_crossed_one_by_one():
         one = finder.crossed(p0[k], p1[k])
         assert [g for _, g in many[k]] == [g for _, g in one]
         assert np.allclose([t for t, _ in many[k]], [t for t, _ in one], rtol=0.0, atol=1e-12)
-
-
-def test_visible_pairs_are_the_fan_queries_one_node_at_a_time():
-    """GIVEN the dual roadmap of a random 80-obstacle map, with some segments blocked
-    WHEN the visibility of 3000 random node pairs (the start, the destination and the
-    approach points among them) is asked in one call (Roadmap.visible_pairs)
-    THEN each answer is the one-node fan query's (Roadmap.visible), and both see some."""
-    rng = np.random.default_rng(8)
-    obstacles = [Obstacle(tuple(rng.uniform(5.0, 75.0, 2)), float(rng.uniform(0.5, 1.5)))
-                 for _ in range(80)]  # fmt: skip
-    index = index_of(obstacles)
-    finder = GateFinder(obstacles, index, 1.0, 6.0)
-    diag = np.array([1.0, 1.0]) / math.sqrt(2.0)
-    rm = build_dual_roadmap(index, finder, np.zeros(2), diag, np.array([80.0, 80.0]), diag,
-                            min_gap_m=1.0, need_m=0.5, standoff_m=1.5, approach_m=10.0,
-                            start_cone_deg=45.0, entry_cone_deg=60.0,
-                            direct_cone_deg=15.0)  # fmt: skip
-    n = len(rm.points)
-    a = np.concatenate([[rm.start] * 50, rng.integers(0, n, 2950)])
-    b = np.concatenate([rng.integers(0, n, 50), rng.integers(0, n, 2950)])
-    b[::97] = rm.destination
-    for x, y in zip(a[::13].tolist(), b[::13].tolist(), strict=True):
-        rm.blocked.update({(x, y), (y, x)})
-    got = rm.visible_pairs(a, b)
-    want = np.array([rm.visible(int(x), np.array([y]))[0] for x, y in zip(a, b, strict=True)])
-    assert np.array_equal(got, want)
-    assert 0 < got.sum() < got.size

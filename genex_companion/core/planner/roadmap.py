@@ -290,39 +290,6 @@ class Roadmap:
             out[plain] = ok
         return out
 
-    def visible_pairs(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-        """visible(a[k], [b[k]]) for every k, the plain segments in one compiled call (a
-        path's shortcut fans at once: each fan query had about 50 us of fixed cost)."""
-        a = np.asarray(a, dtype=int)
-        b = np.asarray(b, dtype=int)
-        out = np.zeros(len(b), dtype=bool)
-        if self._special is None:
-            self._special = np.zeros(len(self.points), dtype=bool)
-            self._special[[self.start, self.destination, *self.approaches]] = True
-        ends = np.zeros(len(self.points), dtype=bool)
-        ends[[self.destination, *self.approaches]] = True
-        special = self._special[b] | ends[a]
-        for n in np.nonzero(special)[0].tolist():
-            out[n] = self.edge_ok(int(a[n]), int(b[n]))
-        plain = np.nonzero(~special & (a != b))[0]
-        if plain.size:
-            pa, pb = self.points[a[plain]], self.points[b[plain]]
-            ok = np.ones(plain.size, dtype=bool)
-            if self.blocked:
-                pairs = zip(a[plain].tolist(), b[plain].tolist(), strict=True)
-                ok = np.array([p not in self.blocked for p in pairs], dtype=bool)
-            first = a[plain] == self.start
-            if first.any():
-                chord = pb[first] - pa[first]
-                cos = chord @ self.start_dir / np.maximum(np.linalg.norm(chord, axis=1), 1e-12)
-                ok[first] &= cos >= math.cos(self.start_cone_rad) - 1e-12
-            need = np.full(plain.size, self.need_m)
-            for end in self.end_clearance:
-                need[a[plain] == end] = self._need(end, -1)
-            ok &= self.index.segments_clearance(pa, pb, self.need_m) > need
-            out[plain] = ok
-        return out
-
     def distances(self) -> tuple[np.ndarray, np.ndarray]:
         """Shortest path lengths from the start to every node and the predecessors (compiled
         Dijkstra, gridkernel.dijkstra_csr; segments in `blocked` left out; -9999: none)."""

@@ -46,20 +46,11 @@ SHORTCUT_WINDOW = 40
 def shortcut(rm: Roadmap, path: list[int]) -> list[int]:
     """Greedy farthest-visible shortcut of a roadmap path (node ids), within SHORTCUT_WINDOW
     nodes ahead."""
-    # every fan the greedy may ask for, in one call
-    ids = np.asarray(path, dtype=int)
-    n = len(ids)
-    lo = np.arange(n)
-    count = np.clip(n - (lo + 2), 0, SHORTCUT_WINDOW)
-    src = np.repeat(lo, count)
-    offset = np.arange(src.size) - np.repeat(np.cumsum(count) - count, count)
-    dst = src + 2 + offset
-    seen_all = rm.visible_pairs(ids[src], ids[dst]) if src.size else np.zeros(0, dtype=bool)
-    start_of = np.cumsum(count) - count
     out = [path[0]]
     i = 0
-    while i < n - 1:
-        seen = np.nonzero(seen_all[start_of[i] : start_of[i] + count[i]])[0]
+    while i < len(path) - 1:
+        ahead = np.asarray(path[i + 2 : i + 2 + SHORTCUT_WINDOW], dtype=int)
+        seen = np.nonzero(rm.visible(path[i], ahead))[0]
         j = i + 2 + int(seen[-1]) if seen.size else i + 1
         out.append(path[j])
         i = j
