@@ -650,14 +650,16 @@ def special_nodes(
     # straight approaches of approach_m, /2, /4 where free (an obstacle may be behind the
     # destination, or its way in blocked at one length and not another); each has its ring
     rings: list[Node] = []
-    dest_clear = _clear(index, dest, need)
-    for length in (approach_m, 0.5 * approach_m, 0.25 * approach_m):
-        if length < 2.0 * need:
-            break
-        a_point = dest - length * dest_dir
-        if _clear(index, a_point, need) > need and (
-            index.segment_clearance(a_point, dest, need) > min(need, dest_clear * 0.999)
-        ):
+    lengths = np.array([x for x in (approach_m, 0.5 * approach_m, 0.25 * approach_m)
+                        if x >= 2.0 * need])  # fmt: skip
+    a_points = dest - lengths[:, None] * dest_dir
+    # the destination's and the approach points' clearances, and the approaches', in two calls
+    clear = index.clearance_within(np.concatenate([dest[None], a_points]), need + 1.0)
+    dest_clear = float(clear[0])
+    way_in = index.segments_clearance(a_points, np.broadcast_to(dest, a_points.shape), need)
+    for length, a_point, c, w in zip(lengths.tolist(), a_points, clear[1:].tolist(),
+                                     way_in.tolist(), strict=True):  # fmt: skip
+        if c > need and w > min(need, dest_clear * 0.999):
             nodes.append(Node(a_point, NodeKind.APPROACH))
             rings += [Node(a_point + length * u, NodeKind.APPROACH_RING) for u in dirs]
     # arcs only where the full straight approach does not fit (they turn harder, and GENEX
