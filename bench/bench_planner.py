@@ -13,8 +13,11 @@ area covered), never overlapping each other and at least 5 m from the start (one
 the destination (the opposite corner). The vehicle starts heading at the destination at 10 m/s
 and must arrive heading the same way. Times are the planner's wall time (`plan`: roadmap search,
 shaping, and the fly-outs that judge the routes, including the verification flight), split into
-the fly-outs and the rest (geometry); memory is the tracemalloc peak of one `plan` call. A map
-with no route is reported with whether the enclosure check proved it walled off.
+the fly-outs and the rest (geometry), and the median CPU time of this process per plan ("cpu
+ms", `time.process_time`: on a shared machine the wall time also counts the waits for a core,
+which the load moves by half from one minute to the next); memory is the tracemalloc peak of one
+`plan` call. A map with no route is reported with whether the enclosure check proved it walled
+off.
 """
 
 from __future__ import annotations
@@ -70,6 +73,7 @@ def bench(count: int, repeats: int, dim: int, maps: int, options: dict) -> dict:
 
     params = GuidanceParams()
     times_ms: list[float] = []
+    cpu_ms: list[float] = []
     flyout_ms: list[float] = []
     rejected, walled = [], []
     gates, flyouts, peaks_kb, errors = [], [], [], []
@@ -105,9 +109,10 @@ def bench(count: int, repeats: int, dim: int, maps: int, options: dict) -> dict:
             errors.append(report.final_direction_error_deg)
             for _ in range(repeats):
                 spent[0] = 0.0
-                t0 = time.perf_counter()
+                c0, t0 = time.process_time(), time.perf_counter()
                 plan(start, sdir, dest, ddir, obstacles, params, speed_m_s=SPEED_M_S, **options)
                 times_ms.append((time.perf_counter() - t0) * 1e3)
+                cpu_ms.append((time.process_time() - c0) * 1e3)
                 flyout_ms.append(spent[0] * 1e3)
     finally:
         flyout.FlyOutCheck._fly = original
@@ -115,6 +120,7 @@ def bench(count: int, repeats: int, dim: int, maps: int, options: dict) -> dict:
         "count": count,
         "median_ms": statistics.median(times_ms) if times_ms else math.nan,
         "max_ms": max(times_ms) if times_ms else math.nan,
+        "cpu_median_ms": statistics.median(cpu_ms) if cpu_ms else math.nan,
         "flyout_median_ms": statistics.median(flyout_ms) if flyout_ms else math.nan,
         "geometry_median_ms": (
             statistics.median(t - f for t, f in zip(times_ms, flyout_ms, strict=True))
@@ -350,13 +356,14 @@ def main(argv: list[str] | None = None) -> int:
     )
     print(
         f"{'obstacles':>9} {'median ms':>10} {'fly-outs':>9} {'geometry':>9} {'max ms':>8} "
-        f"{'maps':>5} {'gates':>6} {'flights':>8} {'peak KiB':>9} {'max err deg':>11}"
+        f"{'cpu ms':>7} {'maps':>5} {'gates':>6} {'flights':>8} {'peak KiB':>9} {'max err deg':>11}"
     )
     for count in args.counts:
         r = bench(count, args.repeats, args.dim, args.maps, options)
         print(
             f"{r['count']:>9} {r['median_ms']:>10.1f} {r['flyout_median_ms']:>9.1f} "
-            f"{r['geometry_median_ms']:>9.1f} {r['max_ms']:>8.1f} {r['maps']:>5} "
+            f"{r['geometry_median_ms']:>9.1f} {r['max_ms']:>8.1f} {r['cpu_median_ms']:>7.1f} "
+            f"{r['maps']:>5} "
             f"{r['mean_gates']:>6.1f} {r['mean_flyouts']:>8.2f} {r['peak_kb']:>9.0f} "
             f"{r['max_error_deg']:>11.3f}"
             + (f"  (no route on seeds {r['rejected_seeds']}, walled off: {r['walled_seeds']})"
