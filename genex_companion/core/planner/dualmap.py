@@ -220,9 +220,9 @@ def _frame(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
 
 
 def _kinds(si, sj, both, one, n_side, n_tri):
-    kinds = np.empty(n_side + n_tri, dtype=object)
-    kinds[:n_side] = np.where(both, NodeKind.GMP, np.where(one, NodeKind.BESIDE, NodeKind.OPEN))
-    kinds[n_side:] = NodeKind.OPEN
+    # codes of roadmap.GENERATED_KINDS: 0 GMP, 1 beside an obstacle, 2 open
+    kinds = np.full(n_side + n_tri, 2, dtype=np.int8)
+    kinds[:n_side] = np.where(both, 0, np.where(one, 1, 2))
     owner_i = np.full(n_side + n_tri, -1)
     owner_j = np.full(n_side + n_tri, -1)
     owner_i[:n_side] = np.where(both | one, si, -1)

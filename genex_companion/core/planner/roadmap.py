@@ -50,6 +50,11 @@ class NodeKind:
     APPROACH_RING = "round the approach point"
 
 
+# NodeList.kinds holds these as codes 0, 1, 2 (an int array: an object array of the strings
+# cost more to build than the rest of its roadmap's nodes).
+GENERATED_KINDS = (NodeKind.GMP, NodeKind.BESIDE, NodeKind.OPEN)
+
+
 @dataclass(frozen=True, slots=True)
 class Node:
     """A roadmap node: position [m], kind, the obstacle(s) it belongs to (-1: none), for a GMP
@@ -99,7 +104,7 @@ class NodeList:
         i = int(self.owner_i[g])
         if self.kinds is None:
             return Node(self.points[k], NodeKind.BESIDE, i)
-        kind, j = self.kinds[g], int(self.owner_j[g])
+        kind, j = GENERATED_KINDS[int(self.kinds[g])], int(self.owner_j[g])
         if kind == NodeKind.GMP:
             gate = self.gate(i, j) if self.gate is not None else None
             if gate is None:
