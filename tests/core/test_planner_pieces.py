@@ -169,6 +169,7 @@ def test_flyout_check_flies_the_same_flight_as_the_simulator(dim):
     assert (got.complete, got.reached) == (ref.complete, ref.reached)
     assert got.final_heading_error_rad == ref.final_heading_error_rad
     assert got.final_pitch_error_rad == ref.final_pitch_error_rad
+    assert got.peak_accel_m_s2 == ref.peak_accel_m_s2
 
 
 @pytest.mark.parametrize("dim", [2, 3])

@@ -18,7 +18,8 @@ import numpy as np
 from genex_companion.core import kernel
 from genex_companion.core.geometry import Obstacle, heading_pitch_rad, wrap_angle_rad
 from genex_companion.core.guidance import Guidance, GuidanceParams, Waypoint
-from genex_companion.core.kernel import flight_summary, fly_loop, path_clearance
+from genex_companion.core.kernel import fly_loop, path_clearance
+from genex_companion.core.planner.gridkernel import arrival_of
 from genex_companion.core.planner.obstacle_index import ObstacleIndex
 from genex_companion.core.simulator import DEFAULT_REACH_TOLERANCE_M, default_t_max_s
 
@@ -44,8 +45,6 @@ class FlyOut:
     too_tight: bool = False
 
 
-# An empty clearance table: kernel.flight_summary then skips the clearance (taken here).
-_NO_OBSTACLES = np.zeros((0, 5))
 
 
 @dataclass(frozen=True, slots=True)
@@ -60,6 +59,7 @@ class _Flight:
     final_heading_error_rad: float
     final_pitch_error_rad: float
     accel_m_s2: np.ndarray
+    peak_accel_m_s2: float
 
 
 class FlyOutCheck:
@@ -137,8 +137,9 @@ class FlyOutCheck:
         rows = np.asarray(rows)
         idxs = np.asarray(idxs)
         dest = [*wps[-1].position_m, 0.0, 0.0][:3]
-        angles, miss, _, _ = flight_summary(rows, idxs, dim, len(wps), *dest, _NO_OBSTACLES,
-                                            self.speed * dt)  # fmt: skip
+        # core/kernel.flight_summary's last heading, pitch and miss (the same arithmetic)
+        # without its per-row angles and command components
+        heading, pitch, miss, peak = arrival_of(rows, idxs, len(wps), *dest)
         fh, fp = heading_pitch_rad(wps[-1].direction)
         return _Flight(
             points=rows[:, kernel.ROW_P : kernel.ROW_P + 3],
@@ -147,9 +148,10 @@ class FlyOutCheck:
             waypoint_index=idxs,
             complete=bool(complete),
             reached=bool(complete and miss <= DEFAULT_REACH_TOLERANCE_M),
-            final_heading_error_rad=wrap_angle_rad(float(angles[-1, 0]) - fh),
-            final_pitch_error_rad=float(angles[-1, 1]) - fp if dim == 3 else 0.0,
+            final_heading_error_rad=wrap_angle_rad(float(heading) - fh),
+            final_pitch_error_rad=float(pitch) - fp if dim == 3 else 0.0,
             accel_m_s2=rows[:, kernel.ROW_A : kernel.ROW_A + 3],
+            peak_accel_m_s2=float(peak),
         )
 
     def _fly(self, wps: Sequence[Waypoint], dt: float) -> FlyOut:
@@ -180,7 +182,7 @@ class FlyOutCheck:
         if not flight.complete or not flight.reached:
             return FlyOut(False, False, min_clear, int(leg_of[-1]), None, math.nan, path)
         err = max(abs(flight.final_heading_error_rad), abs(flight.final_pitch_error_rad))
-        if len(path) and math.isfinite(self.max_accel):
+        if len(path) and flight.peak_accel_m_s2 > self.max_accel:
             a = np.einsum("ij,ij->i", flight.accel_m_s2, flight.accel_m_s2)
             k = int(np.argmax(a))
             if a[k] > self.max_accel**2:

@@ -255,3 +255,43 @@ def dijkstra_csr(indptr, indices, weights, source):
                         break
                 hk[i], hv[i] = nd, v
     return dist, pred
+
+
+@_jit("UniTuple(float64, 4)(float64[:, ::1], int64[::1], int64, float64, float64, float64)")
+def arrival_of(rows, idxs, n_wp, dest_x, dest_y, dest_z):
+    """What the planner's fly-out reads of core/kernel.fly_loop's rows, as
+    core/kernel.flight_summary computes it (the same arithmetic, so the same bits): the last
+    row's heading and pitch [rad], the miss distance to the destination along the last leg's
+    samples [m], and the peak |command| [m/s²]; without flight_summary's heading, pitch and
+    command components of every row, which the planner never reads. Row layout: core/kernel
+    (t, position 1-3, velocity 4-6, command 7-9)."""
+    n = rows.shape[0]
+    peak = 0.0
+    first = -1
+    for k in range(n):
+        ax, ay, az = rows[k, 7], rows[k, 8], rows[k, 9]
+        m = math.sqrt(ax * ax + ay * ay + az * az)
+        if m > peak:
+            peak = m
+        if first < 0 and idxs[k] >= n_wp - 1:
+            first = k
+    if first < 0:
+        first = n - 1
+    first = first - 1 if first > 0 else 0
+    vx, vy, vz = rows[n - 1, 4], rows[n - 1, 5], rows[n - 1, 6]
+    heading = math.atan2(vy, vx)
+    pitch = math.atan2(vz, math.hypot(vx, vy))
+    a = rows[first]
+    miss = math.sqrt((dest_x - a[1]) ** 2 + (dest_y - a[2]) ** 2 + (dest_z - a[3]) ** 2)
+    for k in range(first, n - 1):
+        ax0, ay0, az0 = rows[k, 1], rows[k, 2], rows[k, 3]
+        ex, ey, ez = rows[k + 1, 1] - ax0, rows[k + 1, 2] - ay0, rows[k + 1, 3] - az0
+        wx, wy, wz = dest_x - ax0, dest_y - ay0, dest_z - az0
+        den = ex * ex + ey * ey + ez * ez
+        s = (wx * ex + wy * ey + wz * ez) / den if den > 0.0 else 0.0
+        s = 0.0 if s < 0.0 else (1.0 if s > 1.0 else s)
+        cx, cy, cz = wx - s * ex, wy - s * ey, wz - s * ez
+        d = math.sqrt(cx * cx + cy * cy + cz * cz)
+        if d < miss:
+            miss = d
+    return heading, pitch, miss, peak
