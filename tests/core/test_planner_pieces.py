@@ -612,3 +612,24 @@ def test_gates_crossed_by_many_segments_at_once_are_those_crossed_one_by_one():
         one = finder.crossed(p0[k], p1[k])
         assert [g for _, g in many[k]] == [g for _, g in one]
         assert np.allclose([t for t, _ in many[k]], [t for t, _ in one], rtol=0.0, atol=1e-12)
+
+
+def test_the_dual_roadmaps_frame_is_the_direct_formula_bit_for_bit():
+    """GIVEN 2000 random boxes lo..hi
+    WHEN the dual roadmap's frame points are made from its template
+    THEN they are the direct formula's (x0 + s dx on the bottom, x1 on the right, x1 - s dx on
+    the top, ...), bit for bit: the triangulation sees the same points."""
+    from genex_companion.core.planner import dualmap
+
+    s = np.linspace(0.0, 1.0, dualmap.FRAME_PER_SIDE + 1)[:-1]
+    rng = np.random.default_rng(9)
+    for _ in range(2000):
+        (x0, y0) = lo = rng.uniform(-500.0, 500.0, 2)
+        (x1, y1) = hi = lo + rng.uniform(0.1, 900.0, 2)
+        want = np.concatenate([
+            np.stack([x0 + s * (x1 - x0), np.full_like(s, y0)], axis=1),
+            np.stack([np.full_like(s, x1), y0 + s * (y1 - y0)], axis=1),
+            np.stack([x1 - s * (x1 - x0), np.full_like(s, y1)], axis=1),
+            np.stack([np.full_like(s, x0), y1 - s * (y1 - y0)], axis=1),
+        ])  # fmt: skip
+        assert np.array_equal(dualmap._frame(lo, hi), want)

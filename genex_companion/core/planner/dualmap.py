@@ -208,15 +208,25 @@ def locate_triangles(verts, simp, points):
     return out
 
 
-def _frame(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-    """Points along the sides of the box lo..hi (corners included)."""
+def _frame_template() -> tuple[np.ndarray, np.ndarray]:
+    """The frame's points as base + c x (hi - lo): which base (hi: True) and c per coordinate
+    (bottom x0 + s dx, y0; right x1, y0 + s dy; top x1 - s dx, y1; left x0, y1 - s dy)."""
     s = np.linspace(0.0, 1.0, FRAME_PER_SIDE + 1)[:-1]
-    (x0, y0), (x1, y1) = lo, hi
-    bottom = np.stack([x0 + s * (x1 - x0), np.full_like(s, y0)], axis=1)
-    right = np.stack([np.full_like(s, x1), y0 + s * (y1 - y0)], axis=1)
-    top = np.stack([x1 - s * (x1 - x0), np.full_like(s, y1)], axis=1)
-    left = np.stack([np.full_like(s, x0), y1 - s * (y1 - y0)], axis=1)
-    return np.concatenate([bottom, right, top, left])
+    zero, one = np.zeros_like(s), np.ones_like(s)
+    use_hi = np.concatenate([np.stack(p, axis=1) for p in (
+        (zero, zero), (one, zero), (one, one), (zero, one))]).astype(bool)  # fmt: skip
+    c = np.concatenate([np.stack(p, axis=1) for p in ((s, zero), (zero, s), (-s, zero),
+                                                      (zero, -s))])  # fmt: skip
+    return use_hi, c
+
+
+_FRAME_HI, _FRAME_C = _frame_template()
+
+
+def _frame(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """Points along the sides of the box lo..hi (corners included), from a template built once
+    (the same floats as x1 - s (x1 - x0) and the rest: hi + (-s) d is hi - s d exactly)."""
+    return np.where(_FRAME_HI, hi, lo) + _FRAME_C * (hi - lo)
 
 
 def _kinds(si, sj, both, one, n_side, n_tri):
