@@ -215,19 +215,36 @@ def prepare_flight(
 
     The route gets a straight final approach where one fits (_with_final_approach); when the
     route with it fails a check that the route without it passes, the flight is planned
-    without it.
+    without it. When both fail, the planner is asked once more (with and without the final
+    approach) for a route whose peak command the speed fit can fly at the minimum speed
+    (`min_turn_radius_m`): the shortest route may turn round its approach point in a hairpin
+    that only a crawl fits, while a wider one flies faster.
     Raises FlightPlanError (no route, the speed-up line hits an obstacle, the mission does not
-    fit the limits and the policy is `refuse`, or the fitted speed is below speed.min_speed_m_s).
+    fit the limits and the policy is `refuse`, or the fitted speed is below speed.min_speed_m_s)
+    with the reason of the first two tries.
     """
     try:
         return _prepare_flight(mission, live_position_m, cfg, final_approach=True)
     except FlightPlanError:
+        pass
+    try:
         return _prepare_flight(mission, live_position_m, cfg, final_approach=False)
+    except FlightPlanError as exc:
+        first = exc
+    # 1.5: the pre-flight check's 2 cm step peaks a little above the planner's 5 cm one
+    turn = 1.5 * cfg.speed.min_speed_m_s**2 / cfg.speed.guidance_accel_budget_m_s2
+    for final_approach in (True, False):
+        try:
+            return _prepare_flight(mission, live_position_m, cfg, final_approach=final_approach,
+                                   min_turn_radius_m=turn)  # fmt: skip
+        except FlightPlanError:
+            pass
+    raise first
 
 
 def _prepare_flight(
     mission: Mission, live_position_m: Sequence[float], cfg: CompanionConfig,
-    final_approach: bool,
+    final_approach: bool, min_turn_radius_m: float = 0.0,
 ) -> FlightPlan:  # fmt: skip
     dim = mission.dim
     check_altitudes(mission, cfg)
@@ -268,9 +285,7 @@ def _prepare_flight(
                     min_gap_m=mission.vehicle.min_gap_m,
                     clearance_margin_m=margin,
                     slower_ok=True,
-                    # no route that the fit below could fly only under the minimum speed
-                    # (1.5: the 2 cm check below peaks a little above the planner's 5 cm one)
-                    min_turn_radius_m=1.5 * cfg.speed.min_speed_m_s**2 / budget,
+                    min_turn_radius_m=min_turn_radius_m,
                 )
                 waypoints = report.waypoints
                 # a route whose end-game the planner could fly exactly only slower
