@@ -666,7 +666,7 @@ def special_nodes(
                                      way_in.tolist(), strict=True):  # fmt: skip
         if c > need and w > min(need, dest_clear * 0.999):
             nodes.append(Node(a_point, NodeKind.APPROACH))
-            rings += [Node(a_point + length * u, NodeKind.APPROACH_RING) for u in dirs]
+            rings += [Node(q, NodeKind.APPROACH_RING) for q in a_point + length * dirs]
     # arcs only where the full straight approach does not fit (they turn harder, and GENEX
     # lands their short leg exactly only at lower speeds: the planner's speed ladder)
     first = nodes[2].position_m if len(nodes) > 2 else dest
