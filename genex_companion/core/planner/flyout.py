@@ -45,8 +45,6 @@ class FlyOut:
     too_tight: bool = False
 
 
-
-
 @dataclass(frozen=True, slots=True)
 class _Flight:
     """What the check reads of a flight (points: positions with 3 components)."""
