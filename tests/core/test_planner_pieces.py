@@ -482,32 +482,35 @@ def test_no_boxed_in_proof_where_a_turn_gets_out():
     assert float(np.linalg.norm(way_out - centre, axis=1).min()) - radius > margin
 
 
-@pytest.mark.parametrize("speed_m_s", [12.0, 15.0])
+@pytest.mark.parametrize("speed_m_s", [14.0, 15.0])
 def test_a_destination_boxed_in_is_proved_and_every_arrival_within_the_limit_loses_the_margin(
     speed_m_s,
 ):
     """GIVEN a destination at (45, 45) heading east with a 6 m obstacle whose surface is 1.5 m
-    behind it, at 12 / 15 m/s (tightest turn radius 2.4 / 3.75 m)
-    WHEN the proof flown backwards is asked (0.5 deg arrival tolerance)
+    behind it, at 14 / 15 m/s (tightest turn radius 3.3 / 3.75 m)
+    WHEN the proof flown backwards is asked (0.5 deg arrival tolerance, 0.2 m fly-out step)
     THEN it proves the destination boxed in by that obstacle, and (a check of the argument)
-    every one of 2000 random curvature-bounded paths flown backwards from arrival states within
-    the 0.5 m reach tolerance and 0.5 deg of east comes within the 0.2 m margin of the obstacle
-    in its last quarter turn; at 4 m/s (0.27 m) there is no proof."""
+    every one of 2000 random curvature-bounded paths flown backwards from last-sample states
+    within the 0.5 m reach tolerance plus a step and 0.5 deg of east comes within the 0.2 m
+    margin of the obstacle in its last quarter turn; at 4 m/s (0.27 m) there is no proof, nor
+    at 12 m/s (2.4 m: the obstacle shrunk by the tolerances leaves a way out)."""
     centre, radius, margin = np.array([37.5, 45.0]), 6.0, 0.2
     index = index_of([Obstacle(tuple(centre), radius)])
     dest, east = np.array([45.0, 45.0]), np.array([1.0, 0.0])
     turn = speed_m_s**2 / 60.0
     tol = math.radians(0.5)
-    got = destination_boxed_in(index, np.zeros(2), dest, east, turn, margin, tol)
+    got = destination_boxed_in(index, np.zeros(2), dest, east, turn, margin, tol, 0.2)
     assert got == (0,)
     rng = np.random.default_rng(4)
     for k in range(8):
         # backwards = heading west (pi) from an arrival point within 0.5 m, 0.5 deg off
-        off = rng.uniform(-1.0, 1.0, 2) * 0.5 / math.sqrt(2.0)
+        off = rng.uniform(-1.0, 1.0, 2) * 0.7 / math.sqrt(2.0)
         paths = _curvature_bounded_paths(math.pi + rng.uniform(-tol, tol), turn, 250, seed=k)
         clearance = np.linalg.norm(paths + dest + off - centre, axis=-1).min(axis=1) - radius
         assert (clearance <= margin).all()
-    assert destination_boxed_in(index, np.zeros(2), dest, east, 4.0**2 / 60.0, margin, tol) is None
+    for slow in (4.0, 12.0):
+        assert destination_boxed_in(index, np.zeros(2), dest, east, slow**2 / 60.0, margin, tol,
+                                    0.2) is None  # fmt: skip
 
 
 def test_a_destination_boxed_in_is_refused_with_the_proof():

@@ -210,8 +210,9 @@ def plan(
             boxed = start_boxed_in(index, start, start_dir, dest, radius, margin) or ()
             boxed_at = "start" if boxed else ""
             if not boxed:
+                # (the coarse fly-out's step: every accepted route passes it)
                 boxed = destination_boxed_in(index, start, dest, dest_dir, radius, margin,
-                                             tolerance) or ()  # fmt: skip
+                                             tolerance, float(flyout_step_m)) or ()  # fmt: skip
                 boxed_at = "destination" if boxed else ""
     accepted = result.waypoints is not None
     report = PlanReport(

@@ -119,20 +119,24 @@ def destination_boxed_in(
     turn_radius_m: float,
     margin_m: float,
     tolerance_rad: float,
+    step_m: float,
 ) -> tuple[int, ...] | None:
     """The same proof flown backwards from the destination: the obstacles (0-based) that every
     arrival within the tightest turn radius meets, or None. A flight reversed in time is a path
-    of the same curvature bound, from its arrival state back to the start; the arrival is judged
-    where the flight first passes within the reach tolerance of the destination, heading within
-    tolerance_rad [rad] of dest_dir, so the reversed path starts from any such state. Each is a
-    rigid motion of the exact one (dest, -dest_dir) that moves the wedge's points (within
-    R sqrt 2 of its apex) by at most tol + R sqrt 2 tolerance_rad; so the proof runs from the
-    exact state with every obstacle shrunk by that much (margin_m less it), and a route that
-    keeps the margin from an arrival inside it would, moved back, keep the shrunk margin in the
-    exact wedge."""
+    of the same curvature bound, from its last sample back to the start. The fly-out judges the
+    heading at its last sample (where the sequencer completed: at most one step of step_m [m]
+    past the closest approach, which is within the reach tolerance of the destination), within
+    tolerance_rad [rad] of dest_dir, and the clearance on every sample; so the reversed path
+    starts from a state within tol + step_m of (dest, -dest_dir) in position and tolerance_rad
+    in heading. Each is a rigid motion of the exact one that moves the wedge's points (within
+    R sqrt 2 of its apex) by at most tol + step_m + R sqrt 2 tolerance_rad; so the proof runs
+    from the exact state with every obstacle shrunk by that much (margin_m less it), and a
+    route that keeps the margin from such a state would, moved back, keep the shrunk margin in
+    the exact wedge."""
     radius = float(turn_radius_m)
     if not (math.isfinite(radius) and radius > 0.0):
         return None
-    moved = DEFAULT_REACH_TOLERANCE_M + radius * math.sqrt(2.0) * float(tolerance_rad)
+    moved = (DEFAULT_REACH_TOLERANCE_M + float(step_m)
+             + radius * math.sqrt(2.0) * float(tolerance_rad))  # fmt: skip
     return start_boxed_in(index, dest, -np.asarray(dest_dir, dtype=float), start, radius,
                           margin_m - moved)  # fmt: skip
