@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import asyncio
 import atexit
+import gc
 import json
 import selectors
 import sys
@@ -45,20 +46,24 @@ def _wrap(owner, name: str, label: str) -> None:
     setattr(owner, name, timed)
 
 
+# Indented as they nest with tick.receive: tick (the default); with tick.receive: arrival the
+# receive rows run under the UDP reader callback instead.
 TIMED = [
     (asyncio.base_events.BaseEventLoop, "_run_once", "event loop pass (all below)"),
     (selectors.EpollSelector, "select", "  selector wait (epoll_wait, the wake-up)"),
-    (transport._Udp, "_readable", "  UDP reader callback (recvfrom, all datagrams queued)"),
-    (daemon.Daemon, "_receive", "    daemon receive (per datagram)"),
-    (codec.MavCodec, "decode", "      codec decode"),
-    (companion.Companion, "handle", "      core handle"),
-    (telemetry.TelemetryFilter, "offer", "        telemetry filter"),
-    (control.FlightController, "step", "        FlightController.step"),
-    (companion.Companion, "_send_setpoint", "        setpoint message + encode"),
-    (transport.Link, "send", "      link send (sendto)"),
+    (transport._Udp, "_readable", "  UDP reader callback (tick.receive: arrival)"),
     (daemon.Daemon, "_timer_fired", "  timerfd tick callback"),
     (daemon.Daemon, "_sleep_until", "  sleep-scheme wait (its CPU)"),
     (daemon.Daemon, "_tick", "    daemon tick"),
+    (daemon.Daemon, "_drain", "      drain of the link (tick.receive: tick)"),
+    (transport._Udp, "poll", "        UDP poll (recvmsg, every datagram queued)"),
+    (daemon.Daemon, "_receive", "          daemon receive (per datagram)"),
+    (codec.MavCodec, "decode", "            codec decode"),
+    (companion.Companion, "handle", "            core handle"),
+    (telemetry.TelemetryFilter, "offer", "              telemetry filter"),
+    (control.FlightController, "step", "              FlightController.step"),
+    (companion.Companion, "_send_setpoint", "              setpoint message + encode"),
+    (transport.Link, "send", "            link send (sendto)"),
     (companion.Companion, "tick", "      core tick"),
 ]
 
@@ -67,9 +72,22 @@ def _snapshot() -> tuple[float, float, dict]:
     return time.process_time(), time.monotonic(), {k: list(v) for k, v in _acc.items()}
 
 
+_GC_LABEL = "  garbage collections (inside the rows above)"
+
+
+def _gc_timer(phase: str, info: dict) -> None:
+    if phase == "start":
+        _window["gc_t0"] = time.thread_time()
+    elif "gc_t0" in _window:
+        entry = _acc[_GC_LABEL]
+        entry[0] += 1
+        entry[1] += time.thread_time() - _window.pop("gc_t0")
+
+
 def _install() -> None:
     for owner, name, label in TIMED:
         _wrap(owner, name, label)
+    gc.callbacks.append(_gc_timer)
     entered = daemon.Daemon._entered
 
     def watch(self, o):
@@ -90,7 +108,7 @@ def _report(path: Path, rate_hz: float) -> None:
     wall = wall1 - wall0
     ticks = wall * rate_hz
     rows = {}
-    for _, _, label in TIMED:
+    for label in [t[2] for t in TIMED] + [_GC_LABEL]:
         n1, s1 = acc1.get(label, [0, 0.0])
         n0, s0 = acc0.get(label, [0, 0.0])
         if n1 > n0:

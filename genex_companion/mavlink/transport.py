@@ -11,6 +11,14 @@ A link delivers received bytes to `on_data(data, source)` from the event loop (s
 peer, so a server can keep one parser per client; on UDP each call is one whole datagram) and
 reports loss through `on_lost(reason)`.
 
+Two ways to be woken: by default a link watches its socket and calls `on_data` as bytes arrive
+(one wake-up of the process per datagram or chunk). A polled link (`open_link(polled=True)`;
+UDP and serial) is never watched: its owner calls `link.poll()`, which reads everything
+already queued, without blocking and bounded, and calls `on_data` for each datagram or chunk in
+arrival order. The daemon polls at each tick: one wake-up per tick instead of one per datagram.
+On Linux a polled UDP link also gives the kernel's receive time of the datagram being delivered
+(`link.rx_unix_s`, UNIX s; None elsewhere and on the other kinds).
+
 Peer binding (udpin): nothing is sent until the owner calls `link.bind_peer(source)` with the
 source of a frame it trusts (the daemon: the autopilot's HEARTBEAT). From then on replies go to
 that address only, and datagrams from any other address are counted (`stats.rx_foreign`) and
@@ -27,6 +35,8 @@ import contextlib
 import ipaddress
 import os
 import socket
+import struct
+import sys
 import termios
 import tty
 from collections.abc import Callable
@@ -39,6 +49,23 @@ _KINDS = ("udpin", "udpout", "tcp", "tcpin", "serial")
 _MAX_BUFFERED_BYTES = 1 << 20  # per stream link, beyond which send() drops (counted)
 _MAX_DATAGRAM_BYTES = 65536  # a UDP datagram never exceeds this
 _MAX_DATAGRAMS_PER_WAKE = 64  # UDP: read at most this many per reader callback
+# A polled link reads at most this many datagrams (or serial chunks) per poll: a flood cannot
+# hold up its owner's tick for long; the rest waits in the kernel's buffer (counted in
+# rx_backlog) and what does not fit there is dropped by the kernel (counted in rx_overflow).
+MAX_DATAGRAMS_PER_POLL = 256
+# A polled UDP socket's receive buffer, set whatever the system default (Linux doubles the
+# request): ~300 small datagrams, about what one poll reads, so a flood never leaves much more
+# than one poll of backlog (what is read stays fresh), while a poll held up for a second loses
+# none of the ~155 datagrams/s a PX4 sends.
+_POLLED_RCVBUF_BYTES = 1 << 17
+_LINUX = sys.platform.startswith("linux")
+# Linux socket options not in Python's socket module: kernel receive timestamps (struct
+# timespec in a control message) and the socket's memory counters (the 9th is its drops).
+_SO_TIMESTAMPNS = 35
+_SO_MEMINFO = 55
+_SK_MEMINFO = struct.Struct("9I")
+_TIMESPEC = struct.Struct("qq")
+_CMSG_SPACE = socket.CMSG_SPACE(_TIMESPEC.size) if hasattr(socket, "CMSG_SPACE") else 0
 # A bound udpin peer silent this long may be replaced (the daemon's default link timeout).
 PEER_TIMEOUT_S = 3.0
 
@@ -59,6 +86,11 @@ class Endpoint:
     def datagrams(self) -> bool:
         """UDP: each receive is one whole datagram (parse it on its own)."""
         return self.kind in ("udpin", "udpout")
+
+    @property
+    def pollable(self) -> bool:
+        """open_link(polled=True) gives a link read by poll() (UDP, serial; not TCP)."""
+        return self.kind in ("udpin", "udpout", "serial")
 
     def __str__(self) -> str:
         if self.kind == "serial":
@@ -137,6 +169,8 @@ class LinkStats:
     tx_dropped: int = 0  # nothing to send to yet (udpin before a peer is bound), or write failed
     rx_foreign: int = 0  # datagrams from an address other than the peer: ignored
     rx_refused: int = 0  # datagrams or TCP clients from outside the allow-list: ignored
+    rx_backlog: int = 0  # polls that stopped at their bound (more may be queued)
+    rx_overflow: int = 0  # datagrams the kernel dropped: the socket buffer was full (Linux)
 
 
 @dataclass(eq=False)
@@ -151,10 +185,26 @@ class Link:
     local_port: int = 0
     _bind: Callable[[object], bool] | None = None
     _peer: Callable[[], object] | None = None
+    _poll: Callable[[int, float | None], int] | None = None
+    rx_unix_s: float | None = None  # polled UDP: the kernel's receive time of the datagram
 
     @property
     def datagrams(self) -> bool:
         return self.endpoint.datagrams
+
+    @property
+    def polled(self) -> bool:
+        """Its owner reads it with poll(); nothing arrives otherwise."""
+        return self._poll is not None
+
+    def poll(self, limit: int = MAX_DATAGRAMS_PER_POLL, budget_s: float | None = None) -> int:
+        """A polled link: deliver what is queued to on_data, in arrival order, without
+        blocking; stop after `limit` datagrams (serial: reads) or once `budget_s` [s] of wall
+        time is spent (the rest stays queued, counted in stats.rx_backlog). Returns how many
+        were read (delivered, or refused by the allow-list or peer binding)."""
+        if self.closed or self._poll is None:
+            return 0
+        return self._poll(limit, budget_s)
 
     @property
     def peer(self) -> object:
@@ -204,10 +254,64 @@ class _Udp:
         self._loop = asyncio.get_running_loop()
         self._clock = self._loop.time
 
-    def attach(self, sock: socket.socket) -> None:
+    def attach(self, sock: socket.socket, polled: bool = False) -> None:
         sock.setblocking(False)
         self.sock = sock
-        self._loop.add_reader(sock.fileno(), self._readable)
+        self.stamps = False
+        if not polled:
+            self._loop.add_reader(sock.fileno(), self._readable)
+            return
+        with contextlib.suppress(OSError):
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, _POLLED_RCVBUF_BYTES)
+        if _LINUX and _CMSG_SPACE:
+            with contextlib.suppress(OSError):
+                sock.setsockopt(socket.SOL_SOCKET, _SO_TIMESTAMPNS, 1)
+                self.stamps = True
+        self._drops0 = self._kernel_drops()
+
+    def _kernel_drops(self) -> int:
+        """Datagrams the kernel dropped on this socket so far (Linux SO_MEMINFO), else 0."""
+        if not _LINUX or self.sock is None:
+            return 0
+        try:
+            raw = self.sock.getsockopt(socket.SOL_SOCKET, _SO_MEMINFO, _SK_MEMINFO.size)
+        except OSError:
+            return 0
+        return _SK_MEMINFO.unpack(raw)[8]
+
+    def poll(self, limit: int, budget_s: float | None) -> int:
+        """Read what is queued, at most `limit` datagrams or `budget_s` [s]; the count read."""
+        link = self.link
+        n = 0
+        stamps = self.stamps
+        clock = self._clock
+        until = clock() + budget_s if budget_s is not None else float("inf")
+        while n < limit and (n == 0 or clock() < until):
+            sock = self.sock
+            if sock is None or link.closed:
+                return n
+            try:
+                if stamps:
+                    data, anc, _flags, addr = sock.recvmsg(_MAX_DATAGRAM_BYTES, _CMSG_SPACE)
+                    link.rx_unix_s = None
+                    for level, kind, raw in anc:
+                        if level == socket.SOL_SOCKET and kind == _SO_TIMESTAMPNS:
+                            sec, nsec = _TIMESPEC.unpack(raw)
+                            link.rx_unix_s = sec + nsec * 1e-9
+                else:
+                    data, addr = sock.recvfrom(_MAX_DATAGRAM_BYTES)
+            except (BlockingIOError, InterruptedError):
+                break
+            except OSError as exc:
+                self.error_received(exc)
+                break
+            n += 1
+            self.datagram_received(data, addr)
+        else:
+            link.stats.rx_backlog += 1  # the bound, not the end of the queue, stopped it
+        drops = self._kernel_drops()
+        link.stats.rx_overflow = drops - self._drops0
+        return n
 
     def _readable(self) -> None:
         sock = self.sock
@@ -300,6 +404,7 @@ async def _open_udp(
     local_port: int | None,
     allow: AllowList | None,
     peer_timeout_s: float,
+    polled: bool = False,
 ) -> Link:
     loop = asyncio.get_running_loop()
     link = Link(ep)
@@ -314,7 +419,9 @@ async def _open_udp(
         proto = _Udp(link, on_data, infos[0][4][:2], None, peer_timeout_s)
         local = "0.0.0.0" if ep.host not in ("127.0.0.1", "localhost") else "127.0.0.1"
         sock = await _udp_socket(local, local_port or 0)
-    proto.attach(sock)
+    proto.attach(sock, polled)
+    if polled:
+        link._poll = proto.poll
     link._send = proto.send
     link._close = proto.close
     link._bind = proto.bind
@@ -428,7 +535,9 @@ def _baud_constant(baud: int) -> int:
     return const
 
 
-async def _open_serial(ep: Endpoint, on_data: OnData, on_lost: OnLost) -> Link:
+async def _open_serial(
+    ep: Endpoint, on_data: OnData, on_lost: OnLost, polled: bool = False
+) -> Link:
     loop = asyncio.get_running_loop()
     speed = _baud_constant(ep.baud)  # before opening: a bad baud must not leak the descriptor
     fd = os.open(ep.device, os.O_RDWR | os.O_NOCTTY | os.O_NONBLOCK)
@@ -447,19 +556,31 @@ async def _open_serial(ep: Endpoint, on_data: OnData, on_lost: OnLost) -> Link:
             link.close()
             on_lost(reason)
 
-    def readable() -> None:
+    def readable() -> bool:
+        """One read; False when nothing more is there (or the device is gone)."""
         try:
             data = os.read(fd, 65536)
         except BlockingIOError:
-            return
+            return False
         except OSError as exc:  # device unplugged: EIO
             lost(f"serial device error: {exc}")
-            return
+            return False
         if not data:
             lost("serial device closed")
-            return
+            return False
         link.stats.rx_bytes += len(data)
         on_data(data, ep.device)
+        return True
+
+    def poll(limit: int, budget_s: float | None) -> int:
+        n = 0
+        until = loop.time() + budget_s if budget_s is not None else float("inf")
+        while n < limit and (n == 0 or loop.time() < until):
+            if link.closed or not readable():
+                return n
+            n += 1
+        link.stats.rx_backlog += 1
+        return n
 
     def writable() -> None:
         try:
@@ -499,7 +620,10 @@ async def _open_serial(ep: Endpoint, on_data: OnData, on_lost: OnLost) -> Link:
         with contextlib.suppress(OSError):
             os.close(fd)
 
-    loop.add_reader(fd, readable)
+    if polled:
+        link._poll = poll
+    else:
+        loop.add_reader(fd, readable)
     link._send, link._close = send, close
     return link
 
@@ -512,6 +636,7 @@ async def open_link(
     local_port: int | None = None,
     allow: object = None,
     peer_timeout_s: float = PEER_TIMEOUT_S,
+    polled: bool = False,
 ) -> Link:
     """Open a link. Raises LinkUrlError for a bad URL or allow-list and OSError when it cannot
     be opened.
@@ -519,14 +644,16 @@ async def open_link(
     `local_port` fixes the source port of a `udpout` link (PX4 SITL sends from 14580).
     `allow`: addresses/networks a udpin or tcpin link accepts (None or empty: any).
     `peer_timeout_s`: silence after which a bound udpin peer may be replaced.
+    `polled`: UDP and serial links are read only by `link.poll()` (the module docstring); the
+    TCP kinds keep their reader (`link.polled` tells which).
     """
     ep = parse_url(url_or_endpoint) if isinstance(url_or_endpoint, str) else url_or_endpoint
     lost = on_lost or (lambda _reason: None)
     allowed = AllowList(allow) if allow else None
     if ep.kind in ("udpin", "udpout"):
-        return await _open_udp(ep, on_data, local_port, allowed, peer_timeout_s)
+        return await _open_udp(ep, on_data, local_port, allowed, peer_timeout_s, polled)
     if ep.kind == "tcp":
         return await _open_tcp(ep, on_data, lost)
     if ep.kind == "tcpin":
         return await _open_tcp_server(ep, on_data, allowed)
-    return await _open_serial(ep, on_data, lost)
+    return await _open_serial(ep, on_data, lost, polled)

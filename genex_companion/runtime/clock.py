@@ -3,10 +3,12 @@
 Deadlines are absolute: deadline_k = t0 + k·period. A late tick never shifts the ones after it
 (no drift); a tick later than a whole period skips the deadlines it missed and counts them.
 
-PhaseLock keeps the ticks half a period away from the telemetry arrivals: both run on the same
-event loop, and a tick that falls just after a LOCAL_POSITION_NED callback waits for it (a cold
-callback costs ~0.5 ms of CPU). It estimates the arrivals' phase (circular mean) and slews t0
-by at most `max_slew_s` per tick, so the period changes by at most that much.
+PhaseLock keeps the ticks a chosen fraction of a period (`offset`) after the telemetry
+arrivals. Read on arrival, half a period: both run on the same event loop, and a tick that
+falls just after a LOCAL_POSITION_NED callback waits for it (a cold callback costs ~0.5 ms of
+CPU). Drained at the tick, a quarter: the tick then finds the sample that has just arrived. It
+estimates the arrivals' phase (circular mean) and slews t0 by at most `max_slew_s` per tick, so
+the period changes by at most that much.
 """
 
 from __future__ import annotations
@@ -51,9 +53,19 @@ class PhaseLock:
     """Estimate the phase of periodic arrivals relative to a schedule; suggest a slew."""
 
     def __init__(
-        self, period_s: float, max_slew_s: float = 5e-5, alpha: float = 0.05, deadband: float = 0.1
+        self,
+        period_s: float,
+        max_slew_s: float = 5e-5,
+        alpha: float = 0.05,
+        deadband: float = 0.1,
+        offset: float = 0.5,
     ) -> None:
+        """offset: where the ticks go, as a fraction of the period after the arrivals;
+        deadband: how far (fraction of a period) they may sit from there before a slew."""
+        if not 0.0 <= offset < 1.0:
+            raise ValueError("offset must be in [0, 1)")
         self.period_s = period_s
+        self.offset = offset
         self.deadband = deadband
         self.max_slew_s = max_slew_s
         self.alpha = alpha
@@ -75,13 +87,13 @@ class PhaseLock:
         return self.samples >= 20 and math.hypot(self._c, self._s) > 0.5
 
     def slew(self, schedule: TickSchedule) -> float:
-        """Shift of t0 [s] (within ±max_slew_s) toward ticks half a period after the arrivals;
-        0 when not locked. The caller applies it with schedule.shift()."""
+        """Shift of t0 [s] (within ±max_slew_s) toward ticks `offset` periods after the
+        arrivals; 0 when not locked. The caller applies it with schedule.shift()."""
         if not self.locked:
             return 0.0
         phase = math.atan2(self._s, self._c) / (2.0 * math.pi) * self.period_s
-        # ticks sit at phase 0 of the schedule; we want them at arrival phase + half a period
-        err = (phase + 0.5 * self.period_s) % self.period_s
+        # ticks sit at phase 0 of the schedule; we want them at arrival phase + offset
+        err = (phase + self.offset * self.period_s) % self.period_s
         if err > 0.5 * self.period_s:
             err -= self.period_s
         if abs(err) < self.deadband * self.period_s:

@@ -29,6 +29,7 @@ SPEED_POLICIES = ("fit", "refuse")
 OBSTACLES_FROM = ("mission", "fence", "both")
 SETPOINT_MODES = ("reference", "accel")
 TICK_TIMERS = ("timerfd", "sleep")
+TICK_RECEIVE = ("tick", "arrival")
 
 
 class ConfigError(FileError):
@@ -97,10 +98,14 @@ class TickConfig:
     ends this much before the deadline and one high-resolution OS sleep covers the rest (no
     busy-wait); 0 disables. max_sleep_s (sleep): the asyncio part of the wait is cut into
     sleeps of at most this (each piece is a wake-up: CPU; 1.0 = one per tick).
+    receive: tick (default; UDP and serial: the link is read at each tick, every message
+    queued since the previous one handled in arrival order, then the tick: one wake-up per
+    tick) or arrival (each datagram wakes the process and is handled at once; TCP always).
     status_period_s: periodic status log."""
 
     rate_hz: float = 50.0
     timer: str = "timerfd"
+    receive: str = "tick"
     precise_sleep_s: float = 0.002
     max_sleep_s: float = 1.0
     status_period_s: float = 1.0
@@ -398,6 +403,7 @@ _RULES: dict[str, tuple[Any, str]] = {
     "engage.command_retries": (lambda v: v >= 0, "an integer >= 0"),
     "tick.rate_hz": (lambda v: 1.0 <= v <= 1000.0, "a rate between 1 and 1000 Hz"),
     "tick.timer": (lambda v: v in TICK_TIMERS, f"one of {', '.join(TICK_TIMERS)}"),
+    "tick.receive": (lambda v: v in TICK_RECEIVE, f"one of {', '.join(TICK_RECEIVE)}"),
     "tick.precise_sleep_s": (lambda v: 0.0 <= v <= 0.005, "a number between 0 and 0.005"),
     "tick.max_sleep_s": (lambda v: 0.001 <= v <= 1.0, "a number between 0.001 and 1"),
     "telemetry.rate_hz": (lambda v: 0.0 <= v <= 1000.0, "a rate between 0 and 1000 Hz"),

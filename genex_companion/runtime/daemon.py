@@ -1,12 +1,17 @@
 """The companion daemon: the thin asyncio runner around the sans-I/O core (runtime/companion.py).
 
-    link task    opens the URL, reopens it after a loss (stream links) every reconnect_period_s;
-                 every decoded message goes to Companion.handle the moment it arrives
-    tick task    Companion.tick on absolute deadlines (clock.TickSchedule, phase-locked half a
-                 period away from the telemetry); it sleeps, never spins: on Linux a timerfd
-                 armed for the deadline wakes the event loop's epoll on the kernel's
-                 high-resolution timer (tick.timer: timerfd, the default); elsewhere an asyncio
-                 timer to within tick.precise_sleep_s of the deadline, then one OS sleep
+    link task    opens the URL, reopens it after a loss (stream links) every reconnect_period_s
+    tick task    on absolute deadlines (clock.TickSchedule): first the link is drained (UDP and
+                 serial, tick.receive: tick, the default: every datagram queued since the last
+                 tick goes to Companion.handle in arrival order, so the process wakes once per
+                 tick, not once per datagram), then Companion.tick. The ticks are phase-locked a
+                 quarter period after the telemetry's kernel receive times. It sleeps, never
+                 spins: on Linux a timerfd armed for the deadline wakes the event loop's epoll
+                 on the kernel's high-resolution timer (tick.timer: timerfd, the default);
+                 elsewhere an asyncio timer to within tick.precise_sleep_s of the deadline,
+                 then one OS sleep. With tick.receive: arrival (and always on TCP) the link's
+                 reader hands each message to Companion.handle the moment it arrives and the
+                 ticks keep half a period away from the telemetry
     planning     a forked worker process per StartPlanning job, killed on CancelPlanning or at
                  the end: a planner that never returns cannot keep the process alive
 
@@ -32,7 +37,7 @@ from typing import Any
 import structlog
 
 from genex_companion.mavlink.codec import MavCodec, RejectReport
-from genex_companion.mavlink.transport import Link, open_link, parse_url
+from genex_companion.mavlink.transport import MAX_DATAGRAMS_PER_POLL, Link, open_link, parse_url
 from genex_companion.mission import Mission
 from genex_companion.runtime.clock import PhaseLock, Samples, TickSchedule
 from genex_companion.runtime.companion import HANDLED_MESSAGES, Companion
@@ -76,8 +81,11 @@ class Daemon:
         self.codec = MavCodec(
             c.system_id, c.component_id, signing_key=c.signing_key,
             datagrams=self.endpoint.datagrams, accept=HANDLED_MESSAGES,
-            on_ignored=self.tlog.write if self.tlog is not None else None,
+            on_ignored=self._tlog_rx if self.tlog is not None else None,
         )  # fmt: skip
+        # Read the link at each tick (UDP, serial) instead of waking for every datagram.
+        self.polled = cfg.tick.receive == "tick" and self.endpoint.pollable
+        self._rx_unix_s: float | None = None  # kernel receive time of the datagram in hand
         self._rejects = RejectReport()  # junk and refused frames: one log line per 5 s at most
         self.core = Companion(mission, cfg, self.codec, clock())
         self.notifier = Notifier.from_env()
@@ -93,6 +101,9 @@ class Daemon:
         self._timer: _TimerFd | None = None  # the running timerfd, if the tick waits on one
         self._timer_next_s = 0.0  # the timerfd's next expiry (monotonic s)
         self._phase: PhaseLock | None = None
+        self._unix_minus_mono = 0.0  # time.time() - time.monotonic() at the last drain
+        self._overflow_logged = 0  # rx_overflow at the last link_input_overflow line
+        self._overflow_next_s = float("-inf")
         # timing, sampled while the vehicle is commanded (what the targets are about)
         self._cpu0 = time.process_time()
         self._cpu_mark: tuple[float, float] | None = None
@@ -228,9 +239,9 @@ class Daemon:
             self._link_closed.clear()
             try:
                 self.link = await open_link(
-                    self.endpoint, self._on_data, self._on_lost,
-                    allow=self.cfg.connection.allow_from,
-                    peer_timeout_s=self.cfg.connection.link_timeout_s,
+                    self.endpoint, self._on_polled if self.polled else self._on_data,
+                    self._on_lost, allow=self.cfg.connection.allow_from,
+                    peer_timeout_s=self.cfg.connection.link_timeout_s, polled=self.polled,
                 )  # fmt: skip
             except OSError as exc:
                 if failures == 0:
@@ -268,23 +279,47 @@ class Daemon:
             self._crash = self._crash or exc
             self._done.set()
 
-    def _receive(self, data: bytes, source: object = None) -> None:
+    def _on_polled(self, data: bytes, source: object) -> None:
+        """A datagram (or serial chunk) read by the tick's drain of a polled link."""
+        link = self.link
+        stamp = link.rx_unix_s if link is not None else None
+        arrived = None
+        if stamp is not None and self.clock is time.monotonic:
+            arrived = stamp - self._unix_minus_mono  # the kernel's receive time, monotonic
+        self._receive(data, source, arrived, stamp)
+
+    def _tlog_rx(self, packet: bytes) -> None:
+        self.tlog.write(packet, self._rx_unix_s)  # type: ignore[union-attr]
+
+    def _receive(
+        self,
+        data: bytes,
+        source: object = None,
+        arrived_s: float | None = None,
+        arrived_unix_s: float | None = None,
+    ) -> None:
+        """Decode and hand to the core. arrived_s / arrived_unix_s: the kernel's receive time
+        (monotonic / UNIX s) where the link gives it: the phase lock, the latency and the tlog
+        use it; the core is given the time it is handed the message (the drain's)."""
         now = self.clock()
         cpu0 = time.thread_time()
         core = self.core
+        self._rx_unix_s = arrived_unix_s
+        since = now if arrived_s is None else arrived_s
         for msg in self.codec.decode(data, source):
             if self.tlog is not None:
-                self.tlog.write(msg.get_msgbuf())
+                self.tlog.write(msg.get_msgbuf(), arrived_unix_s)
             outputs = core.handle(msg, now)
             kind = msg.get_type()
             if kind == "LOCAL_POSITION_NED":
-                if self._sched is not None:
-                    self._phase.arrival(now, self._sched)
+                # a polled link without receive times gives no phase to lock to
+                if self._sched is not None and (arrived_s is not None or not self.polled):
+                    self._phase.arrival(since, self._sched)
             elif kind == "HEARTBEAT" and self.link is not None and core.is_target(msg):
                 self.link.bind_peer(source)  # udpin: answer the autopilot only
             self._apply(outputs)
             if core.sup.engaged and any(isinstance(o, Send) and o.setpoint for o in outputs):
-                self.latency_s.add(self.clock() - now)
+                self.latency_s.add(self.clock() - since)
                 self.latency_cpu_s.add(time.thread_time() - cpu0)
 
     # ===================================================================== tick
@@ -305,7 +340,10 @@ class Daemon:
         period, precise, max_sleep = t.period_s, t.precise_sleep_s, t.max_sleep_s
         clock = self.clock
         self._sched = TickSchedule(period, clock())
-        self._phase = PhaseLock(period)
+        # Drained at the tick: just after the telemetry, the freshest state at each tick and
+        # room for its arrival jitter. Read on arrival: half a period away, so a tick does
+        # not wait behind a telemetry callback.
+        self._phase = PhaseLock(period, offset=0.25 if self.polled else 0.5)
         self._prev_start = None
         timer = self._tick_timer()
         if timer is not None:
@@ -356,7 +394,8 @@ class Daemon:
             self._done.set()
 
     def _tick(self, deadline: float) -> None:
-        """One tick for `deadline` (now reached): the core's tick, its timing, the next one."""
+        """One tick for `deadline` (now reached): the drain of a polled link, the core's tick,
+        its timing, the next one."""
         clock, sched = self.clock, self._sched
         start = clock()
         measure = self.core.sup.engaged
@@ -364,8 +403,12 @@ class Daemon:
             self.lateness_s.add(start - deadline)
             if self._prev_start is not None:
                 self.period_err_s.add(abs(start - self._prev_start - sched.period_s))
+        link = self.link
+        if link is not None and link.polled:
+            self._drain(link, start)
+        now = clock()
         cpu0 = time.thread_time()
-        self._apply(self.core.tick(start))
+        self._apply(self.core.tick(now))
         # junk and refused frames, at most one line per 5 s (checked here, not per datagram)
         if (rejected := self._rejects.due(start, self.codec.counters)) is not None:
             self.log.warning("link_input_rejected", **rejected)
@@ -377,6 +420,22 @@ class Daemon:
         sched.shift(self._phase.slew(sched))
         # a skipped deadline is counted in `missed`, not as a huge period error
         self._prev_start = start if sched.missed == missed else None
+
+    def _drain(self, link: Link, now: float) -> None:
+        """Every message queued on the link since the last tick, in arrival order, each to the
+        core; bounded (MAX_DATAGRAMS_PER_POLL, half a period of wall time) so a flood cannot
+        hold the tick up: the rest waits for the next tick (stats.rx_backlog), the kernel drops
+        what its buffer cannot hold (stats.rx_overflow, logged)."""
+        self._unix_minus_mono = time.time() - time.monotonic()
+        link.poll(MAX_DATAGRAMS_PER_POLL, 0.5 * self._sched.period_s)
+        overflow = link.stats.rx_overflow
+        if overflow != self._overflow_logged and now >= self._overflow_next_s:
+            self.log.warning(
+                "link_input_overflow", dropped=overflow - self._overflow_logged,
+                rx_overflow=overflow, rx_backlog=link.stats.rx_backlog,
+            )  # fmt: skip
+            self._overflow_logged = overflow
+            self._overflow_next_s = now + 5.0
 
     async def _sleep_until(self, deadline: float, precise: float, max_sleep: float) -> None:
         """The portable wait: asyncio's timers wake on whole milliseconds, so the asyncio sleep
