@@ -268,6 +268,7 @@ class _Udp:
                 sock.setsockopt(socket.SOL_SOCKET, _SO_TIMESTAMPNS, 1)
                 self.stamps = True
         self._drops0 = self._kernel_drops()
+        self._drops_next_s = float("-inf")
 
     def _kernel_drops(self) -> int:
         """Datagrams the kernel dropped on this socket so far (Linux SO_MEMINFO), else 0."""
@@ -309,8 +310,10 @@ class _Udp:
             self.datagram_received(data, addr)
         else:
             link.stats.rx_backlog += 1  # the bound, not the end of the queue, stopped it
-        drops = self._kernel_drops()
-        link.stats.rx_overflow = drops - self._drops0
+        now = clock()
+        if now >= self._drops_next_s or n >= limit:  # a syscall: once a second, or when flooded
+            self._drops_next_s = now + 1.0
+            link.stats.rx_overflow = self._kernel_drops() - self._drops0
         return n
 
     def _readable(self) -> None:

@@ -64,3 +64,31 @@ def test_phase_lock_does_nothing_for_arrivals_without_a_stable_phase():
     for k in range(500):
         lock.arrival(k * 0.0173, s)  # an unrelated rate: the phase wanders
     assert not lock.locked and lock.slew(s) == 0.0
+
+
+def test_phase_lock_with_a_quarter_offset_puts_the_ticks_just_after_the_arrivals():
+    from genex_companion.runtime.clock import PhaseLock
+
+    # GIVEN 50 Hz ticks drained at the tick, telemetry arriving 2 ms after each tick (each
+    # sample would wait 18 ms for the next tick)
+    period = 0.02
+    s = TickSchedule(period, 0.0)
+    lock = PhaseLock(period, offset=0.25)
+    steps = []
+    for k in range(4000):
+        lock.arrival(k * period + 0.002, s)
+        step = lock.slew(s)
+        steps.append(step)
+        s.shift(step)
+    # THEN each tick ends up a quarter period (5 ms) after the arrival before it, within the
+    # deadband, slewed 50 us at a time at most
+    tick_after_arrival = (s.t0_s - 0.002) % period
+    assert abs(tick_after_arrival - 0.25 * period) <= 0.1 * period + 1e-4
+    assert max(abs(x) for x in steps) <= 5e-5 + 1e-12
+
+
+def test_a_phase_lock_offset_outside_one_period_is_refused():
+    from genex_companion.runtime.clock import PhaseLock
+
+    with pytest.raises(ValueError, match="offset"):
+        PhaseLock(0.02, offset=1.0)
