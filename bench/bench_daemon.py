@@ -125,7 +125,7 @@ def bench_floor(rate_hz: float = 155.0, tick_hz: float = 50.0, seconds: float = 
     import socket
 
     from genex_companion.mavlink.transport import open_link
-    from genex_companion.runtime.daemon import _TimerFd
+    from genex_companion.runtime.timerfd import TimerFd
     from tools.loopback import free_port
 
     out = {}
@@ -158,11 +158,11 @@ def bench_floor(rate_hz: float = 155.0, tick_hz: float = 50.0, seconds: float = 
         link = await open_link(
             "udpin:127.0.0.1:0", lambda d, s: got.__setitem__(0, got[0] + 1), polled=polled
         )
-        timer = _TimerFd(loop)
+        timer = TimerFd(loop)
         period = 1.0 / tick_hz
         ticks = [0, time.monotonic() + period]
 
-        def fired(t: _TimerFd) -> None:
+        def fired(t: TimerFd) -> None:
             ticks[0] += 1
             ticks[1] += period
             t.arm(ticks[1])

@@ -57,6 +57,8 @@ RUNNER = {
     "genex_companion.runtime.tlog",
     "genex_companion.runtime.logs",
     "genex_companion.runtime.sdnotify",
+    "genex_companion.runtime.timerfd",
+    "genex_companion.runtime.worker",
 }
 # Layers, bottom up: a module imports only from its own layer or below.
 LAYERS = [

@@ -23,15 +23,9 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
-import ctypes
-import ctypes.util
 import gc
-import multiprocessing
-import os
 import signal
-import sys
 import time
-from collections.abc import Callable
 from typing import Any
 
 import structlog
@@ -53,9 +47,10 @@ from genex_companion.runtime.outputs import (
 )
 from genex_companion.runtime.sdnotify import Notifier, status_field
 from genex_companion.runtime.statemachine import ENGAGED, State
+from genex_companion.runtime.timerfd import TimerFd
 from genex_companion.runtime.tlog import TlogWriter
+from genex_companion.runtime.worker import SIGNALS, PlanWorker
 
-SIGNALS = (signal.SIGTERM, signal.SIGINT, signal.SIGHUP, signal.SIGQUIT)
 EXIT_FAILURE = 1
 
 
@@ -92,13 +87,13 @@ class Daemon:
         self.link: Link | None = None
         self.internal_error: str | None = None
         self.summary: dict[str, Any] = {}
-        self._workers: dict[int, _PlanWorker] = {}
+        self._workers: dict[int, PlanWorker] = {}
         self._done = asyncio.Event()
         self._link_closed = asyncio.Event()
         self._crash: BaseException | None = None
         self._sched: TickSchedule | None = None
         self.timer_kind = "sleep"  # what the tick waits on: timerfd or sleep
-        self._timer: _TimerFd | None = None  # the running timerfd, if the tick waits on one
+        self._timer: TimerFd | None = None  # the running timerfd, if the tick waits on one
         self._timer_next_s = 0.0  # the timerfd's next expiry (monotonic s)
         self._phase: PhaseLock | None = None
         self._unix_minus_mono = 0.0  # time.time() - time.monotonic() at the last drain
@@ -182,7 +177,7 @@ class Daemon:
             elif isinstance(o, Entered):
                 self._entered(o)
             elif isinstance(o, StartPlanning):
-                self._workers[o.job_id] = _PlanWorker(o, self._planned)
+                self._workers[o.job_id] = PlanWorker(o, self._planned)
             elif isinstance(o, CancelPlanning):
                 worker = self._workers.pop(o.job_id, None)
                 if worker is not None:
@@ -324,13 +319,13 @@ class Daemon:
 
     # ===================================================================== tick
 
-    def _tick_timer(self) -> _TimerFd | None:
+    def _tick_timer(self) -> TimerFd | None:
         """The timerfd of tick.timer: timerfd, or None for the portable sleep scheme (asked
         for, no timerfd on this system, or an injected clock that is not CLOCK_MONOTONIC)."""
         if self.cfg.tick.timer != "timerfd" or self.clock is not time.monotonic:
             return None
         try:
-            return _TimerFd(asyncio.get_running_loop())
+            return TimerFd(asyncio.get_running_loop())
         except (OSError, AttributeError) as exc:
             self.log.warning("tick_timer_fallback", timer="sleep", reason=f"no timerfd: {exc}")
             return None
@@ -366,7 +361,7 @@ class Daemon:
                 return
             self._tick(deadline)
 
-    def _timer_fired(self, timer: _TimerFd) -> None:
+    def _timer_fired(self, timer: TimerFd) -> None:
         try:
             if self._done.is_set():
                 return
@@ -478,143 +473,3 @@ class Daemon:
             100.0 * self._cpu_engaged_s / max(self._wall_engaged_s, 1e-9), 2
         )
         return out
-
-
-# ========================================================================= tick timer
-
-CLOCK_MONOTONIC = 1
-TFD_NONBLOCK, TFD_CLOEXEC, TFD_TIMER_ABSTIME = os.O_NONBLOCK, os.O_CLOEXEC, 1
-
-
-class _Timespec(ctypes.Structure):
-    _fields_ = [("tv_sec", ctypes.c_long), ("tv_nsec", ctypes.c_long)]
-
-
-class _Itimerspec(ctypes.Structure):
-    _fields_ = [("it_interval", _Timespec), ("it_value", _Timespec)]
-
-
-class _TimerFd:
-    """A one-shot CLOCK_MONOTONIC timerfd (Linux) the event loop watches with add_reader.
-
-    asyncio rounds its epoll timeout to whole milliseconds and a tick woken by it is up to 1 ms
-    late; a timerfd armed for the absolute deadline makes epoll return when the kernel's
-    high-resolution timer fires. os.timerfd_* on Python >= 3.13, libc through ctypes before.
-    """
-
-    def __init__(self, loop: asyncio.AbstractEventLoop) -> None:
-        self._loop = loop
-        if hasattr(os, "timerfd_create"):
-            self._fd = os.timerfd_create(CLOCK_MONOTONIC, flags=TFD_NONBLOCK | TFD_CLOEXEC)
-            self._libc = None
-        else:
-            if not sys.platform.startswith("linux"):
-                raise OSError(f"timerfd is Linux only (this is {sys.platform})")
-            self._libc = ctypes.CDLL(ctypes.util.find_library("c"), use_errno=True)
-            self._fd = self._libc.timerfd_create(CLOCK_MONOTONIC, TFD_NONBLOCK | TFD_CLOEXEC)
-            if self._fd < 0:
-                err = ctypes.get_errno()
-                raise OSError(err, f"timerfd_create: {os.strerror(err)}")
-        self._spec = _Itimerspec()
-        self._on_fire: Callable[[_TimerFd], None] | None = None
-
-    def arm(self, deadline_s: float, period_s: float = 0.0) -> None:
-        """(Re)arm the timer for the absolute monotonic time deadline_s [s] (a deadline already
-        past fires at once), then every period_s [s] after it (0: once)."""
-        if self._libc is None:
-            os.timerfd_settime(
-                self._fd, flags=TFD_TIMER_ABSTIME, initial=deadline_s + 1e-9, interval=period_s
-            )
-            return
-        ns = int(deadline_s * 1e9) + 1  # never before the float deadline
-        self._spec.it_value.tv_sec, self._spec.it_value.tv_nsec = divmod(ns, 1_000_000_000)
-        self._spec.it_interval.tv_sec, self._spec.it_interval.tv_nsec = divmod(
-            round(period_s * 1e9), 1_000_000_000
-        )
-        if self._libc.timerfd_settime(self._fd, TFD_TIMER_ABSTIME, ctypes.byref(self._spec), None):
-            err = ctypes.get_errno()
-            raise OSError(err, f"timerfd_settime: {os.strerror(err)}")
-
-    def start(
-        self, deadline_s: float, on_fire: Callable[[_TimerFd], None], period_s: float = 0.0
-    ) -> None:
-        """Call on_fire(self) from the loop once the monotonic time deadline_s [s] is reached
-        (at once when it has passed), then every period_s [s] (0: once); on_fire may re-arm
-        with `arm` for another deadline."""
-        self._on_fire = on_fire
-        self._loop.add_reader(self._fd, self._fired)
-        self.arm(deadline_s, period_s)
-
-    def _fired(self) -> None:
-        try:
-            os.read(self._fd, 8)  # the expiry count; clears the readable state
-        except BlockingIOError:
-            return
-        if self._on_fire is not None:
-            self._on_fire(self)
-
-    def close(self) -> None:
-        with contextlib.suppress(Exception):
-            self._loop.remove_reader(self._fd)
-        with contextlib.suppress(OSError):
-            os.close(self._fd)
-
-
-# ========================================================================= planning worker
-
-
-def _worker_main(conn, job, args) -> None:
-    """In the forked child: no signal of the parent's is handled here (SIGTERM ends it)."""
-    with contextlib.suppress(ValueError):
-        signal.set_wakeup_fd(-1)
-    for sig in SIGNALS:
-        signal.signal(sig, signal.SIG_DFL)
-    try:
-        result = (True, job(*args))
-    except BaseException as exc:  # sent back whole: the core judges it
-        result = (False, exc)
-    try:
-        conn.send(result)
-    except Exception as exc:  # an exception that does not pickle
-        conn.send((False, RuntimeError(repr(exc))))
-    conn.close()
-
-
-class _PlanWorker:
-    """One StartPlanning job in a forked process; the answer comes back through a pipe read by
-    the event loop. `cancel()` kills it at once."""
-
-    def __init__(self, start: StartPlanning, on_done) -> None:
-        ctx = multiprocessing.get_context("fork")
-        self._recv, send = ctx.Pipe(duplex=False)
-        self.job_id = start.job_id
-        self._on_done = on_done
-        self._proc = ctx.Process(
-            target=_worker_main, args=(send, start.job, start.args), daemon=True
-        )
-        self._proc.start()
-        send.close()
-        self._loop = asyncio.get_running_loop()
-        self._loop.add_reader(self._recv.fileno(), self._ready)
-
-    def _ready(self) -> None:
-        self._loop.remove_reader(self._recv.fileno())
-        try:
-            ok, value = self._recv.recv()
-        except (EOFError, OSError):
-            ok, value = False, RuntimeError(f"planning worker ended ({self._proc.exitcode})")
-        self._recv.close()
-        self._proc.join(1.0)
-        if ok:
-            self._on_done(self.job_id, value, None)
-        else:
-            self._on_done(self.job_id, None, value)
-
-    def cancel(self) -> None:
-        with contextlib.suppress(Exception):
-            self._loop.remove_reader(self._recv.fileno())
-        if self._proc.is_alive():
-            self._proc.kill()
-        self._proc.join(1.0)
-        with contextlib.suppress(Exception):
-            self._recv.close()

@@ -1,4 +1,4 @@
-"""The tick's timerfd wait (runtime/daemon.py _TimerFd) and the choice of tick.timer."""
+"""The tick's timerfd wait (runtime/timerfd.py TimerFd) and the choice of tick.timer."""
 
 from __future__ import annotations
 
@@ -12,7 +12,8 @@ import pytest
 from genex_companion.mavlink.codec import MavCodec
 from genex_companion.runtime.clock import PhaseLock, TickSchedule
 from genex_companion.runtime.config import ConfigError, load_config
-from genex_companion.runtime.daemon import Daemon, _TimerFd
+from genex_companion.runtime.daemon import Daemon
+from genex_companion.runtime.timerfd import TimerFd
 from tests.runtime.pair import companion_config, low_mission
 from tools.loopback import free_port
 
@@ -24,13 +25,13 @@ def test_timerfd_wakes_the_loop_at_each_deadline_not_before():
     # GIVEN a timerfd on a running event loop and five deadlines 3 ms apart
     async def main() -> list[float]:
         loop = asyncio.get_running_loop()
-        timer = _TimerFd(loop)
+        timer = TimerFd(loop)
         done = loop.create_future()
         start = time.monotonic()
         deadlines = [start + 0.003 * k for k in range(1, 6)] + [start - 1.0]  # one already past
         early: list[float] = []
 
-        def fired(t: _TimerFd) -> None:
+        def fired(t: TimerFd) -> None:
             early.append(deadlines[len(early)] - time.monotonic())
             if len(early) < len(deadlines):
                 t.arm(deadlines[len(early)])
@@ -56,12 +57,12 @@ def test_a_periodic_timerfd_fires_every_period_without_being_rearmed():
     # GIVEN a timerfd started for a deadline 2 ms ahead with a 3 ms period
     async def main() -> list[float]:
         loop = asyncio.get_running_loop()
-        timer = _TimerFd(loop)
+        timer = TimerFd(loop)
         done = loop.create_future()
         first = time.monotonic() + 0.002
         fired_at: list[float] = []
 
-        def fired(t: _TimerFd) -> None:
+        def fired(t: TimerFd) -> None:
             fired_at.append(time.monotonic())
             if len(fired_at) == 5:
                 done.set_result(None)
@@ -84,7 +85,7 @@ def test_a_periodic_timerfd_fires_every_period_without_being_rearmed():
 @linux
 def test_closing_the_timerfd_releases_its_descriptor():
     async def main() -> int:
-        timer = _TimerFd(asyncio.get_running_loop())
+        timer = TimerFd(asyncio.get_running_loop())
         fd = timer._fd
         timer.close()
         return fd
@@ -167,7 +168,7 @@ def test_a_datagram_that_waited_past_the_deadline_lets_the_tick_run_first():
         d._sched = TickSchedule(period, time.monotonic() - 0.002)
         d._phase = PhaseLock(period)
         d._prev_start = None
-        d._timer = _TimerFd(asyncio.get_running_loop())
+        d._timer = TimerFd(asyncio.get_running_loop())
         late = d._sched.deadline_s
         vehicle = MavCodec(1, 1)
         hb = vehicle.encode(vehicle.heartbeat_encode(2, 12, 0, 0, 4))
