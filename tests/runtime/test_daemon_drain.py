@@ -169,3 +169,35 @@ def test_with_receive_arrival_the_reader_hands_each_datagram_over_at_once():
     # THEN they reach the core in order from the link's reader, outside any tick
     assert [m[1] for m in msgs] == [f"m{i}" for i in range(5)]
     assert not any(m[2] for m in msgs)
+
+
+@pytest.mark.skipif(not transport._LINUX, reason="kernel receive times are Linux only")
+def test_the_tlog_records_a_frame_at_its_kernel_receive_time_not_at_the_drain(tmp_path):
+    from pymavlink import mavutil
+
+    port = free_port()
+    cfg = companion_config().with_overrides(url=f"udpin:127.0.0.1:{port}")
+    path = tmp_path / "f.tlog"
+    d = Daemon(low_mission(), cfg, tlog_path=str(path))
+    window = {}
+
+    async def scenario():
+        await _link_up(d)
+        # GIVEN a running daemon writing a tlog WHEN a STATUSTEXT arrives and the loop is then
+        # kept busy for 200 ms (the drain, at the next tick, comes at least that late)
+        tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        window["before"] = time.time()
+        tx.sendto(_texts(1)[0], ("127.0.0.1", port))
+        window["after"] = time.time()
+        tx.close()
+        time.sleep(0.2)
+        await asyncio.sleep(0.1)
+
+    asyncio.run(_run(d, scenario))
+    log = mavutil.mavlink_connection(str(path))
+    stamps = []
+    while (m := log.recv_match(type="STATUSTEXT")) is not None:
+        stamps.append(m._timestamp)
+    # THEN its record carries the time it reached the socket, not the drain's 200 ms later
+    assert len(stamps) == 1
+    assert window["before"] - 1e-3 <= stamps[0] <= window["after"] + 1e-3
