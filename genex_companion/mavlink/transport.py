@@ -303,9 +303,10 @@ class _Udp:
                     data, addr = sock.recvfrom(_MAX_DATAGRAM_BYTES)
             except (BlockingIOError, InterruptedError):
                 break
-            except OSError as exc:
+            except OSError as exc:  # reported once (counted): read on after it, within the bound
                 self.error_received(exc)
-                break
+                n += 1
+                continue
             n += 1
             self.datagram_received(data, addr)
         else:

@@ -197,3 +197,4 @@ def test_a_polled_serial_link_reads_only_when_polled():
         os.close(slave)
     # THEN nothing was read before the poll; the poll read all of it
     assert before == [] and n >= 1 and data == b"\xfd" * 100
+
