@@ -56,7 +56,7 @@ MAX_DATAGRAMS_PER_POLL = 256
 # A polled UDP socket's receive buffer, set whatever the system default (Linux doubles the
 # request): ~300 small datagrams, about what one poll reads, so a flood never leaves much more
 # than one poll of backlog (what is read stays fresh), while a poll held up for a second loses
-# none of the ~155 datagrams/s a PX4 sends.
+# none of the ~155 datagrams/s the built-in PX4-flavored vehicle sends.
 _POLLED_RCVBUF_BYTES = 1 << 17
 _LINUX = sys.platform.startswith("linux")
 # Linux socket options not in Python's socket module: kernel receive timestamps (struct
