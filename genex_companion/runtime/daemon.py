@@ -401,6 +401,8 @@ class Daemon:
         link = self.link
         if link is not None and link.polled:
             self._drain(link, start)
+            if self._done.is_set():  # a message it handled ended the run
+                return
         now = clock()
         cpu0 = time.thread_time()
         self._apply(self.core.tick(now))
