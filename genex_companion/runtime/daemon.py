@@ -1,12 +1,17 @@
 """The companion daemon: the thin asyncio runner around the sans-I/O core (runtime/companion.py).
 
-    link task    opens the URL, reopens it after a loss (stream links) every reconnect_period_s;
-                 every decoded message goes to Companion.handle the moment it arrives
-    tick task    Companion.tick on absolute deadlines (clock.TickSchedule, phase-locked half a
-                 period away from the telemetry); it sleeps, never spins: on Linux a timerfd
-                 armed for the deadline wakes the event loop's epoll on the kernel's
-                 high-resolution timer (tick.timer: timerfd, the default); elsewhere an asyncio
-                 timer to within tick.precise_sleep_s of the deadline, then one OS sleep
+    link task    opens the URL, reopens it after a loss (stream links) every reconnect_period_s
+    tick task    on absolute deadlines (clock.TickSchedule): first the link is drained (UDP and
+                 serial, tick.receive: tick, the default: every datagram queued since the last
+                 tick goes to Companion.handle in arrival order, so the process wakes once per
+                 tick, not once per datagram), then Companion.tick. The ticks are phase-locked a
+                 quarter period after the telemetry's kernel receive times. It sleeps, never
+                 spins: on Linux a timerfd armed for the deadline wakes the event loop's epoll
+                 on the kernel's high-resolution timer (tick.timer: timerfd, the default);
+                 elsewhere an asyncio timer to within tick.precise_sleep_s of the deadline,
+                 then one OS sleep. With tick.receive: arrival (and always on TCP) the link's
+                 reader hands each message to Companion.handle the moment it arrives and the
+                 ticks keep half a period away from the telemetry
     planning     a forked worker process per StartPlanning job, killed on CancelPlanning or at
                  the end: a planner that never returns cannot keep the process alive
 
@@ -18,21 +23,15 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
-import ctypes
-import ctypes.util
 import gc
-import multiprocessing
-import os
 import signal
-import sys
 import time
-from collections.abc import Callable
 from typing import Any
 
 import structlog
 
 from genex_companion.mavlink.codec import MavCodec, RejectReport
-from genex_companion.mavlink.transport import Link, open_link, parse_url
+from genex_companion.mavlink.transport import MAX_DATAGRAMS_PER_POLL, Link, open_link, parse_url
 from genex_companion.mission import Mission
 from genex_companion.runtime.clock import PhaseLock, Samples, TickSchedule
 from genex_companion.runtime.companion import HANDLED_MESSAGES, Companion
@@ -48,9 +47,10 @@ from genex_companion.runtime.outputs import (
 )
 from genex_companion.runtime.sdnotify import Notifier, status_field
 from genex_companion.runtime.statemachine import ENGAGED, State
+from genex_companion.runtime.timerfd import TimerFd
 from genex_companion.runtime.tlog import TlogWriter
+from genex_companion.runtime.worker import SIGNALS, PlanWorker
 
-SIGNALS = (signal.SIGTERM, signal.SIGINT, signal.SIGHUP, signal.SIGQUIT)
 EXIT_FAILURE = 1
 
 
@@ -76,23 +76,29 @@ class Daemon:
         self.codec = MavCodec(
             c.system_id, c.component_id, signing_key=c.signing_key,
             datagrams=self.endpoint.datagrams, accept=HANDLED_MESSAGES,
-            on_ignored=self.tlog.write if self.tlog is not None else None,
+            on_ignored=self._tlog_rx if self.tlog is not None else None,
         )  # fmt: skip
+        # Read the link at each tick (UDP, serial) instead of waking for every datagram.
+        self.polled = cfg.tick.receive == "tick" and self.endpoint.pollable
+        self._rx_unix_s: float | None = None  # kernel receive time of the datagram in hand
         self._rejects = RejectReport()  # junk and refused frames: one log line per 5 s at most
         self.core = Companion(mission, cfg, self.codec, clock())
         self.notifier = Notifier.from_env()
         self.link: Link | None = None
         self.internal_error: str | None = None
         self.summary: dict[str, Any] = {}
-        self._workers: dict[int, _PlanWorker] = {}
+        self._workers: dict[int, PlanWorker] = {}
         self._done = asyncio.Event()
         self._link_closed = asyncio.Event()
         self._crash: BaseException | None = None
         self._sched: TickSchedule | None = None
         self.timer_kind = "sleep"  # what the tick waits on: timerfd or sleep
-        self._timer: _TimerFd | None = None  # the running timerfd, if the tick waits on one
+        self._timer: TimerFd | None = None  # the running timerfd, if the tick waits on one
         self._timer_next_s = 0.0  # the timerfd's next expiry (monotonic s)
         self._phase: PhaseLock | None = None
+        self._unix_minus_mono = 0.0  # time.time() - time.monotonic() at the last drain
+        self._overflow_logged = 0  # rx_overflow at the last link_input_overflow line
+        self._overflow_next_s = float("-inf")
         # timing, sampled while the vehicle is commanded (what the targets are about)
         self._cpu0 = time.process_time()
         self._cpu_mark: tuple[float, float] | None = None
@@ -171,7 +177,7 @@ class Daemon:
             elif isinstance(o, Entered):
                 self._entered(o)
             elif isinstance(o, StartPlanning):
-                self._workers[o.job_id] = _PlanWorker(o, self._planned)
+                self._workers[o.job_id] = PlanWorker(o, self._planned)
             elif isinstance(o, CancelPlanning):
                 worker = self._workers.pop(o.job_id, None)
                 if worker is not None:
@@ -228,9 +234,9 @@ class Daemon:
             self._link_closed.clear()
             try:
                 self.link = await open_link(
-                    self.endpoint, self._on_data, self._on_lost,
-                    allow=self.cfg.connection.allow_from,
-                    peer_timeout_s=self.cfg.connection.link_timeout_s,
+                    self.endpoint, self._on_polled if self.polled else self._on_data,
+                    self._on_lost, allow=self.cfg.connection.allow_from,
+                    peer_timeout_s=self.cfg.connection.link_timeout_s, polled=self.polled,
                 )  # fmt: skip
             except OSError as exc:
                 if failures == 0:
@@ -268,34 +274,58 @@ class Daemon:
             self._crash = self._crash or exc
             self._done.set()
 
-    def _receive(self, data: bytes, source: object = None) -> None:
+    def _on_polled(self, data: bytes, source: object) -> None:
+        """A datagram (or serial chunk) read by the tick's drain of a polled link."""
+        link = self.link
+        stamp = link.rx_unix_s if link is not None else None
+        arrived = None
+        if stamp is not None and self.clock is time.monotonic:
+            arrived = stamp - self._unix_minus_mono  # the kernel's receive time, monotonic
+        self._receive(data, source, arrived, stamp)
+
+    def _tlog_rx(self, packet: bytes) -> None:
+        self.tlog.write(packet, self._rx_unix_s)  # type: ignore[union-attr]
+
+    def _receive(
+        self,
+        data: bytes,
+        source: object = None,
+        arrived_s: float | None = None,
+        arrived_unix_s: float | None = None,
+    ) -> None:
+        """Decode and hand to the core. arrived_s / arrived_unix_s: the kernel's receive time
+        (monotonic / UNIX s) where the link gives it: the phase lock, the latency and the tlog
+        use it; the core is given the time it is handed the message (the drain's)."""
         now = self.clock()
         cpu0 = time.thread_time()
         core = self.core
+        self._rx_unix_s = arrived_unix_s
+        since = now if arrived_s is None else arrived_s
         for msg in self.codec.decode(data, source):
             if self.tlog is not None:
-                self.tlog.write(msg.get_msgbuf())
+                self.tlog.write(msg.get_msgbuf(), arrived_unix_s)
             outputs = core.handle(msg, now)
             kind = msg.get_type()
             if kind == "LOCAL_POSITION_NED":
-                if self._sched is not None:
-                    self._phase.arrival(now, self._sched)
+                # a polled link without receive times gives no phase to lock to
+                if self._sched is not None and (arrived_s is not None or not self.polled):
+                    self._phase.arrival(since, self._sched)
             elif kind == "HEARTBEAT" and self.link is not None and core.is_target(msg):
                 self.link.bind_peer(source)  # udpin: answer the autopilot only
             self._apply(outputs)
             if core.sup.engaged and any(isinstance(o, Send) and o.setpoint for o in outputs):
-                self.latency_s.add(self.clock() - now)
+                self.latency_s.add(self.clock() - since)
                 self.latency_cpu_s.add(time.thread_time() - cpu0)
 
     # ===================================================================== tick
 
-    def _tick_timer(self) -> _TimerFd | None:
+    def _tick_timer(self) -> TimerFd | None:
         """The timerfd of tick.timer: timerfd, or None for the portable sleep scheme (asked
         for, no timerfd on this system, or an injected clock that is not CLOCK_MONOTONIC)."""
         if self.cfg.tick.timer != "timerfd" or self.clock is not time.monotonic:
             return None
         try:
-            return _TimerFd(asyncio.get_running_loop())
+            return TimerFd(asyncio.get_running_loop())
         except (OSError, AttributeError) as exc:
             self.log.warning("tick_timer_fallback", timer="sleep", reason=f"no timerfd: {exc}")
             return None
@@ -305,7 +335,10 @@ class Daemon:
         period, precise, max_sleep = t.period_s, t.precise_sleep_s, t.max_sleep_s
         clock = self.clock
         self._sched = TickSchedule(period, clock())
-        self._phase = PhaseLock(period)
+        # Drained at the tick: just after the telemetry, the freshest state at each tick and
+        # room for its arrival jitter. Read on arrival: half a period away, so a tick does
+        # not wait behind a telemetry callback.
+        self._phase = PhaseLock(period, offset=0.25 if self.polled else 0.5)
         self._prev_start = None
         timer = self._tick_timer()
         if timer is not None:
@@ -328,7 +361,7 @@ class Daemon:
                 return
             self._tick(deadline)
 
-    def _timer_fired(self, timer: _TimerFd) -> None:
+    def _timer_fired(self, timer: TimerFd) -> None:
         try:
             if self._done.is_set():
                 return
@@ -356,7 +389,8 @@ class Daemon:
             self._done.set()
 
     def _tick(self, deadline: float) -> None:
-        """One tick for `deadline` (now reached): the core's tick, its timing, the next one."""
+        """One tick for `deadline` (now reached): the drain of a polled link, the core's tick,
+        its timing, the next one."""
         clock, sched = self.clock, self._sched
         start = clock()
         measure = self.core.sup.engaged
@@ -364,8 +398,14 @@ class Daemon:
             self.lateness_s.add(start - deadline)
             if self._prev_start is not None:
                 self.period_err_s.add(abs(start - self._prev_start - sched.period_s))
+        link = self.link
+        if link is not None and link.polled:
+            self._drain(link, start)
+            if self._done.is_set():  # a message it handled ended the run
+                return
+        now = clock()
         cpu0 = time.thread_time()
-        self._apply(self.core.tick(start))
+        self._apply(self.core.tick(now))
         # junk and refused frames, at most one line per 5 s (checked here, not per datagram)
         if (rejected := self._rejects.due(start, self.codec.counters)) is not None:
             self.log.warning("link_input_rejected", **rejected)
@@ -377,6 +417,22 @@ class Daemon:
         sched.shift(self._phase.slew(sched))
         # a skipped deadline is counted in `missed`, not as a huge period error
         self._prev_start = start if sched.missed == missed else None
+
+    def _drain(self, link: Link, now: float) -> None:
+        """Every message queued on the link since the last tick, in arrival order, each to the
+        core; bounded (MAX_DATAGRAMS_PER_POLL, half a period of wall time) so a flood cannot
+        hold the tick up: the rest waits for the next tick (stats.rx_backlog), the kernel drops
+        what its buffer cannot hold (stats.rx_overflow, logged)."""
+        self._unix_minus_mono = time.time() - time.monotonic()
+        link.poll(MAX_DATAGRAMS_PER_POLL, 0.5 * self._sched.period_s)
+        overflow = link.stats.rx_overflow
+        if overflow != self._overflow_logged and now >= self._overflow_next_s:
+            self.log.warning(
+                "link_input_overflow", dropped=overflow - self._overflow_logged,
+                rx_overflow=overflow, rx_backlog=link.stats.rx_backlog,
+            )  # fmt: skip
+            self._overflow_logged = overflow
+            self._overflow_next_s = now + 5.0
 
     async def _sleep_until(self, deadline: float, precise: float, max_sleep: float) -> None:
         """The portable wait: asyncio's timers wake on whole milliseconds, so the asyncio sleep
@@ -419,143 +475,3 @@ class Daemon:
             100.0 * self._cpu_engaged_s / max(self._wall_engaged_s, 1e-9), 2
         )
         return out
-
-
-# ========================================================================= tick timer
-
-CLOCK_MONOTONIC = 1
-TFD_NONBLOCK, TFD_CLOEXEC, TFD_TIMER_ABSTIME = os.O_NONBLOCK, os.O_CLOEXEC, 1
-
-
-class _Timespec(ctypes.Structure):
-    _fields_ = [("tv_sec", ctypes.c_long), ("tv_nsec", ctypes.c_long)]
-
-
-class _Itimerspec(ctypes.Structure):
-    _fields_ = [("it_interval", _Timespec), ("it_value", _Timespec)]
-
-
-class _TimerFd:
-    """A one-shot CLOCK_MONOTONIC timerfd (Linux) the event loop watches with add_reader.
-
-    asyncio rounds its epoll timeout to whole milliseconds and a tick woken by it is up to 1 ms
-    late; a timerfd armed for the absolute deadline makes epoll return when the kernel's
-    high-resolution timer fires. os.timerfd_* on Python >= 3.13, libc through ctypes before.
-    """
-
-    def __init__(self, loop: asyncio.AbstractEventLoop) -> None:
-        self._loop = loop
-        if hasattr(os, "timerfd_create"):
-            self._fd = os.timerfd_create(CLOCK_MONOTONIC, flags=TFD_NONBLOCK | TFD_CLOEXEC)
-            self._libc = None
-        else:
-            if not sys.platform.startswith("linux"):
-                raise OSError(f"timerfd is Linux only (this is {sys.platform})")
-            self._libc = ctypes.CDLL(ctypes.util.find_library("c"), use_errno=True)
-            self._fd = self._libc.timerfd_create(CLOCK_MONOTONIC, TFD_NONBLOCK | TFD_CLOEXEC)
-            if self._fd < 0:
-                err = ctypes.get_errno()
-                raise OSError(err, f"timerfd_create: {os.strerror(err)}")
-        self._spec = _Itimerspec()
-        self._on_fire: Callable[[_TimerFd], None] | None = None
-
-    def arm(self, deadline_s: float, period_s: float = 0.0) -> None:
-        """(Re)arm the timer for the absolute monotonic time deadline_s [s] (a deadline already
-        past fires at once), then every period_s [s] after it (0: once)."""
-        if self._libc is None:
-            os.timerfd_settime(
-                self._fd, flags=TFD_TIMER_ABSTIME, initial=deadline_s + 1e-9, interval=period_s
-            )
-            return
-        ns = int(deadline_s * 1e9) + 1  # never before the float deadline
-        self._spec.it_value.tv_sec, self._spec.it_value.tv_nsec = divmod(ns, 1_000_000_000)
-        self._spec.it_interval.tv_sec, self._spec.it_interval.tv_nsec = divmod(
-            round(period_s * 1e9), 1_000_000_000
-        )
-        if self._libc.timerfd_settime(self._fd, TFD_TIMER_ABSTIME, ctypes.byref(self._spec), None):
-            err = ctypes.get_errno()
-            raise OSError(err, f"timerfd_settime: {os.strerror(err)}")
-
-    def start(
-        self, deadline_s: float, on_fire: Callable[[_TimerFd], None], period_s: float = 0.0
-    ) -> None:
-        """Call on_fire(self) from the loop once the monotonic time deadline_s [s] is reached
-        (at once when it has passed), then every period_s [s] (0: once); on_fire may re-arm
-        with `arm` for another deadline."""
-        self._on_fire = on_fire
-        self._loop.add_reader(self._fd, self._fired)
-        self.arm(deadline_s, period_s)
-
-    def _fired(self) -> None:
-        try:
-            os.read(self._fd, 8)  # the expiry count; clears the readable state
-        except BlockingIOError:
-            return
-        if self._on_fire is not None:
-            self._on_fire(self)
-
-    def close(self) -> None:
-        with contextlib.suppress(Exception):
-            self._loop.remove_reader(self._fd)
-        with contextlib.suppress(OSError):
-            os.close(self._fd)
-
-
-# ========================================================================= planning worker
-
-
-def _worker_main(conn, job, args) -> None:
-    """In the forked child: no signal of the parent's is handled here (SIGTERM ends it)."""
-    with contextlib.suppress(ValueError):
-        signal.set_wakeup_fd(-1)
-    for sig in SIGNALS:
-        signal.signal(sig, signal.SIG_DFL)
-    try:
-        result = (True, job(*args))
-    except BaseException as exc:  # sent back whole: the core judges it
-        result = (False, exc)
-    try:
-        conn.send(result)
-    except Exception as exc:  # an exception that does not pickle
-        conn.send((False, RuntimeError(repr(exc))))
-    conn.close()
-
-
-class _PlanWorker:
-    """One StartPlanning job in a forked process; the answer comes back through a pipe read by
-    the event loop. `cancel()` kills it at once."""
-
-    def __init__(self, start: StartPlanning, on_done) -> None:
-        ctx = multiprocessing.get_context("fork")
-        self._recv, send = ctx.Pipe(duplex=False)
-        self.job_id = start.job_id
-        self._on_done = on_done
-        self._proc = ctx.Process(
-            target=_worker_main, args=(send, start.job, start.args), daemon=True
-        )
-        self._proc.start()
-        send.close()
-        self._loop = asyncio.get_running_loop()
-        self._loop.add_reader(self._recv.fileno(), self._ready)
-
-    def _ready(self) -> None:
-        self._loop.remove_reader(self._recv.fileno())
-        try:
-            ok, value = self._recv.recv()
-        except (EOFError, OSError):
-            ok, value = False, RuntimeError(f"planning worker ended ({self._proc.exitcode})")
-        self._recv.close()
-        self._proc.join(1.0)
-        if ok:
-            self._on_done(self.job_id, value, None)
-        else:
-            self._on_done(self.job_id, None, value)
-
-    def cancel(self) -> None:
-        with contextlib.suppress(Exception):
-            self._loop.remove_reader(self._recv.fileno())
-        if self._proc.is_alive():
-            self._proc.kill()
-        self._proc.join(1.0)
-        with contextlib.suppress(Exception):
-            self._recv.close()
