@@ -41,9 +41,9 @@ tick:
   timer: timerfd             # Linux: a timerfd wakes the loop at each deadline on the kernel's
                              # hrtimer, one wake-up per tick (elsewhere: sleep); sleep: the two
                              # sleeps below (docs/benchmarks.md)
-  receive: tick              # UDP, serial: read the link at each tick (every message queued since
-                             # the last, in order), one wake-up per tick; arrival: wake for each
-                             # datagram and handle it at once (TCP always does)
+  receive: arrival           # wake for each datagram and handle it at once (TCP always does);
+                             # tick (UDP, serial): read the link at each tick, one wake-up per
+                             # tick, ~9 % less CPU but up to a tick of latency (docs/benchmarks.md)
   precise_sleep_s: 0.002     # sleep: asyncio timers are 1 ms granular: its sleep ends this early
                              # and one high-resolution OS sleep covers the rest (never a spin)
   max_sleep_s: 1.0           # sleep: the asyncio part of the wait in pieces of at most this

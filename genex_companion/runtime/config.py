@@ -98,14 +98,16 @@ class TickConfig:
     ends this much before the deadline and one high-resolution OS sleep covers the rest (no
     busy-wait); 0 disables. max_sleep_s (sleep): the asyncio part of the wait is cut into
     sleeps of at most this (each piece is a wake-up: CPU; 1.0 = one per tick).
-    receive: tick (default; UDP and serial: the link is read at each tick, every message
-    queued since the previous one handled in arrival order, then the tick: one wake-up per
-    tick) or arrival (each datagram wakes the process and is handled at once; TCP always).
+    receive: arrival (default: each datagram wakes the process and is handled at once; TCP
+    always) or tick (UDP and serial: the link is read at each tick, every message queued
+    since the previous one handled in arrival order, then the tick: one wake-up per tick,
+    about 9 % less CPU, but a sample waits up to a tick: p99 telemetry-to-setpoint latency
+    19.5 ms against the 2 ms target; docs/benchmarks.md).
     status_period_s: periodic status log."""
 
     rate_hz: float = 50.0
     timer: str = "timerfd"
-    receive: str = "tick"
+    receive: str = "arrival"
     precise_sleep_s: float = 0.002
     max_sleep_s: float = 1.0
     status_period_s: float = 1.0
