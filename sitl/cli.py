@@ -224,7 +224,7 @@ def _config(args: argparse.Namespace, autopilot: Autopilot):
         spec = specs[name]
         params[name] = _num(f"--param {name}", number, lo=spec.min_value, hi=spec.max_value)
     fcfg = replace(fcfg, params=params)
-    return replace(cfg, **{"px4" if autopilot is Autopilot.PX4 else "ardupilot": fcfg})
+    return replace(cfg, **{autopilot.value: fcfg})
 
 
 def main(argv: list[str] | None = None) -> int:

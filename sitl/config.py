@@ -19,7 +19,7 @@ from genex_companion.files.yaml12 import load_yaml
 from genex_companion.mavlink.autopilot import Autopilot
 
 from .dynamics import FeedForwardParams, MultirotorParams
-from .params import ARDUPILOT_PARAMS, PX4_PARAMS
+from .flavors import FLAVORS
 
 MODELS = ("multirotor", "constant-speed-2d", "constant-speed-3d")
 # Fence circles the vehicle holds (the companion's planner takes at most 200 obstacles).
@@ -91,7 +91,14 @@ class VehicleConfig:
     fence: tuple[FenceCircle, ...] = ()
 
     def flavor(self, autopilot: Autopilot) -> FlavorConfig:
-        return self.px4 if autopilot is Autopilot.PX4 else self.ardupilot
+        # The field is named after the autopilot: a new flavor without its field fails at import
+        # (below), never silently flies another flavor's settings.
+        return getattr(self, autopilot.value)
+
+
+assert all(isinstance(getattr(VehicleConfig, a.value, None), FlavorConfig) for a in Autopilot), (
+    "every autopilot needs its FlavorConfig field in VehicleConfig"
+)
 
 
 def _num(where: str, value: Any, *, lo: float = -math.inf, hi: float = math.inf) -> float:
@@ -177,7 +184,7 @@ def _flavor(F: Fields, fld: str, raw: Any, default: FlavorConfig,
     if "rc_throttle" in d:
         out = replace(out, rc_throttle=F.string(d["rc_throttle"], where(fld, "rc_throttle"),
                                                 ("center", "low")))  # fmt: skip
-    specs = {p.name: p for p in (PX4_PARAMS if autopilot is Autopilot.PX4 else ARDUPILOT_PARAMS)}
+    specs = {p.name: p for p in FLAVORS[autopilot].params}
     params = _mapping(F, where(fld, "params"), d.get("params"), set(specs))
     checked = {}
     for name, value in params.items():
@@ -241,12 +248,9 @@ def parse_config(raw: Any, source: str = "vehicle config") -> VehicleConfig:
     if "physics_rate_hz" in top:
         cfg = replace(cfg, physics_rate_hz=_number(F, "physics_rate_hz", top["physics_rate_hz"],
                                                    50, 2000))  # fmt: skip
-    cfg = replace(
-        cfg,
-        px4=_flavor(F, "px4", top.get("px4"), cfg.px4, Autopilot.PX4),
-        ardupilot=_flavor(F, "ardupilot", top.get("ardupilot"), cfg.ardupilot,
-                          Autopilot.ARDUPILOT),
-    )  # fmt: skip
+    cfg = replace(cfg, **{
+        a.value: _flavor(F, a.value, top.get(a.value), cfg.flavor(a), a) for a in Autopilot
+    })  # fmt: skip
     if "fence" in top:
         cfg = replace(cfg, fence=parse_fence(F, "fence", top["fence"]))
     return cfg
