@@ -150,6 +150,11 @@ tracking:
   velocity_bias_tau_s: 1.0   # reported velocity minus the track's (PX4 SIH: up to 10 deg off),
   max_velocity_bias_m_s: 1.0 # low-passed (0: off) and bounded; corrected and carried back
   velocity_bias_window_s: 0.4  # ... both as means over windows of at least this
+  terminal_s: 4.0            # the last terminal_s x V of the path (0: off): across the path the
+  terminal_velocity_window_s: 0.25  # track's velocity (positions' slope over this) replaces the
+                             # reported one (PX4 SIH reports 0.4-0.8 x of it, plus an offset) ...
+  terminal_kd_1_s: 0.8       # ... this x it is subtracted from the acceleration (damping) ...
+  terminal_integral_tau_s: 1.0  # ... and the cross-track integral fades with this (0: at once)
 
 monitor:
   # Bounds of every phase and of the flight (docs/safety.md). Leaving one: brake, hold, exit 1.

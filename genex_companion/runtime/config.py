@@ -273,6 +273,15 @@ class TrackingConfig:
     track the reported positions draw (PX4 SIH: up to 10° of rotation), low-passed with this
     time constant (0: off) and bounded; the controller uses the corrected velocity.
     velocity_bias_window_s: both velocities are means over windows of at least this.
+    terminal_s: over the last terminal_s × the cruise speed of the path before the destination
+    (0: never) the track's own velocity, a least-squares slope of the reported positions over
+    the last terminal_velocity_window_s, replaces the reported velocity across the path: the
+    velocity setpoint carries the reported minus the track's velocity across the path (the
+    autopilot's velocity loop then damps the track that is judged), terminal_kd_1_s × the
+    track's velocity across the path is subtracted from the acceleration, and the cross-track
+    integral fades with terminal_integral_tau_s instead of growing. PX4 SIH reports 0.4-0.8 ×
+    the track's velocity across the path plus a wandering offset (real tlogs), and its loop
+    left the arrival 2.5-4.5° off.
     """
 
     setpoint_mode: str = "reference"
@@ -292,6 +301,10 @@ class TrackingConfig:
     velocity_bias_tau_s: float = 1.0
     velocity_bias_window_s: float = 0.4
     max_velocity_bias_m_s: float = 1.0
+    terminal_s: float = 4.0
+    terminal_velocity_window_s: float = 0.25
+    terminal_kd_1_s: float = 0.8
+    terminal_integral_tau_s: float = 1.0
 
 
 @dataclass(frozen=True)
@@ -435,6 +448,12 @@ _RULES: dict[str, tuple[Any, str]] = {
     "tracking.cross_track_kd_1_s": (lambda v: v >= 0.0, _NONNEG),
     "tracking.min_handover_speed_fraction": (lambda v: 0.0 <= v <= 1.0, "a fraction in [0, 1]"),
     "tracking.velocity_bias_window_s": (lambda v: 0.05 <= v <= 2.0, "a time between 0.05 and 2 s"),
+    "tracking.terminal_s": (lambda v: 0.0 <= v <= 60.0, "a time between 0 and 60 s"),
+    "tracking.terminal_velocity_window_s": (
+        lambda v: 0.05 <= v <= 0.4, "a time between 0.05 and 0.4 s"
+    ),
+    "tracking.terminal_kd_1_s": (lambda v: 0.0 <= v <= 5.0, "a number between 0 and 5"),
+    "tracking.terminal_integral_tau_s": (lambda v: 0.0 <= v <= 60.0, "a time between 0 and 60 s"),
     "monitor.min_clearance_m": (lambda v: v >= 0.0, _NONNEG),
     "monitor.tracking_confirm_s": (lambda v: v >= 0.0, _NONNEG),
     "monitor.min_predicted_clearance_m": (lambda v: math.isfinite(v), "a number"),

@@ -443,7 +443,11 @@ class FlightController:
         tv = ref.tangent_at(s_m + max(v_along, 0.0) * tr.velocity_lead_s)
         v_n = min(max(v_along, 0.0), 1.2 * speed)
         normal = tuple([v_n * v_n * k for k in curv])
-        normal = self._cross_track(normal, state, pt, dt)
+        v_track = self._terminal_track_velocity(s_m)
+        if v_track is None:
+            normal = self._cross_track(normal, state, pt, dt)
+        else:
+            normal = self._terminal_cross_track(normal, state, pt, dt, v_track)
         along = tuple((a_along + a_speed) * u for u in t)
         # k × v_ref, not × the measured speed: fed back, an over-estimate would push the speed
         # up. Along the path, not the reported velocity (PX4 SIH's is rotated by up to 10° from
@@ -467,6 +471,8 @@ class FlightController:
         b = self.velocity_bias_m_s
         # the autopilot flies its own velocity estimate to the setpoint: carry its bias
         vel = (vel[0] + b[0], vel[1] + b[1], vel[2] + (b[2] if dim == 3 else 0.0))
+        if v_track is not None:
+            vel = self._terminal_velocity(vel, state, t, v_track)
         rec = self.record
         if pt.waypoint_index > rec.waypoint_index:
             for i in range(rec.waypoint_index, min(pt.waypoint_index, len(rec.reached_at_s))):
@@ -526,6 +532,87 @@ class FlightController:
             b0, b1, b2 = b0 * f / norm, b1 * f / norm, b2 * f / norm
         self.velocity_bias_m_s = (b0, b1, b2)
         self.max_velocity_bias_m_s = max(self.max_velocity_bias_m_s, min(norm, 1e9))
+
+    def _terminal_track_velocity(self, s_m: float) -> tuple[float, ...] | None:
+        """The track's velocity over the final stretch (None before it, or too few samples).
+
+        The least-squares slope of the reported positions (their own clock) over the last
+        tracking.terminal_velocity_window_s [m/s, dim components]; the final stretch is the
+        last tracking.terminal_s × the cruise speed of the path before the destination.
+        """
+        tr = self.cfg.tracking
+        ref = self.plan.reference
+        if tr.terminal_s <= 0.0 or s_m < ref.s_destination_m - tr.terminal_s * (
+            self.plan.cruise_speed_m_s
+        ):
+            return None
+        q = self._samples
+        if len(q) < 3:
+            return None
+        t_end = q[-1][0]
+        window = tr.terminal_velocity_window_s
+        dim = self.plan.dim
+        ts: list[float] = []
+        ps: list[Vec3] = []
+        for k in range(len(q) - 1, -1, -1):
+            t_k, p_k, _ = q[k]
+            if t_end - t_k > window + 1e-9:
+                break
+            ts.append(t_k)
+            ps.append(p_k)
+        if len(ts) < 3 or ts[0] - ts[-1] < 0.5 * window:
+            return None
+        n = len(ts)
+        t_mean = sum(ts) / n
+        den = sum((x - t_mean) ** 2 for x in ts)
+        return tuple(
+            sum((x - t_mean) * p[i] for x, p in zip(ts, ps, strict=True)) / den
+            for i in range(dim)
+        )
+
+    def _terminal_cross_track(self, normal, state: VehicleState, pt, dt: float, v_track) -> tuple:
+        """The final stretch's cross-track law: normal + kp e - kd v_track⊥ + the integral,
+        which fades (tracking.terminal_integral_tau_s) instead of growing.
+
+        Damped on the track's own velocity across the path, not the reported one: the arrival
+        is judged on that track, and PX4 SIH reports only 0.4-0.8 of it (real tlogs).
+        """
+        tr = self.cfg.tracking
+        t = pt.tangent
+        p = state.position_m
+        e = [f - x for f, x in zip(pt.position_m, p, strict=False)]
+        along = _dot(v_track, t)
+        v_perp = [a - along * b for a, b in zip(v_track, t, strict=True)]
+        i = self._xt_int
+        along_i = _dot(i, t)
+        i = [a - along_i * b for a, b in zip(i, t, strict=True)]
+        if dt > 0.0:
+            tau = tr.terminal_integral_tau_s
+            f = math.exp(-dt / tau) if tau > 0.0 else 0.0
+            i = [a * f for a in i]
+        self._xt_int = i
+        return tuple(
+            a + tr.cross_track_kp_1_s2 * b - tr.terminal_kd_1_s * c + d
+            for a, b, c, d in zip(normal, e, v_perp, i, strict=False)
+        )
+
+    def _terminal_velocity(self, vel: Vec3, state: VehicleState, t, v_track) -> Vec3:
+        """The velocity setpoint over the final stretch: across the path it carries the
+        reported minus the track's velocity of now (the low-passed bias lags PX4 SIH's by
+        0.1-0.2 m/s there), so the autopilot's velocity loop, closed on its reported velocity,
+        holds the track's velocity across the path at the setpoint's (zero on the path)."""
+        b = self.velocity_bias_m_s
+        v = state.velocity_m_s  # corrected: the reported velocity minus b
+        dim = self.plan.dim
+        raw = [v[k] + b[k] for k in range(dim)]
+        d = [r - x for r, x in zip(raw, v_track, strict=True)]  # reported - track, now
+        d_along = _dot(d, t)
+        b_along = _dot(b, t)
+        out = list(vel)
+        for k in range(dim):
+            # the slow bias's part across the path is replaced by the instantaneous one
+            out[k] += (d[k] - d_along * t[k]) - (b[k] - b_along * t[k])
+        return (out[0], out[1], out[2])
 
     def _cross_track(self, normal, state: VehicleState, pt, dt: float) -> tuple:
         """normal + a PI(D) on the cross-track error, in the plane normal to the path.
