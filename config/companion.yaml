@@ -155,6 +155,7 @@ tracking:
                              # reported one (PX4 SIH reports 0.4-0.8 x of it, plus an offset) ...
   terminal_kd_1_s: 0.8       # ... this x it is subtracted from the acceleration (damping) ...
   terminal_integral_tau_s: 1.0  # ... and the cross-track integral fades with this (0: at once)
+  terminal_vertical: false   # 3D: the horizontal normal only (vertically it swung real PX4 SIH)
 
 monitor:
   # Bounds of every phase and of the flight (docs/safety.md). Leaving one: brake, hold, exit 1.

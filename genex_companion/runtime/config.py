@@ -281,7 +281,9 @@ class TrackingConfig:
     track's velocity across the path is subtracted from the acceleration, and the cross-track
     integral fades with terminal_integral_tau_s instead of growing. PX4 SIH reports 0.4-0.8 ×
     the track's velocity across the path plus a wandering offset (real tlogs), and its loop
-    left the arrival 2.5-4.5° off.
+    left the arrival 2.5-4.5° off. In 3D it acts on the horizontal normal only unless
+    terminal_vertical: vertically (PX4's velocity loop 4 1/s there) the bias of now swung the
+    track ±0.2 m/s at a 1.6 s period on real PX4 SIH, and the path-wide law stays.
     """
 
     setpoint_mode: str = "reference"
@@ -305,6 +307,7 @@ class TrackingConfig:
     terminal_velocity_window_s: float = 0.25
     terminal_kd_1_s: float = 0.8
     terminal_integral_tau_s: float = 1.0
+    terminal_vertical: bool = False
 
 
 @dataclass(frozen=True)

@@ -443,10 +443,14 @@ class FlightController:
         tv = ref.tangent_at(s_m + max(v_along, 0.0) * tr.velocity_lead_s)
         v_n = min(max(v_along, 0.0), 1.2 * speed)
         normal = tuple([v_n * v_n * k for k in curv])
-        v_track = self._terminal_track_velocity(s_m)
-        if v_track is None:
+        b_now = self._terminal_bias(s_m)
+        if b_now is None:
             normal = self._cross_track(normal, state, pt, dt)
         else:
+            # the track's velocity of now: the reported (the corrected + the slow bias) - b_now
+            vb = self.velocity_bias_m_s
+            vc = state.velocity_m_s
+            v_track = tuple(vc[k] + vb[k] - b_now[k] for k in range(len(b_now)))
             normal = self._terminal_cross_track(normal, state, pt, dt, v_track)
         along = tuple((a_along + a_speed) * u for u in t)
         # k × v_ref, not × the measured speed: fed back, an over-estimate would push the speed
@@ -471,8 +475,8 @@ class FlightController:
         b = self.velocity_bias_m_s
         # the autopilot flies its own velocity estimate to the setpoint: carry its bias
         vel = (vel[0] + b[0], vel[1] + b[1], vel[2] + (b[2] if dim == 3 else 0.0))
-        if v_track is not None:
-            vel = self._terminal_velocity(vel, state, t, v_track)
+        if b_now is not None:
+            vel = self._terminal_velocity(vel, t, b_now)
         rec = self.record
         if pt.waypoint_index > rec.waypoint_index:
             for i in range(rec.waypoint_index, min(pt.waypoint_index, len(rec.reached_at_s))):
@@ -533,11 +537,15 @@ class FlightController:
         self.velocity_bias_m_s = (b0, b1, b2)
         self.max_velocity_bias_m_s = max(self.max_velocity_bias_m_s, min(norm, 1e9))
 
-    def _terminal_track_velocity(self, s_m: float) -> tuple[float, ...] | None:
-        """The track's velocity over the final stretch (None before it, or too few samples).
+    def _terminal_bias(self, s_m: float) -> tuple[float, ...] | None:
+        """The reported velocity minus the track's over the final stretch, without the slow
+        observer's low-pass (None before the stretch, or too few samples) [m/s, dim].
 
-        The least-squares slope of the reported positions (their own clock) over the last
-        tracking.terminal_velocity_window_s [m/s, dim components]; the final stretch is the
+        Both at the middle of the last tracking.terminal_velocity_window_s of samples (their
+        own clock): the mean reported velocity minus the least-squares slope of the reported
+        positions. The bias is what is delayed (by half the window), not the track's velocity:
+        the reported velocity of now minus it is the track's of now, so the autopilot's
+        velocity loop (PX4: 4 1/s vertically) sees no added delay. The final stretch is the
         last tracking.terminal_s × the cruise speed of the path before the destination.
         """
         tr = self.cfg.tracking
@@ -554,64 +562,96 @@ class FlightController:
         dim = self.plan.dim
         ts: list[float] = []
         ps: list[Vec3] = []
+        vs: list[Vec3] = []
         for k in range(len(q) - 1, -1, -1):
-            t_k, p_k, _ = q[k]
+            t_k, p_k, v_k = q[k]
             if t_end - t_k > window + 1e-9:
                 break
             ts.append(t_k)
             ps.append(p_k)
+            vs.append(v_k)
         if len(ts) < 3 or ts[0] - ts[-1] < 0.5 * window:
             return None
         n = len(ts)
         t_mean = sum(ts) / n
         den = sum((x - t_mean) ** 2 for x in ts)
         return tuple(
-            sum((x - t_mean) * p[i] for x, p in zip(ts, ps, strict=True)) / den
+            sum(v[i] for v in vs) / n
+            - sum((x - t_mean) * p[i] for x, p in zip(ts, ps, strict=True)) / den
             for i in range(dim)
         )
 
+    def _terminal_axes(self, t) -> list[tuple[float, ...]]:
+        """The unit directions across the path the final stretch's law acts on: 2D, the path's
+        normal; 3D, its horizontal normal, and the rest of the normal plane too when
+        tracking.terminal_vertical (a vertical path: the whole plane, or nothing)."""
+        if self.plan.dim == 2:
+            return [(-t[1], t[0])]
+        h = math.hypot(t[0], t[1])
+        if h < 0.1:
+            return [] if not self.cfg.tracking.terminal_vertical else [
+                (1.0, 0.0, 0.0), (0.0, 1.0, 0.0)]  # fmt: skip
+        n = (-t[1] / h, t[0] / h, 0.0)
+        if not self.cfg.tracking.terminal_vertical:
+            return [n]
+        w = (t[1] * n[2] - t[2] * n[1], t[2] * n[0] - t[0] * n[2], t[0] * n[1] - t[1] * n[0])
+        return [n, w]
+
     def _terminal_cross_track(self, normal, state: VehicleState, pt, dt: float, v_track) -> tuple:
-        """The final stretch's cross-track law: normal + kp e - kd v_track⊥ + the integral,
-        which fades (tracking.terminal_integral_tau_s) instead of growing.
+        """The final stretch's cross-track law along `_terminal_axes`: kp e - kd v_track and
+        the integral, which fades there (tracking.terminal_integral_tau_s) instead of growing;
+        across the rest of the normal plane the path-wide PI(D) of `_cross_track`.
 
         Damped on the track's own velocity across the path, not the reported one: the arrival
         is judged on that track, and PX4 SIH reports only 0.4-0.8 of it (real tlogs).
         """
         tr = self.cfg.tracking
+        dim = self.plan.dim
         t = pt.tangent
-        p = state.position_m
-        e = [f - x for f, x in zip(pt.position_m, p, strict=False)]
-        along = _dot(v_track, t)
-        v_perp = [a - along * b for a, b in zip(v_track, t, strict=True)]
-        i = self._xt_int
-        along_i = _dot(i, t)
-        i = [a - along_i * b for a, b in zip(i, t, strict=True)]
+        axes = self._terminal_axes(t)
+        p, vc = state.position_m[:dim], state.velocity_m_s[:dim]
+        e = [f - x for f, x in zip(pt.position_m, p, strict=True)]
+
+        def split(x):  # (the part along the axes, the rest across the path)
+            x_t = _dot(x, t)
+            x = [a - x_t * b for a, b in zip(x, t, strict=True)]
+            on = [0.0] * dim
+            for d in axes:
+                c = _dot(x, d)
+                on = [a + c * b for a, b in zip(on, d, strict=True)]
+            return on, [a - b for a, b in zip(x, on, strict=True)]
+
+        i_on, i_rest = split(self._xt_int)
+        _, e_rest = split(e)
+        vt_on, _ = split(v_track)
+        _, vc_rest = split(vc)
         if dt > 0.0:
             tau = tr.terminal_integral_tau_s
             f = math.exp(-dt / tau) if tau > 0.0 else 0.0
-            i = [a * f for a in i]
+            i_on = [a * f for a in i_on]
+            ki = tr.cross_track_ki_1_s3
+            i_rest = [a + ki * b * dt for a, b in zip(i_rest, e_rest, strict=True)]
+        i = [a + b for a, b in zip(i_on, i_rest, strict=True)]
+        n = math.hypot(*i)
+        if n > tr.cross_track_max_int_m_s2:
+            i = [a * tr.cross_track_max_int_m_s2 / n for a in i]
         self._xt_int = i
         return tuple(
-            a + tr.cross_track_kp_1_s2 * b - tr.terminal_kd_1_s * c + d
-            for a, b, c, d in zip(normal, e, v_perp, i, strict=False)
+            a + tr.cross_track_kp_1_s2 * b - tr.terminal_kd_1_s * c - tr.cross_track_kd_1_s * d + g
+            for a, b, c, d, g in zip(normal, e, vt_on, vc_rest, i, strict=True)
         )
 
-    def _terminal_velocity(self, vel: Vec3, state: VehicleState, t, v_track) -> Vec3:
-        """The velocity setpoint over the final stretch: across the path it carries the
-        reported minus the track's velocity of now (the low-passed bias lags PX4 SIH's by
-        0.1-0.2 m/s there), so the autopilot's velocity loop, closed on its reported velocity,
-        holds the track's velocity across the path at the setpoint's (zero on the path)."""
+    def _terminal_velocity(self, vel: Vec3, t, b_now) -> Vec3:
+        """The velocity setpoint over the final stretch: along `_terminal_axes` it carries the
+        bias of now (`_terminal_bias`) instead of the low-passed one, which lags PX4 SIH's by
+        0.1-0.2 m/s there: the autopilot's velocity loop, closed on its reported velocity,
+        then holds the track's velocity across the path at the setpoint's (zero on the path)."""
         b = self.velocity_bias_m_s
-        v = state.velocity_m_s  # corrected: the reported velocity minus b
-        dim = self.plan.dim
-        raw = [v[k] + b[k] for k in range(dim)]
-        d = [r - x for r, x in zip(raw, v_track, strict=True)]  # reported - track, now
-        d_along = _dot(d, t)
-        b_along = _dot(b, t)
         out = list(vel)
-        for k in range(dim):
-            # the slow bias's part across the path is replaced by the instantaneous one
-            out[k] += (d[k] - d_along * t[k]) - (b[k] - b_along * t[k])
+        for d in self._terminal_axes(t):
+            c = _dot(b_now, d) - _dot(b, d)
+            for k in range(len(d)):
+                out[k] += c * d[k]
         return (out[0], out[1], out[2])
 
     def _cross_track(self, normal, state: VehicleState, pt, dt: float) -> tuple:
