@@ -7,7 +7,7 @@ real codec both ways; the controller gets the vehicle's LOCAL_POSITION_NED at 50
 daemon's phase sequence from hover. Judged from the vehicle's ground truth.
 
     .venv/bin/python -m tools.track_compare [--autopilot px4|ardupilot] [--mode reference|accel]
-        [--drag K] [--lag S] [--no-comp] [--mission NAME ...]
+        [--drag K] [--lag S] [--no-comp] [--mission NAME ...] [--config FILE]
 
 --drag K: linear drag [1/s] (ArduPilot: quadratic drag off); --lag S: thrust response lag [s];
 --no-comp: ArduPilot's model does not learn the drag.
@@ -28,7 +28,7 @@ from genex_companion.core.geometry import clearance_m, heading_pitch_rad, wrap_a
 from genex_companion.mavlink.autopilot import Autopilot, set_mode_params
 from genex_companion.mavlink.codec import MavCodec
 from genex_companion.mission import load_mission
-from genex_companion.runtime.config import CompanionConfig
+from genex_companion.runtime.config import CompanionConfig, load_config
 from genex_companion.runtime.control import FlightController, Setpoint
 from genex_companion.runtime.flightplan import prepare_flight
 from genex_companion.runtime.statemachine import Event, State
@@ -232,8 +232,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--no-comp", action="store_true")
     ap.add_argument("--lead", type=float)
     ap.add_argument("--mission", nargs="*")
+    ap.add_argument("--config", help="a daemon config file (default: the built-in defaults)")
     args = ap.parse_args(argv)
-    cfg = CompanionConfig()
+    cfg = load_config(args.config) if args.config else CompanionConfig()
     tr = dataclasses.replace(cfg.tracking, setpoint_mode=args.mode)
     if args.lead is not None:
         tr = dataclasses.replace(tr, feedforward_lead_s=args.lead)

@@ -308,6 +308,9 @@ class TrackingConfig:
     terminal_kd_1_s: float = 0.8
     terminal_integral_tau_s: float = 1.0
     terminal_vertical: bool = False
+    terminal_mode: str = "bias"
+    terminal_own_kp_1_s2: float = 1.5
+    terminal_own_kd_1_s: float = 1.8
 
 
 @dataclass(frozen=True)
@@ -451,6 +454,9 @@ _RULES: dict[str, tuple[Any, str]] = {
     "tracking.cross_track_kd_1_s": (lambda v: v >= 0.0, _NONNEG),
     "tracking.min_handover_speed_fraction": (lambda v: 0.0 <= v <= 1.0, "a fraction in [0, 1]"),
     "tracking.velocity_bias_window_s": (lambda v: 0.05 <= v <= 2.0, "a time between 0.05 and 2 s"),
+    "tracking.terminal_mode": (lambda v: v in ("bias", "own"), "one of bias, own"),
+    "tracking.terminal_own_kp_1_s2": (lambda v: 0.0 <= v <= 10.0, "a number between 0 and 10"),
+    "tracking.terminal_own_kd_1_s": (lambda v: 0.0 <= v <= 10.0, "a number between 0 and 10"),
     "tracking.terminal_s": (lambda v: 0.0 <= v <= 60.0, "a time between 0 and 60 s"),
     "tracking.terminal_velocity_window_s": (
         lambda v: 0.05 <= v <= 0.4, "a time between 0.05 and 0.4 s"

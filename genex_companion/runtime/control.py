@@ -476,7 +476,10 @@ class FlightController:
         # the autopilot flies its own velocity estimate to the setpoint: carry its bias
         vel = (vel[0] + b[0], vel[1] + b[1], vel[2] + (b[2] if dim == 3 else 0.0))
         if b_now is not None:
-            vel = self._terminal_velocity(vel, t, b_now)
+            if self.cfg.tracking.terminal_mode == "own":
+                pos, vel = self._terminal_own(pos, vel, state, t)
+            else:
+                vel = self._terminal_velocity(vel, t, b_now)
         rec = self.record
         if pt.waypoint_index > rec.waypoint_index:
             for i in range(rec.waypoint_index, min(pt.waypoint_index, len(rec.reached_at_s))):
@@ -622,7 +625,7 @@ class FlightController:
             return on, [a - b for a, b in zip(x, on, strict=True)]
 
         i_on, i_rest = split(self._xt_int)
-        _, e_rest = split(e)
+        e_on, e_rest = split(e)
         vt_on, _ = split(v_track)
         _, vc_rest = split(vc)
         if dt > 0.0:
@@ -636,10 +639,34 @@ class FlightController:
         if n > tr.cross_track_max_int_m_s2:
             i = [a * tr.cross_track_max_int_m_s2 / n for a in i]
         self._xt_int = i
+        e_on, _ = split(e)
+        if tr.terminal_mode == "own":
+            kp, kd = tr.terminal_own_kp_1_s2, tr.terminal_own_kd_1_s
+        else:
+            kp, kd = 0.0, tr.terminal_kd_1_s
         return tuple(
-            a + tr.cross_track_kp_1_s2 * b - tr.terminal_kd_1_s * c - tr.cross_track_kd_1_s * d + g
-            for a, b, c, d, g in zip(normal, e, vt_on, vc_rest, i, strict=True)
+            a + tr.cross_track_kp_1_s2 * b + kp * eo - kd * c - tr.cross_track_kd_1_s * d + g
+            for a, b, eo, c, d, g in zip(normal, e, e_on, vt_on, vc_rest, i, strict=True)
         )
+
+    def _terminal_own(self, pos: Vec3, vel: Vec3, state: VehicleState, t) -> tuple[Vec3, Vec3]:
+        """terminal_mode `own`: along `_terminal_axes` the position setpoint is the vehicle's
+        own position and the velocity setpoint its own reported velocity, so the autopilot's
+        position and velocity loops add nothing across the path there and the daemon's
+        acceleration (kp e - kd v_track, on the track the positions draw) closes that loop
+        alone: the reported velocity's wander does not reach the track."""
+        p = state.position_m
+        b = self.velocity_bias_m_s
+        v = state.velocity_m_s
+        raw = (v[0] + b[0], v[1] + b[1], v[2] + b[2])
+        op, ov = list(pos), list(vel)
+        for d in self._terminal_axes(t):
+            cp = sum((p[k] - op[k]) * d[k] for k in range(len(d)))
+            cv = sum((raw[k] - ov[k]) * d[k] for k in range(len(d)))
+            for k in range(len(d)):
+                op[k] += cp * d[k]
+                ov[k] += cv * d[k]
+        return (op[0], op[1], op[2]), (ov[0], ov[1], ov[2])
 
     def _terminal_velocity(self, vel: Vec3, t, b_now) -> Vec3:
         """The velocity setpoint over the final stretch: along `_terminal_axes` it carries the

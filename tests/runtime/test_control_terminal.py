@@ -3,6 +3,7 @@ path the track's own velocity, from the reported positions, replaces the reporte
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 
 import pytest
@@ -91,3 +92,79 @@ def test_before_the_final_stretch_or_with_it_off_the_path_wide_law_flies(termina
     assert _across_ned(sp.accel_ned, n_hat) == pytest.approx(
         -tr.cross_track_kp_1_s2 * 0.05, abs=0.005
     )
+
+
+def _fly_across_3d(cfg: CompanionConfig, metres_before_destination: float):
+    """paper-3d-two: a vehicle on its straight final approach, drifting across the path at
+    DRIFT_M_S both horizontally (left) and vertically (the normal above the path), reporting
+    REPORTED_FRACTION of each. Returns (plan, the last result, horizontal and upper normals)."""
+    mission = load_mission("config/missions/paper-3d-two.yaml")
+    plan = prepare_flight(mission, (*mission.start.position_m[:2], 0.0), cfg)
+    ctrl = FlightController(mission, plan, cfg)
+    ref, v = plan.reference, plan.cruise_speed_m_s
+    s0 = ref.s_destination_m - metres_before_destination
+    ctrl.monitor.s_m = s0
+    t_hat = ref.at(s0).tangent
+    h = math.hypot(t_hat[0], t_hat[1])
+    n_h = (-t_hat[1] / h, t_hat[0] / h, 0.0)
+    n_w = (t_hat[1] * n_h[2] - t_hat[2] * n_h[1], t_hat[2] * n_h[0] - t_hat[0] * n_h[2],
+           t_hat[0] * n_h[1] - t_hat[1] * n_h[0])  # fmt: skip
+    res = None
+    for k in range(25):
+        t = k * 0.02
+        base = ref.at(s0 + v * t).position_m
+        off = DRIFT_M_S * t
+        p = tuple(base[i] + off * (n_h[i] + n_w[i]) for i in range(3))
+        across = REPORTED_FRACTION * DRIFT_M_S
+        rep = tuple(v * t_hat[i] + across * (n_h[i] + n_w[i]) for i in range(3))
+        res = ctrl.step(State.GUIDING, 100.0 + t, VehicleState(p, rep, 100.0 + t, 100_000 + k * 20))
+        assert res.event is None
+    return plan, res, n_h, n_w
+
+
+def _along_ned(vec_ned, n_enu) -> float:
+    return vec_ned[1] * n_enu[0] + vec_ned[0] * n_enu[1] - vec_ned[2] * n_enu[2]
+
+
+@pytest.mark.parametrize("vertical", [False, True], ids=["horizontal-only", "terminal_vertical"])
+def test_in_3d_the_final_stretch_law_acts_on_the_horizontal_normal_unless_told(vertical):
+    # GIVEN paper-3d-two's straight final approach, the vehicle 3 m before the destination,
+    # drifting across the path at 0.1 m/s horizontally and vertically, reporting half of each
+    base = CompanionConfig()
+    cfg = replace(base, tracking=replace(base.tracking, terminal_vertical=vertical))
+    plan, res, n_h, n_w = _fly_across_3d(cfg, 3.0)
+    assert cfg.tracking.terminal_s * plan.cruise_speed_m_s > 3.0
+    vel = res.setpoint.velocity_ned
+    want = (REPORTED_FRACTION - 1.0) * DRIFT_M_S
+    # THEN horizontally across the path the velocity setpoint carries the bias of now
+    assert _along_ned(vel, n_h) == pytest.approx(want, abs=0.01)
+    # AND vertically too only with tracking.terminal_vertical; by default the low-passed bias
+    # (nearly nothing yet): PX4's 4 1/s vertical loop swung the track on the bias of now
+    if vertical:
+        assert _along_ned(vel, n_w) == pytest.approx(want, abs=0.01)
+    else:
+        assert abs(_along_ned(vel, n_w)) < 0.02
+
+
+def test_own_mode_takes_the_autopilot_loops_out_across_the_path_on_the_final_stretch():
+    # GIVEN tracking.terminal_mode: own, and the 2D vehicle 3 m before the destination, 5 cm
+    # left of the path at the end and drifting left at 0.1 m/s, reporting half of that
+    base = CompanionConfig()
+    cfg = replace(base, tracking=replace(base.tracking, terminal_mode="own"))
+    plan, res, _, n_hat, _ = _fly_across(cfg, 3.0)
+    sp = res.setpoint
+    tr = cfg.tracking
+    # THEN across the path the position setpoint is the vehicle's own (5 cm left of the path)
+    # and the velocity setpoint its own reported 0.05 m/s: the autopilot's loops see no error
+    # there ...
+    foot = plan.reference.at(plan.reference.s_destination_m - 3.0 + 0.48 * plan.cruise_speed_m_s)
+    rel = (sp.value_ned[1] - foot.position_m[0], sp.value_ned[0] - foot.position_m[1])
+    assert rel[0] * n_hat[0] + rel[1] * n_hat[1] == pytest.approx(0.048, abs=0.005)
+    assert _across_ned(sp.velocity_ned, n_hat) == pytest.approx(REPORTED_FRACTION * DRIFT_M_S,
+                                                                abs=0.005)  # fmt: skip
+    # ... and the daemon's acceleration closes the loop on the track alone: the P on the
+    # offset and the damping on the track's 0.1 m/s, back toward the line
+    want = -(tr.cross_track_kp_1_s2 + tr.terminal_own_kp_1_s2) * 0.048 - (
+        tr.terminal_own_kd_1_s * DRIFT_M_S
+    )
+    assert _across_ned(sp.accel_ned, n_hat) == pytest.approx(want, abs=0.02)
