@@ -150,11 +150,18 @@ tracking:
   velocity_bias_tau_s: 1.0   # reported velocity minus the track's (PX4 SIH: up to 10 deg off),
   max_velocity_bias_m_s: 1.0 # low-passed (0: off) and bounded; corrected and carried back
   velocity_bias_window_s: 0.4  # ... both as means over windows of at least this
-  terminal_s: 4.0            # the last terminal_s x V of the path (0: off): across the path the
-  terminal_velocity_window_s: 0.25  # track's velocity (positions' slope over this) replaces the
-                             # reported one (PX4 SIH reports 0.4-0.8 x of it, plus an offset) ...
-  terminal_kd_1_s: 0.8       # ... this x it is subtracted from the acceleration (damping) ...
-  terminal_integral_tau_s: 1.0  # ... and the cross-track integral fades with this (0: at once)
+  # The final stretch: the last terminal_s x V of the path (0: off), where the arrival is
+  # judged on the track the reported positions draw; PX4 SIH's reported velocity wanders
+  # 0.1-0.9 m/s from that track (docs/guidance.md#setpoints).
+  terminal_s: 4.0
+  terminal_mode: own         # own: across the path the autopilot gets its own position and
+                             # velocity, the daemon's acceleration closes the loop on the track:
+  terminal_own_kp_1_s2: 1.5  #   (cross_track_kp + this) x offset ...
+  terminal_own_kd_1_s: 1.8   #   ... + this x the track's velocity across, back to the line
+                             # bias: the velocity setpoint carries the bias of now instead ...
+  terminal_kd_1_s: 0.8       #   ... and this x the track's velocity across damps
+  terminal_velocity_window_s: 0.25  # the bias of now: mean reported velocity - positions' slope
+  terminal_integral_tau_s: 1.0  # the cross-track integral fades with this there (0: at once)
   terminal_vertical: false   # 3D: the horizontal normal only (vertically it swung real PX4 SIH)
 
 monitor:

@@ -308,7 +308,7 @@ class TrackingConfig:
     terminal_kd_1_s: float = 0.8
     terminal_integral_tau_s: float = 1.0
     terminal_vertical: bool = False
-    terminal_mode: str = "bias"
+    terminal_mode: str = "own"
     terminal_own_kp_1_s2: float = 1.5
     terminal_own_kd_1_s: float = 1.8
 

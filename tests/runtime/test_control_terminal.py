@@ -18,6 +18,8 @@ from genex_companion.runtime.telemetry import VehicleState
 MISSION = "config/missions/paper-2d-five.yaml"  # its planned route ends on a straight line
 DRIFT_M_S = 0.1  # the track's velocity across the path
 REPORTED_FRACTION = 0.5  # PX4 SIH reported 0.4-0.8 of it (real tlogs, s15)
+_DEFAULT = CompanionConfig()
+BIAS = replace(_DEFAULT, tracking=replace(_DEFAULT.tracking, terminal_mode="bias"))
 
 
 def _fly_across(cfg: CompanionConfig, metres_before_destination: float):
@@ -53,9 +55,9 @@ def _across_ned(vec_ned, n_hat) -> float:
 
 
 def test_on_the_final_stretch_the_velocity_setpoint_carries_reported_minus_track_across():
-    # GIVEN the default config and a vehicle 3 m before the destination (inside the last
+    # GIVEN terminal_mode bias and a vehicle 3 m before the destination (inside the last
     # terminal_s x V), drifting across the path at 0.1 m/s while it reports 0.05 m/s of it
-    cfg = CompanionConfig()
+    cfg = BIAS
     plan, res, _, n_hat, _ = _fly_across(cfg, 3.0)
     assert cfg.tracking.terminal_s * plan.cruise_speed_m_s > 3.0
     # WHEN the controller sends its reference setpoint
@@ -130,8 +132,7 @@ def _along_ned(vec_ned, n_enu) -> float:
 def test_in_3d_the_final_stretch_law_acts_on_the_horizontal_normal_unless_told(vertical):
     # GIVEN paper-3d-two's straight final approach, the vehicle 3 m before the destination,
     # drifting across the path at 0.1 m/s horizontally and vertically, reporting half of each
-    base = CompanionConfig()
-    cfg = replace(base, tracking=replace(base.tracking, terminal_vertical=vertical))
+    cfg = replace(BIAS, tracking=replace(BIAS.tracking, terminal_vertical=vertical))
     plan, res, n_h, n_w = _fly_across_3d(cfg, 3.0)
     assert cfg.tracking.terminal_s * plan.cruise_speed_m_s > 3.0
     vel = res.setpoint.velocity_ned
@@ -147,10 +148,11 @@ def test_in_3d_the_final_stretch_law_acts_on_the_horizontal_normal_unless_told(v
 
 
 def test_own_mode_takes_the_autopilot_loops_out_across_the_path_on_the_final_stretch():
-    # GIVEN tracking.terminal_mode: own, and the 2D vehicle 3 m before the destination, 5 cm
-    # left of the path at the end and drifting left at 0.1 m/s, reporting half of that
-    base = CompanionConfig()
-    cfg = replace(base, tracking=replace(base.tracking, terminal_mode="own"))
+    # GIVEN the default tracking.terminal_mode own, and the 2D vehicle 3 m before the
+    # destination, 5 cm left of the path at the end and drifting left at 0.1 m/s, reporting
+    # half of that
+    cfg = CompanionConfig()
+    assert cfg.tracking.terminal_mode == "own"
     plan, res, _, n_hat, _ = _fly_across(cfg, 3.0)
     sp = res.setpoint
     tr = cfg.tracking
