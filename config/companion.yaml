@@ -157,7 +157,7 @@ tracking:
   terminal_mode: own         # own: across the path the autopilot gets its own position and
                              # velocity, the daemon's acceleration closes the loop on the track:
   terminal_own_kp_1_s2: 1.5  #   (cross_track_kp + this) x offset ...
-  terminal_own_kd_1_s: 1.8   #   ... + this x the track's velocity across, back to the line
+  terminal_own_kd_1_s: 2.5   #   ... + this x the track's velocity across, back to the line
                              # bias: the velocity setpoint carries the bias of now instead ...
   terminal_kd_1_s: 0.8       #   ... and this x the track's velocity across damps
   terminal_velocity_window_s: 0.25  # the bias of now: mean reported velocity - positions' slope

@@ -310,7 +310,7 @@ class TrackingConfig:
     terminal_vertical: bool = False
     terminal_mode: str = "own"
     terminal_own_kp_1_s2: float = 1.5
-    terminal_own_kd_1_s: float = 1.8
+    terminal_own_kd_1_s: float = 2.5
 
 
 @dataclass(frozen=True)
