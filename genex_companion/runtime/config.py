@@ -273,17 +273,19 @@ class TrackingConfig:
     track the reported positions draw (PX4 SIH: up to 10° of rotation), low-passed with this
     time constant (0: off) and bounded; the controller uses the corrected velocity.
     velocity_bias_window_s: both velocities are means over windows of at least this.
-    terminal_s: over the last terminal_s × the cruise speed of the path before the destination
-    (0: never) the track's own velocity, a least-squares slope of the reported positions over
-    the last terminal_velocity_window_s, replaces the reported velocity across the path: the
-    velocity setpoint carries the reported minus the track's velocity across the path (the
-    autopilot's velocity loop then damps the track that is judged), terminal_kd_1_s × the
-    track's velocity across the path is subtracted from the acceleration, and the cross-track
-    integral fades with terminal_integral_tau_s instead of growing. PX4 SIH reports 0.4-0.8 ×
-    the track's velocity across the path plus a wandering offset (real tlogs), and its loop
-    left the arrival 2.5-4.5° off. In 3D it acts on the horizontal normal only unless
-    terminal_vertical: vertically (PX4's velocity loop 4 1/s there) the bias of now swung the
-    track ±0.2 m/s at a 1.6 s period on real PX4 SIH, and the path-wide law stays.
+    terminal_s: the final stretch, the last terminal_s × the cruise speed of the path before
+    the destination (0: none), where the arrival is judged on the track the reported positions
+    draw. PX4 SIH's reported velocity wanders 0.1-0.9 m/s from that track and PX4's velocity
+    loop flies it (real tlogs: the arrival 2.5-4.5° off). terminal_mode own: across the path
+    the position and velocity setpoints are the vehicle's own (the autopilot's loops add
+    nothing there) and the acceleration is -(cross_track_kp_1_s2 + terminal_own_kp_1_s2) ×
+    offset - terminal_own_kd_1_s × the track's velocity across; bias: the autopilot's loops
+    stay, the velocity setpoint carries the bias of now across the path and terminal_kd_1_s ×
+    the track's velocity across is subtracted. The bias of now: the mean reported velocity
+    minus the positions' least-squares slope over the last terminal_velocity_window_s; the
+    track's velocity: the reported one minus it. The cross-track integral fades there with
+    terminal_integral_tau_s. 3D: the horizontal normal only unless terminal_vertical (on
+    the vertical both left real PX4 SIH's pitch 2.1-4.9° off).
     """
 
     setpoint_mode: str = "reference"

@@ -11,9 +11,11 @@ tracking.setpoint_mode `reference` (default, docs/guidance.md#setpoints):
   + the speed ramp (tangent and curvature taken feedforward_lead_s ahead), in one
   SET_POSITION_TARGET_LOCAL_NED with position, velocity and acceleration (type_mask 3072).
   v_ref ramps at accelerate_m_s2 to the cruise speed and never runs more than speed_lead_m_s
-X AT_SPEED at the
-  end of the speed-up line when faster than min_handover_speed_fraction · V (else PHASE_LIMIT);
-  ARRIVED when the vehicle's foot point passes the destination.
+  ahead of the vehicle's own speed along the path. AT_SPEED at the end of the speed-up line
+  when faster than min_handover_speed_fraction · V (else PHASE_LIMIT);
+  ARRIVED when the vehicle's foot point passes the destination. Over the final stretch
+  (tracking.terminal_*) the loop across the path is closed on the track the reported positions
+  draw, not on the reported velocity (`_terminal_*`).
 
 tracking.setpoint_mode `accel` (acceleration-only setpoints, GENEX closed on the measured state):
 - TAKING_OFF: climb at takeoff.climb_speed_m_s with velocity setpoints (PX4; ArduPilot climbs on
