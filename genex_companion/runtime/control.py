@@ -62,6 +62,10 @@ Vec3 = tuple[float, float, float]
 # ArduPilot GUIDED takes it as a position/velocity/acceleration target.
 TYPE_MASK_POS_VEL_ACCEL = YAW_IGNORE_BIT | YAW_RATE_IGNORE_BIT
 assert TYPE_MASK_POS_VEL_ACCEL == 3072
+# A final stretch whose path asks for less than this curvature acceleration (v² κ) at the
+# cruise speed is straight: the `own` law flies it (a straight final approach: 0).
+TERMINAL_STRAIGHT_M_S2 = 0.05
+TERMINAL_OWN_MIN_S = 1.5  # a shorter final straight is flown with the `bias` law
 
 
 @dataclass(frozen=True, slots=True)
@@ -216,6 +220,7 @@ class FlightController:
         self.max_velocity_bias_m_s = 0.0
         self._last_now_s: float | None = None
         self._off_alt_since_s: float | None = None
+        self._straight_from_m: float | None = None  # where the path's final straight begins
 
     # --- per phase -------------------------------------------------------------------------
 
@@ -478,7 +483,7 @@ class FlightController:
         # the autopilot flies its own velocity estimate to the setpoint: carry its bias
         vel = (vel[0] + b[0], vel[1] + b[1], vel[2] + (b[2] if dim == 3 else 0.0))
         if b_now is not None:
-            if self.cfg.tracking.terminal_mode == "own":
+            if self._terminal_law(s_m) == "own":
                 pos, vel = self._terminal_own(pos, vel, state, t)
             else:
                 vel = self._terminal_velocity(vel, t, b_now)
@@ -586,6 +591,25 @@ class FlightController:
             for i in range(dim)
         )
 
+    def _terminal_law(self, s_m: float) -> str:
+        """The final stretch's law at s_m: `own` on the straight part of the path before the
+        destination when it is at least TERMINAL_OWN_MIN_S long at the cruise speed (its
+        curvature asks for less than TERMINAL_STRAIGHT_M_S2), `bias` before it and through a
+        curved end: there the autopilot's position loop is part of the tracking (real PX4,
+        paper-2d-two flown `own` through its last turn: 0.26 m off the destination, -4.0°)."""
+        if self.cfg.tracking.terminal_mode != "own":
+            return "bias"
+        if self._straight_from_m is None:
+            ref = self.plan.reference
+            v = self.plan.cruise_speed_m_s
+            s = end = ref.s_destination_m
+            while s - 0.25 >= 0.0 and v * v * math.hypot(*ref.curvature_at(s - 0.25)) <= (
+                TERMINAL_STRAIGHT_M_S2
+            ):
+                s -= 0.25
+            self._straight_from_m = s if end - s >= TERMINAL_OWN_MIN_S * v else math.inf
+        return "own" if s_m >= self._straight_from_m else "bias"
+
     def _terminal_axes(self, t) -> list[tuple[float, ...]]:
         """The unit directions across the path the final stretch's law acts on: 2D, the path's
         normal; 3D, its horizontal normal, and the rest of the normal plane too when
@@ -642,7 +666,7 @@ class FlightController:
             i = [a * tr.cross_track_max_int_m_s2 / n for a in i]
         self._xt_int = i
         e_on, _ = split(e)
-        if tr.terminal_mode == "own":
+        if self._terminal_law(self.monitor.s_m) == "own":
             kp, kd = tr.terminal_own_kp_1_s2, tr.terminal_own_kd_1_s
         else:
             kp, kd = 0.0, tr.terminal_kd_1_s

@@ -22,12 +22,12 @@ _DEFAULT = CompanionConfig()
 BIAS = replace(_DEFAULT, tracking=replace(_DEFAULT.tracking, terminal_mode="bias"))
 
 
-def _fly_across(cfg: CompanionConfig, metres_before_destination: float):
+def _fly_across(cfg: CompanionConfig, metres_before_destination: float, mission_file=MISSION):
     """A vehicle on the path `metres_before_destination` before the destination, flying along
     it at the cruise speed while its positions drift to the left across it at DRIFT_M_S, its
     autopilot reporting only REPORTED_FRACTION of that drift. Returns (plan, the last tick's
     result, the path's unit tangent and left normal there, the controller)."""
-    mission = load_mission(MISSION)
+    mission = load_mission(mission_file)
     plan = prepare_flight(mission, (*mission.start.position_m[:2], 0.0), cfg)
     ctrl = FlightController(mission, plan, cfg)
     ref, v = plan.reference, plan.cruise_speed_m_s
@@ -39,11 +39,13 @@ def _fly_across(cfg: CompanionConfig, metres_before_destination: float):
     res = None
     for k in range(25):  # 0.5 s at 50 Hz, every tick a new sample
         t = k * 0.02
-        base = ref.at(s0 + v * t).position_m
+        at = ref.at(s0 + v * t)  # on a curved path: the drift and velocity turn with it
+        base, tk = at.position_m, at.tangent
+        nk = (-tk[1], tk[0])
         off = DRIFT_M_S * t
-        p = (base[0] + off * n_hat[0], base[1] + off * n_hat[1], alt)
+        p = (base[0] + off * nk[0], base[1] + off * nk[1], alt)
         across = REPORTED_FRACTION * DRIFT_M_S
-        rep = (v * t_hat[0] + across * n_hat[0], v * t_hat[1] + across * n_hat[1], 0.0)
+        rep = (v * tk[0] + across * nk[0], v * tk[1] + across * nk[1], 0.0)
         res = ctrl.step(State.GUIDING, 100.0 + t, VehicleState(p, rep, 100.0 + t, 100_000 + k * 20))
         assert res.event is None
     return plan, res, t_hat, n_hat, ctrl
@@ -170,3 +172,25 @@ def test_own_mode_takes_the_autopilot_loops_out_across_the_path_on_the_final_str
         tr.terminal_own_kd_1_s * DRIFT_M_S
     )
     assert _across_ned(sp.accel_ned, n_hat) == pytest.approx(want, abs=0.02)
+
+
+def test_own_mode_flies_a_curved_end_with_the_bias_law():
+    # GIVEN the default own mode and paper-2d-two, whose path turns until the destination (no
+    # straight final approach fits), the vehicle 3 m before it, drifting as above; and the
+    # same flight with the final stretch off (terminal_s 0)
+    cfg = CompanionConfig()
+    off = replace(cfg, tracking=replace(cfg.tracking, terminal_s=0.0))
+    curved = "config/missions/paper-2d-two.yaml"
+    _, res, _, _, ctrl = _fly_across(cfg, 3.0, curved)
+    _, res_off, _, _, _ = _fly_across(off, 3.0, curved)
+    # THEN the final stretch is flown with the bias law there: the position setpoint stays on
+    # the path (the autopilot's position loop keeps tracking the turn), not the vehicle's own
+    assert ctrl._terminal_law(ctrl.monitor.s_m) == "bias"
+    sp, sp_off = res.setpoint, res_off.setpoint
+    assert math.dist(sp.value_ned, sp_off.value_ned) < 1e-6
+    # AND the velocity setpoint differs from the path-wide law's by the bias of now across the
+    # path (-0.05 m/s, left normal of the start of the test's track) in place of the slow one
+    t = ctrl.plan.reference.at(ctrl.monitor.s_m).tangent
+    n = (-t[1], t[0])
+    dv = [a - b for a, b in zip(sp.velocity_ned, sp_off.velocity_ned, strict=True)]
+    assert _across_ned(dv, n) == pytest.approx((REPORTED_FRACTION - 1.0) * DRIFT_M_S, abs=0.015)
