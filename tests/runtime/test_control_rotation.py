@@ -64,7 +64,7 @@ def test_the_rotation_of_the_reported_velocity_is_measured_and_the_setpoint_turn
     d = (sp.value_ned[1] - 0.1, sp.value_ned[0] - 4.76)
     d0 = (sp0.value_ned[1] - 0.1, sp0.value_ned[0] - 4.76)
     assert math.hypot(*d) == pytest.approx(math.hypot(*d0), abs=1e-6)
-    turn = math.degrees(math.atan2(d[1], d[0]) - math.atan2(d0[1], d0[0]))
+    turn = (math.degrees(math.atan2(d[1], d[0]) - math.atan2(d0[1], d0[0])) + 180.0) % 360.0 - 180.0
     assert turn == pytest.approx(th, abs=0.5)
 
 
