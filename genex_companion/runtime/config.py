@@ -280,6 +280,19 @@ class TrackingConfig:
     track the reported positions draw (PX4 SIH: up to 10° of rotation), low-passed with this
     time constant (0: off) and bounded; the controller uses the corrected velocity.
     velocity_bias_window_s: both velocities are means over windows of at least this.
+    terminal_s: the final stretch, the last terminal_s × the cruise speed of the path before
+    the destination (0: none), where the arrival is judged on the track the reported positions
+    draw. PX4 SIH's reported velocity wanders 0.1-0.9 m/s from that track and PX4's velocity
+    loop flies it (real tlogs: the arrival 2.5-4.5° off). terminal_mode own: across the path
+    the position and velocity setpoints are the vehicle's own (the autopilot's loops add
+    nothing there) and the acceleration is -(cross_track_kp_1_s2 + terminal_own_kp_1_s2) ×
+    offset - terminal_own_kd_1_s × the track's velocity across; bias: the autopilot's loops
+    stay, the velocity setpoint carries the bias of now across the path and terminal_kd_1_s ×
+    the track's velocity across is subtracted. The bias of now: the mean reported velocity
+    minus the positions' least-squares slope over the last terminal_velocity_window_s; the
+    track's velocity: the reported one minus it. The cross-track integral fades there with
+    terminal_integral_tau_s. 3D: the horizontal normal only unless terminal_vertical (on
+    the vertical both left real PX4 SIH's pitch 2.1-4.9° off).
     """
 
     setpoint_mode: str = "reference"
@@ -299,6 +312,17 @@ class TrackingConfig:
     velocity_bias_tau_s: float = 1.0
     velocity_bias_window_s: float = 0.4
     max_velocity_bias_m_s: float = 1.0
+    terminal_s: float = 4.0
+    terminal_velocity_window_s: float = 0.25
+    terminal_kd_1_s: float = 0.8
+    terminal_integral_tau_s: float = 1.0
+    terminal_vertical: bool = False
+    terminal_mode: str = "own"
+    terminal_own_kp_1_s2: float = 1.5
+    terminal_own_kd_1_s: float = 2.5
+    velocity_rotation: bool = False
+    velocity_rotation_tau_s: float = 0.3
+    max_velocity_rotation_deg: float = 45.0
 
 
 @dataclass(frozen=True)
@@ -443,6 +467,17 @@ _RULES: dict[str, tuple[Any, str]] = {
     "tracking.cross_track_kd_1_s": (lambda v: v >= 0.0, _NONNEG),
     "tracking.min_handover_speed_fraction": (lambda v: 0.0 <= v <= 1.0, "a fraction in [0, 1]"),
     "tracking.velocity_bias_window_s": (lambda v: 0.05 <= v <= 2.0, "a time between 0.05 and 2 s"),
+    "tracking.velocity_rotation_tau_s": (lambda v: 0.0 <= v <= 10.0, "a time between 0 and 10 s"),
+    "tracking.max_velocity_rotation_deg": (lambda v: 0.0 <= v <= 90.0, "an angle 0-90 deg"),
+    "tracking.terminal_mode": (lambda v: v in ("bias", "own"), "one of bias, own"),
+    "tracking.terminal_own_kp_1_s2": (lambda v: 0.0 <= v <= 10.0, "a number between 0 and 10"),
+    "tracking.terminal_own_kd_1_s": (lambda v: 0.0 <= v <= 10.0, "a number between 0 and 10"),
+    "tracking.terminal_s": (lambda v: 0.0 <= v <= 60.0, "a time between 0 and 60 s"),
+    "tracking.terminal_velocity_window_s": (
+        lambda v: 0.05 <= v <= 0.4, "a time between 0.05 and 0.4 s"
+    ),
+    "tracking.terminal_kd_1_s": (lambda v: 0.0 <= v <= 5.0, "a number between 0 and 5"),
+    "tracking.terminal_integral_tau_s": (lambda v: 0.0 <= v <= 60.0, "a time between 0 and 60 s"),
     "monitor.min_clearance_m": (lambda v: v >= 0.0, _NONNEG),
     "monitor.tracking_confirm_s": (lambda v: v >= 0.0, _NONNEG),
     "monitor.min_predicted_clearance_m": (lambda v: math.isfinite(v), "a number"),

@@ -11,9 +11,11 @@ tracking.setpoint_mode `reference` (default, docs/guidance.md#setpoints):
   + the speed ramp (tangent and curvature taken feedforward_lead_s ahead), in one
   SET_POSITION_TARGET_LOCAL_NED with position, velocity and acceleration (type_mask 3072).
   v_ref ramps at accelerate_m_s2 to the cruise speed and never runs more than speed_lead_m_s
-X AT_SPEED at the
-  end of the speed-up line when faster than min_handover_speed_fraction · V (else PHASE_LIMIT);
-  ARRIVED when the vehicle's foot point passes the destination.
+  ahead of the vehicle's own speed along the path. AT_SPEED at the end of the speed-up line
+  when faster than min_handover_speed_fraction · V (else PHASE_LIMIT);
+  ARRIVED when the vehicle's foot point passes the destination. Over the final stretch
+  (tracking.terminal_*) the loop across the path is closed on the track the reported positions
+  draw, not on the reported velocity (`_terminal_*`).
 
 tracking.setpoint_mode `accel` (acceleration-only setpoints, GENEX closed on the measured state):
 - TAKING_OFF: climb at takeoff.climb_speed_m_s with velocity setpoints (PX4; ArduPilot climbs on
@@ -60,6 +62,11 @@ Vec3 = tuple[float, float, float]
 # ArduPilot GUIDED takes it as a position/velocity/acceleration target.
 TYPE_MASK_POS_VEL_ACCEL = YAW_IGNORE_BIT | YAW_RATE_IGNORE_BIT
 assert TYPE_MASK_POS_VEL_ACCEL == 3072
+# A final stretch whose path asks for less than this curvature acceleration (v² κ) at the
+# cruise speed is straight: the `own` law flies it (a straight final approach: 0).
+TERMINAL_STRAIGHT_M_S2 = 0.05
+TERMINAL_OWN_MIN_S = 1.5  # a shorter final straight is flown with the `bias` law
+ROTATION_MIN_SPEED_M_S = 0.8  # slower: the velocity's rotation is not measured (held)
 
 
 @dataclass(frozen=True, slots=True)
@@ -211,9 +218,12 @@ class FlightController:
         self._samples: deque[tuple[float, Vec3, Vec3]] = deque()  # (sample s, position, velocity)
         self._sample_v_sum = [0.0, 0.0, 0.0]  # the velocities in _samples, summed
         self.velocity_bias_m_s: Vec3 = (0.0, 0.0, 0.0)  # reported velocity - the track's
+        self.velocity_rotation_rad = 0.0  # the reported velocity's heading - the track's
+        self._b_eff: Vec3 = (0.0, 0.0, 0.0)  # the correction applied to this tick's velocity
         self.max_velocity_bias_m_s = 0.0
         self._last_now_s: float | None = None
         self._off_alt_since_s: float | None = None
+        self._straight_from_m: float | None = None  # where the path's final straight begins
 
     # --- per phase -------------------------------------------------------------------------
 
@@ -249,6 +259,11 @@ class FlightController:
         if self.mode == "reference" and phase in (State.ACCELERATING, State.GUIDING):
             b = self.velocity_bias_m_s
             v = state.velocity_m_s
+            if self.cfg.tracking.velocity_rotation:
+                # the reported velocity turned back by the measured rotation (horizontally)
+                c, sn = math.cos(self.velocity_rotation_rad), math.sin(self.velocity_rotation_rad)
+                b = (v[0] - (c * v[0] + sn * v[1]), v[1] - (-sn * v[0] + c * v[1]), b[2])
+            self._b_eff = b
             corrected = VehicleState(
                 state.position_m,
                 (v[0] - b[0], v[1] - b[1], v[2] - b[2]),
@@ -443,7 +458,15 @@ class FlightController:
         tv = ref.tangent_at(s_m + max(v_along, 0.0) * tr.velocity_lead_s)
         v_n = min(max(v_along, 0.0), 1.2 * speed)
         normal = tuple([v_n * v_n * k for k in curv])
-        normal = self._cross_track(normal, state, pt, dt)
+        b_now = self._terminal_bias(s_m)
+        if b_now is None:
+            normal = self._cross_track(normal, state, pt, dt)
+        else:
+            # the track's velocity of now: the reported (the corrected + the slow bias) - b_now
+            vb = self._b_eff
+            vc = state.velocity_m_s
+            v_track = tuple(vc[k] + vb[k] - b_now[k] for k in range(len(b_now)))
+            normal = self._terminal_cross_track(normal, state, pt, dt, v_track)
         along = tuple((a_along + a_speed) * u for u in t)
         # k × v_ref, not × the measured speed: fed back, an over-estimate would push the speed
         # up. Along the path, not the reported velocity (PX4 SIH's is rotated by up to 10° from
@@ -465,8 +488,18 @@ class FlightController:
         a, clipped = saturate(n3, e3, lim.max_accel_horizontal_m_s2, lim.max_accel_vertical_m_s2)
         a = (a[0] + drag[0], a[1] + drag[1], a[2] + (drag[2] if dim == 3 else 0.0))
         b = self.velocity_bias_m_s
-        # the autopilot flies its own velocity estimate to the setpoint: carry its bias
-        vel = (vel[0] + b[0], vel[1] + b[1], vel[2] + (b[2] if dim == 3 else 0.0))
+        rotate = tr.velocity_rotation
+        if rotate:
+            pos, vel, a = self._rotated(pos, vel, a, state.position_m)
+            vel = (vel[0], vel[1], vel[2] + (b[2] if dim == 3 else 0.0))
+        else:
+            # the autopilot flies its own velocity estimate to the setpoint: carry its bias
+            vel = (vel[0] + b[0], vel[1] + b[1], vel[2] + (b[2] if dim == 3 else 0.0))
+        if b_now is not None:
+            if self._terminal_law(s_m) == "own":
+                pos, vel = self._terminal_own(pos, vel, state, t)
+            elif not rotate:
+                vel = self._terminal_velocity(vel, t, b_now)
         rec = self.record
         if pt.waypoint_index > rec.waypoint_index:
             for i in range(rec.waypoint_index, min(pt.waypoint_index, len(rec.reached_at_s))):
@@ -480,6 +513,24 @@ class FlightController:
         rec.peak_accel_m_s2 = max(rec.peak_accel_m_s2, math.hypot(*a))
         self._last_accel = a
         return TickResult(Setpoint.pva_enu(pos, vel, a), accel_enu_m_s2=a)
+
+    def _rotated(self, pos: Vec3, vel: Vec3, a: Vec3, p: Vec3) -> tuple[Vec3, Vec3, Vec3]:
+        """tracking.velocity_rotation: the setpoint turned (horizontally) into the frame the
+        autopilot believes it flies in. PX4 SIH's reported velocity was rotated from the
+        track by up to 42° and back within 10 s while GPS_RAW_INT's course agreed with the
+        track, and the thrust's true horizontal acceleration was turned the other way from the
+        one its attitude estimate gave (correlation -0.66 over a flight): a heading-estimate
+        error. Position (about the vehicle), velocity and acceleration are turned by the
+        measured rotation, so what the autopilot executes in its frame is the wanted one."""
+        c, sn = math.cos(self.velocity_rotation_rad), math.sin(self.velocity_rotation_rad)
+
+        def r(x: float, y: float) -> tuple[float, float]:
+            return c * x - sn * y, sn * x + c * y
+
+        dx, dy = r(pos[0] - p[0], pos[1] - p[1])
+        vx, vy = r(vel[0], vel[1])
+        ax, ay = r(a[0], a[1])
+        return (p[0] + dx, p[1] + dy, pos[2]), (vx, vy, vel[2]), (ax, ay, a[2])
 
     def _observe_velocity_bias(self, state: VehicleState) -> None:
         """Reported velocity minus the velocity of the track the reported positions draw.
@@ -526,6 +577,175 @@ class FlightController:
             b0, b1, b2 = b0 * f / norm, b1 * f / norm, b2 * f / norm
         self.velocity_bias_m_s = (b0, b1, b2)
         self.max_velocity_bias_m_s = max(self.max_velocity_bias_m_s, min(norm, 1e9))
+        # the rotation of the reported velocity from the track's (horizontal), when moving
+        tx, ty = (p[0] - p0[0]) / span, (p[1] - p0[1]) / span
+        rx, ry = vs[0] / n, vs[1] / n
+        if tr.velocity_rotation and math.hypot(tx, ty) >= ROTATION_MIN_SPEED_M_S:
+            meas = math.atan2(tx * ry - ty * rx, tx * rx + ty * ry)
+            lim = math.radians(tr.max_velocity_rotation_deg)
+            meas = max(-lim, min(lim, meas))
+            kr = min(1.0, (t_s - q[-2][0]) / max(tr.velocity_rotation_tau_s, 1e-3))
+            self.velocity_rotation_rad += kr * (meas - self.velocity_rotation_rad)
+
+    def _terminal_bias(self, s_m: float) -> tuple[float, ...] | None:
+        """The reported velocity minus the track's over the final stretch, without the slow
+        observer's low-pass (None before the stretch, or too few samples) [m/s, dim].
+
+        Both at the middle of the last tracking.terminal_velocity_window_s of samples (their
+        own clock): the mean reported velocity minus the least-squares slope of the reported
+        positions. The bias is what is delayed (by half the window), not the track's velocity:
+        the reported velocity of now minus it is the track's of now, so the autopilot's
+        velocity loop (PX4: 4 1/s vertically) sees no added delay. The final stretch is the
+        last tracking.terminal_s × the cruise speed of the path before the destination.
+        """
+        tr = self.cfg.tracking
+        ref = self.plan.reference
+        if tr.terminal_s <= 0.0 or s_m < ref.s_destination_m - tr.terminal_s * (
+            self.plan.cruise_speed_m_s
+        ):
+            return None
+        q = self._samples
+        if len(q) < 3:
+            return None
+        t_end = q[-1][0]
+        window = tr.terminal_velocity_window_s
+        dim = self.plan.dim
+        ts: list[float] = []
+        ps: list[Vec3] = []
+        vs: list[Vec3] = []
+        for k in range(len(q) - 1, -1, -1):
+            t_k, p_k, v_k = q[k]
+            if t_end - t_k > window + 1e-9:
+                break
+            ts.append(t_k)
+            ps.append(p_k)
+            vs.append(v_k)
+        if len(ts) < 3 or ts[0] - ts[-1] < 0.5 * window:
+            return None
+        n = len(ts)
+        t_mean = sum(ts) / n
+        den = sum((x - t_mean) ** 2 for x in ts)
+        return tuple(
+            sum(v[i] for v in vs) / n
+            - sum((x - t_mean) * p[i] for x, p in zip(ts, ps, strict=True)) / den
+            for i in range(dim)
+        )
+
+    def _terminal_law(self, s_m: float) -> str:
+        """The final stretch's law at s_m: `own` on the straight part of the path before the
+        destination when it is at least TERMINAL_OWN_MIN_S long at the cruise speed (its
+        curvature asks for less than TERMINAL_STRAIGHT_M_S2), `bias` before it and through a
+        curved end: there the autopilot's position loop is part of the tracking (real PX4,
+        paper-2d-two flown `own` through its last turn: 0.26 m off the destination, -4.0°)."""
+        if self.cfg.tracking.terminal_mode != "own":
+            return "bias"
+        if self._straight_from_m is None:
+            ref = self.plan.reference
+            v = self.plan.cruise_speed_m_s
+            s = end = ref.s_destination_m
+            while s - 0.25 >= 0.0 and v * v * math.hypot(*ref.curvature_at(s - 0.25)) <= (
+                TERMINAL_STRAIGHT_M_S2
+            ):
+                s -= 0.25
+            self._straight_from_m = s if end - s >= TERMINAL_OWN_MIN_S * v else math.inf
+        return "own" if s_m >= self._straight_from_m else "bias"
+
+    def _terminal_axes(self, t) -> list[tuple[float, ...]]:
+        """The unit directions across the path the final stretch's law acts on: 2D, the path's
+        normal; 3D, its horizontal normal, and the rest of the normal plane too when
+        tracking.terminal_vertical (a vertical path: the whole plane, or nothing)."""
+        if self.plan.dim == 2:
+            return [(-t[1], t[0])]
+        h = math.hypot(t[0], t[1])
+        if h < 0.1:
+            return [] if not self.cfg.tracking.terminal_vertical else [
+                (1.0, 0.0, 0.0), (0.0, 1.0, 0.0)]  # fmt: skip
+        n = (-t[1] / h, t[0] / h, 0.0)
+        if not self.cfg.tracking.terminal_vertical:
+            return [n]
+        w = (t[1] * n[2] - t[2] * n[1], t[2] * n[0] - t[0] * n[2], t[0] * n[1] - t[1] * n[0])
+        return [n, w]
+
+    def _terminal_cross_track(self, normal, state: VehicleState, pt, dt: float, v_track) -> tuple:
+        """The final stretch's cross-track law along `_terminal_axes`: kp e - kd v_track and
+        the integral, which fades there (tracking.terminal_integral_tau_s) instead of growing;
+        across the rest of the normal plane the path-wide PI(D) of `_cross_track`.
+
+        Damped on the track's own velocity across the path, not the reported one: the arrival
+        is judged on that track, and PX4 SIH reports only 0.4-0.8 of it (real tlogs).
+        """
+        tr = self.cfg.tracking
+        dim = self.plan.dim
+        t = pt.tangent
+        axes = self._terminal_axes(t)
+        p, vc = state.position_m[:dim], state.velocity_m_s[:dim]
+        e = [f - x for f, x in zip(pt.position_m, p, strict=True)]
+
+        def split(x):  # (the part along the axes, the rest across the path)
+            x_t = _dot(x, t)
+            x = [a - x_t * b for a, b in zip(x, t, strict=True)]
+            on = [0.0] * dim
+            for d in axes:
+                c = _dot(x, d)
+                on = [a + c * b for a, b in zip(on, d, strict=True)]
+            return on, [a - b for a, b in zip(x, on, strict=True)]
+
+        i_on, i_rest = split(self._xt_int)
+        e_on, e_rest = split(e)
+        vt_on, _ = split(v_track)
+        _, vc_rest = split(vc)
+        if dt > 0.0:
+            tau = tr.terminal_integral_tau_s
+            f = math.exp(-dt / tau) if tau > 0.0 else 0.0
+            i_on = [a * f for a in i_on]
+            ki = tr.cross_track_ki_1_s3
+            i_rest = [a + ki * b * dt for a, b in zip(i_rest, e_rest, strict=True)]
+        i = [a + b for a, b in zip(i_on, i_rest, strict=True)]
+        n = math.hypot(*i)
+        if n > tr.cross_track_max_int_m_s2:
+            i = [a * tr.cross_track_max_int_m_s2 / n for a in i]
+        self._xt_int = i
+        e_on, _ = split(e)
+        if self._terminal_law(self.monitor.s_m) == "own":
+            kp, kd = tr.terminal_own_kp_1_s2, tr.terminal_own_kd_1_s
+        else:
+            kp, kd = 0.0, tr.terminal_kd_1_s
+        return tuple(
+            a + tr.cross_track_kp_1_s2 * b + kp * eo - kd * c - tr.cross_track_kd_1_s * d + g
+            for a, b, eo, c, d, g in zip(normal, e, e_on, vt_on, vc_rest, i, strict=True)
+        )
+
+    def _terminal_own(self, pos: Vec3, vel: Vec3, state: VehicleState, t) -> tuple[Vec3, Vec3]:
+        """terminal_mode `own`: along `_terminal_axes` the position setpoint is the vehicle's
+        own position and the velocity setpoint its own reported velocity, so the autopilot's
+        position and velocity loops add nothing across the path there and the daemon's
+        acceleration (kp e - kd v_track, on the track the positions draw) closes that loop
+        alone: the reported velocity's wander does not reach the track."""
+        p = state.position_m
+        b = self._b_eff
+        v = state.velocity_m_s
+        raw = (v[0] + b[0], v[1] + b[1], v[2] + b[2])
+        op, ov = list(pos), list(vel)
+        for d in self._terminal_axes(t):
+            cp = sum((p[k] - op[k]) * d[k] for k in range(len(d)))
+            cv = sum((raw[k] - ov[k]) * d[k] for k in range(len(d)))
+            for k in range(len(d)):
+                op[k] += cp * d[k]
+                ov[k] += cv * d[k]
+        return (op[0], op[1], op[2]), (ov[0], ov[1], ov[2])
+
+    def _terminal_velocity(self, vel: Vec3, t, b_now) -> Vec3:
+        """The velocity setpoint over the final stretch: along `_terminal_axes` it carries the
+        bias of now (`_terminal_bias`) instead of the low-passed one, which lags PX4 SIH's by
+        0.1-0.2 m/s there: the autopilot's velocity loop, closed on its reported velocity,
+        then holds the track's velocity across the path at the setpoint's (zero on the path)."""
+        b = self.velocity_bias_m_s
+        out = list(vel)
+        for d in self._terminal_axes(t):
+            c = _dot(b_now, d) - _dot(b, d)
+            for k in range(len(d)):
+                out[k] += c * d[k]
+        return (out[0], out[1], out[2])
 
     def _cross_track(self, normal, state: VehicleState, pt, dt: float) -> tuple:
         """normal + a PI(D) on the cross-track error, in the plane normal to the path.
