@@ -2,8 +2,12 @@
 
 Fed every trusted state (time passed in), it keeps:
 - the distance of the vehicle from the planned path (core/reference.ReferencePath),
-- the clearance now (and the nearest obstacle), and the clearance predicted `horizon_s` ahead
-  from the measured position and velocity and the commanded acceleration,
+- the clearance now (and the nearest obstacle), and the clearance predicted `horizon_s` ahead:
+  while the path is checked, along the planned path from the vehicle's foot point at its speed
+  along it, with its present offset from the path and its velocity across it (the autopilot
+  follows the path: a straight line p + v τ cuts through the curves GENEX flies around an
+  obstacle, and the stop such a false trip starts goes straight on into it); otherwise from
+  the measured position and velocity and the commanded acceleration,
 - the achieved acceleration, from the telemetry's velocity over at least `accel_window_s`
   (a finite difference over one 50 Hz sample would turn centimetres per second of noise into
   metres per second squared).
@@ -139,7 +143,14 @@ class FlightMonitor:
         a = tuple(accel_cmd_m_s2[:d]) if accel_cmd_m_s2 is not None else (0.0,) * d
         h = lim.horizon_s
         speed = math.hypot(*v)
-        reach = speed * h + 0.5 * math.hypot(*a) * h * h
+        along = None
+        if check_path and self.path is not None:
+            pr = self.path.project(p, self.s_m, 1.0, 1.0 + 2.0 * speed)
+            along = self._path_motion(pr.s_m, p, v)
+            # the predicted points lie within (speed along + speed across) x tau of p
+            reach = (along[1] + math.hypot(*along[3])) * h
+        else:
+            reach = speed * h + 0.5 * math.hypot(*a) * h * h
         self._near(p, reach)
         clear, k = self._clearance(p)
         self.clearance_m = clear
@@ -154,6 +165,8 @@ class FlightMonitor:
         floor = max(self.min_predicted_clearance_m, lim.min_predicted_clearance_m)
         if clear - reach > floor + 1e-9:
             pred, kp, tau = math.inf, None, 0.0
+        elif along is not None:
+            pred, kp, tau = self._predicted_along(*along)
         else:
             pred, kp, tau = self._predicted(p, v, a)
         self.min_predicted_clearance_m = min(self.min_predicted_clearance_m, pred)
@@ -161,8 +174,7 @@ class FlightMonitor:
             trip = Trip(CLEARANCE, f"clearance predicted {tau:.2f} s ahead is {pred:.2f} m from "
                         f"obstacle {kp} (bound {lim.min_predicted_clearance_m:g} m) at "
                         f"{speed:.2f} m/s", t_s)  # fmt: skip
-        if check_path and self.path is not None:
-            pr = self.path.project(p, self.s_m, 1.0, 1.0 + 2.0 * speed)
+        if along is not None:
             self.s_m, self.path_distance_m = pr.s_m, pr.distance_m
             self.max_path_distance_m = max(self.max_path_distance_m, pr.distance_m)
             off = pr.distance_m > lim.max_path_distance_m
@@ -237,6 +249,30 @@ class FlightMonitor:
                     p[0] + v[0] * tau + 0.5 * a[0] * tau * tau,
                     p[1] + v[1] * tau + 0.5 * a[1] * tau * tau,
                 )
+            c, i = self._clearance(q)
+            if c < best:
+                best, k, when = c, i, tau
+        return best, k, when
+
+    def _path_motion(self, s_m: float, p, v) -> tuple:
+        """(foot point s, speed along the path >= 0, offset from the path, velocity across it)."""
+        pt = self.path.at(s_m)
+        t = pt.tangent
+        u = sum(a * b for a, b in zip(v, t, strict=False))
+        offset = tuple(a - b for a, b in zip(p, pt.position_m, strict=False))
+        across = tuple(a - u * b for a, b in zip(v, t, strict=False))
+        return s_m, max(u, 0.0), offset, across
+
+    def _predicted_along(self, s_m: float, u: float, offset, across) -> tuple:
+        """Smallest clearance over the next horizon_s (5 points) at path(s + u τ) + offset +
+        across · τ: the vehicle goes on along the path, keeping its offset and drifting off it
+        at its present rate."""
+        best, k, when = math.inf, None, 0.0
+        h = self.limits.horizon_s
+        for j in range(1, 6):
+            tau = h * j / 5.0
+            r = self.path.at(s_m + u * tau).position_m
+            q = tuple(r[i] + offset[i] + across[i] * tau for i in range(len(r)))
             c, i = self._clearance(q)
             if c < best:
                 best, k, when = c, i, tau

@@ -36,12 +36,14 @@ from dataclasses import dataclass, field
 
 from genex_companion import frames
 from genex_companion.core.geometry import (
+    clearance_m,
     heading_pitch_rad,
     segment_distance_m,
     wrap_angle_rad,
 )
 from genex_companion.core.guidance import Guidance, GuidanceCommand
 from genex_companion.core.monitor import TRACKING, FlightMonitor, Trip
+from genex_companion.core.reference import PathPoint
 from genex_companion.mavlink.autopilot import (
     TYPE_MASK_ACCEL_ONLY,
     TYPE_MASK_VELOCITY_ONLY,
@@ -214,6 +216,7 @@ class FlightController:
         self.max_velocity_bias_m_s = 0.0
         self._last_now_s: float | None = None
         self._off_alt_since_s: float | None = None
+        self._stop: _Stop | None = None  # reference mode: the stop flown after a clearance trip
 
     # --- per phase -------------------------------------------------------------------------
 
@@ -231,10 +234,14 @@ class FlightController:
         )
         self._track(state)
         self._observe_velocity_bias(state)
+        if self._stop is not None:
+            return self._stop_step(now_s, state)
         if trip is None and flying and self.plan.dim == 2:
             trip = self._altitude_bound(now_s, state)
         if trip is not None:
             event = Event.TRACKING_LOST if trip.kind == TRACKING else Event.CLEARANCE_BREACH
+            if event is Event.CLEARANCE_BREACH and flying and self.mode == "reference":
+                return self._start_stop(now_s, state, trip.reason)
             return self._hold(event, trip.reason + "; braking and holding")
         limit = self._phase_limit(phase, now_s, state)
         if limit is not None:
@@ -659,6 +666,110 @@ class FlightController:
             )
         return TickResult(HOLD_SETPOINT)
 
+    # --- the stop after a clearance trip (reference mode) ------------------------------------
+
+    def _start_stop(self, now_s: float, state: VehicleState, reason: str) -> TickResult:
+        """A clearance trip while flying the reference path: stop along the path, then hold.
+
+        A velocity-zero hold stops on a straight line from where the trip found the vehicle: on
+        the approach to an obstacle the planned path curves around, that line runs into it (PX4
+        in 2 m/s of wind: up to 1 m inside), and the drag feed-forward dropped at once leaves the
+        wind to the autopilot's slow integrator. The stop instead decelerates along the planned
+        (clear) path from the vehicle's foot point with position + velocity + acceleration
+        setpoints (the curvature and the learned drag fed forward, both fading with the speed),
+        and the position setpoint then holds the stop point. The trip's event follows once the
+        vehicle is at rest there (or the stop's limits are reached): the flight still ends in
+        the hold and is never complete.
+        """
+        s0 = self.monitor.s_m
+        v0 = max(self._along(state, s0), 0.0)
+        self._stop = _Stop(now_s, s0, v0, self._stop_decel(s0, v0), reason)
+        self.record.stop_reason = reason
+        return self._stop_step(now_s, state)
+
+    def _stop_decel(self, s0_m: float, v0_m_s: float) -> float:
+        """The stop's deceleration [m/s²]: the smaller acceleration limit (it fits along any
+        direction of the path), harder (up to the horizontal limit) when the path itself comes
+        within the flight's margin of an obstacle before that stop's end (an obstacle the route
+        was not planned around): the stop then ends before it."""
+        lim = self.cfg.vehicle
+        decel = min(lim.max_accel_horizontal_m_s2, lim.max_accel_vertical_m_s2)
+        if v0_m_s <= 0.0:
+            return decel
+        ref, margin = self.plan.reference, self.cfg.monitor.min_clearance_m
+        length = v0_m_s * v0_m_s / (2.0 * decel)
+        steps = max(2, int(length / 0.05) + 1)
+        for k in range(1, steps + 1):
+            ds = length * k / steps
+            if clearance_m(ref.at(s0_m + ds).position_m, self.mission.obstacles) <= margin:
+                need = v0_m_s * v0_m_s / (2.0 * max(ds - 0.05, 1e-3))
+                return min(max(decel, need), lim.max_accel_horizontal_m_s2)
+        return decel
+
+    def _stop_setpoint(self, now_s: float, state: VehicleState) -> tuple[Setpoint, Vec3]:
+        """The stopping trajectory at now_s: s(τ) = s0 + v0 τ - d τ²/2 until v = 0; the pva
+        setpoint and its position (math frame). The cross-track PI of the flight goes on (its
+        integral holds the wind across the path the autopilot's integrator has not taken)."""
+        st = self._stop
+        assert st is not None
+        ref = self.plan.reference
+        tau = min(now_s - st.t0_s, st.v0_m_s / st.decel_m_s2)
+        v = max(st.v0_m_s - st.decel_m_s2 * tau, 0.0)
+        pt = ref.at(st.s0_m + st.v0_m_s * tau - 0.5 * st.decel_m_s2 * tau * tau)
+        t, k = pt.tangent, pt.curvature_1_m
+        a_t = (-st.decel_m_s2 if v > 0.0 else 0.0) + self._drag_1_s * v
+        acc = [a_t * ti + v * v * ki for ti, ki in zip(t, k, strict=True)]
+        # the cross-track PI toward the path's line through the stop point (not along it: the
+        # autopilot's position loop takes the along-path gap)
+        q = state.position_m[: self.plan.dim]
+        along = _dot([a - b for a, b in zip(q, pt.position_m, strict=True)], t)
+        line = tuple(a + along * b for a, b in zip(pt.position_m, t, strict=True))
+        foot = PathPoint(pt.s_m, line, t, k, pt.waypoint_index)
+        dt = 0.0 if self._last_now_s is None else min(max(now_s - self._last_now_s, 0.0), 0.1)
+        self._last_now_s = now_s
+        acc = list(self._cross_track(acc, state, foot, dt))
+        vel = [v * ti for ti in t]
+        b = self.velocity_bias_m_s
+        if self.plan.dim == 2:
+            alt = self.plan.altitude_m if self.plan.altitude_m is not None else 0.0
+            p3: Vec3 = (pt.position_m[0], pt.position_m[1], alt)
+            v3: Vec3 = (vel[0] + b[0], vel[1] + b[1], 0.0)
+            a3: Vec3 = (acc[0], acc[1], 0.0)
+        else:
+            p3 = (pt.position_m[0], pt.position_m[1], pt.position_m[2])
+            v3 = (vel[0] + b[0], vel[1] + b[1], vel[2] + b[2])
+            a3 = (acc[0], acc[1], acc[2])
+        return Setpoint.pva_enu(p3, v3, a3), p3
+
+    def _stop_step(self, now_s: float, state: VehicleState) -> TickResult:
+        """One tick of the stop: its setpoint, or the trip's event once at rest or at a limit
+        (brake.timeout_s; the vehicle more than twice monitor.max_path_distance_m from the stop's
+        setpoint: it does not follow it)."""
+        st = self._stop
+        assert st is not None
+        c = self.cfg.brake
+        sp, p = self._stop_setpoint(now_s, state)
+        gap = math.dist(state.position_m, p)
+        ended = now_s - st.t0_s >= st.v0_m_s / st.decel_m_s2
+        if ended and state.speed_m_s < c.stop_speed_m_s:
+            if st.rest_since_s is None:
+                st.rest_since_s = now_s
+        else:
+            st.rest_since_s = None
+        why = None
+        if st.rest_since_s is not None and now_s - st.rest_since_s >= c.settle_s:
+            why = f"stopped along the path {gap:.2f} m from its stop point"
+        elif now_s - st.t0_s > c.timeout_s:
+            why = f"still {state.speed_m_s:.2f} m/s after {c.timeout_s:g} s of stopping"
+        elif gap > 2.0 * self.cfg.monitor.max_path_distance_m:
+            why = f"{gap:.2f} m from the stop's setpoint: not following it"
+        if why is None:
+            self._last_accel = (0.0, 0.0, 0.0)
+            return TickResult(sp)
+        reason = f"{st.reason}; {why}; holding"
+        self.record.stop_reason = reason
+        return TickResult(HOLD_SETPOINT, Event.CLEARANCE_BREACH, reason)
+
     # --- pieces ----------------------------------------------------------------------------
 
     def _altitude_hold(self, state: VehicleState) -> float:
@@ -785,6 +896,19 @@ class FlightController:
         for a, b in zip(wps[k:], wps[k + 1 :], strict=False):
             total += math.dist(a.position_m, b.position_m)
         return total
+
+
+@dataclass(slots=True)
+class _Stop:
+    """The stop along the path after a clearance trip: started at t0_s [s] from arc length s0_m
+    [m] at v0_m_s [m/s] along the path, decelerating at decel_m_s2; the trip's reason."""
+
+    t0_s: float
+    s0_m: float
+    v0_m_s: float
+    decel_m_s2: float
+    reason: str
+    rest_since_s: float | None = None
 
 
 def _dot(v, u) -> float:

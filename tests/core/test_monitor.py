@@ -222,3 +222,50 @@ def test_the_compiled_projection_is_its_python_source_bit_for_bit():
         # WHEN projected by the compiled kernel and by the same function as plain Python
         # THEN arc length and distance are the same floats
         assert reference._project(*arrays, *args) == reference._project.py_func(*arrays, *args)
+
+
+def _outside_obstacle(path, clearance_m=0.3, radius_m=1.0):
+    """An obstacle on the outside of the quarter turn (centre (10, 5), radius 10), 60 deg into
+    it, `clearance_m` from the path: the path turns away from it."""
+    u = (-math.cos(math.radians(60.0)), math.sin(math.radians(60.0)))
+    d = 10.0 + clearance_m + radius_m
+    return Obstacle((10.0 + d * u[0], 5.0 + d * u[1]), radius_m)
+
+
+def test_the_prediction_follows_the_path_where_a_straight_line_cuts_the_turn():
+    # GIVEN the quarter turn and an obstacle 0.3 m outside it, a 1.5 s prediction horizon, and
+    # a vehicle on the path 45 deg into the turn at 2 m/s along it
+    path, _ = quarter_turn_path()
+    obs = (_outside_obstacle(path),)
+    th = math.radians(45.0)
+    p = (10.0 - 10.0 * math.cos(th), 5.0 + 10.0 * math.sin(th))
+    v = (2.0 * math.sin(th), 2.0 * math.cos(th))
+    s = path.project(p, 0.0, 0.0, path.s_end_m).s_m
+    on_path = FlightMonitor(path, obs, 2, limits(horizon_s=1.5))
+    on_path.s_m = s
+    # WHEN it is monitored along the path, and (for comparison) on its straight line
+    trip = on_path.update(0.0, p, v)
+    straight = FlightMonitor(None, obs, 2, limits(horizon_s=1.5)).update(0.0, p, v)
+    # THEN the straight line p + v tau cuts the turn into the obstacle and would stop the
+    # flight, while the path's own prediction keeps the path's clearance (about 0.3 m)
+    assert straight is not None and "predicted" in straight.reason
+    assert trip is None
+    assert 0.2 < on_path.min_predicted_clearance_m < 0.35
+
+
+def test_the_prediction_along_the_path_trips_on_a_drift_toward_the_obstacle():
+    # GIVEN the same turn and obstacle, the vehicle 0.2 m outside the path and drifting further
+    # out at 0.3 m/s while flying along it at 2 m/s
+    path, _ = quarter_turn_path()
+    obs = (_outside_obstacle(path),)
+    th = math.radians(45.0)
+    out = (-math.cos(th), math.sin(th))  # away from the turn's centre
+    p = (10.0 - 10.2 * math.cos(th), 5.0 + 10.2 * math.sin(th))
+    v = (2.0 * math.sin(th) + 0.3 * out[0], 2.0 * math.cos(th) + 0.3 * out[1])
+    mon = FlightMonitor(path, obs, 2, limits(horizon_s=1.5))
+    mon.s_m = path.project(p, 0.0, 0.0, path.s_end_m).s_m
+    # WHEN it is monitored THEN the offset carried along the path plus the drift reach the
+    # obstacle within the horizon: a clearance trip, naming it, before any breach
+    trip = mon.update(0.0, p, v)
+    assert trip is not None and trip.kind == CLEARANCE and "predicted" in trip.reason
+    assert "obstacle 1" in trip.reason and not mon.breached

@@ -367,3 +367,60 @@ def test_the_monitor_takes_every_one_of_its_bounds_from_the_config_file(tmp_path
     # AND the daemon's defaults stay its own (a path bound confirmed for 1.5 s)
     assert CompanionConfig().monitor.tracking_confirm_s == 1.5
     assert MonitorLimits().tracking_confirm_s == 0.0
+
+
+def test_a_clearance_trip_in_reference_mode_stops_along_the_planned_path_then_holds():
+    # GIVEN the flight of the late-obstacle test (an obstacle on the path the route was planned
+    # without), in reference mode, and a vehicle that follows every setpoint exactly
+    from genex_companion import frames
+
+    cfg = CompanionConfig()
+    assert cfg.tracking.setpoint_mode == "reference"
+    mission = load_mission(f"{MISSIONS}/paper-2d-two.yaml")
+    plan = prepare_flight(mission, (0.0, 0.0, 0.0), cfg)
+    ref = plan.reference
+    late = replace(mission, obstacles=(*mission.obstacles,
+                                       Obstacle(ref.at(ref.s_handover_m + 3.0).position_m, 0.5)))
+    ctrl = FlightController(late, plan, cfg)
+    # the stop decelerates at most at the horizontal limit (harder than its usual 2.5 m/s² here:
+    # the obstacle is on the path, the stop ends before it)
+    decel = cfg.vehicle.max_accel_horizontal_m_s2
+    dt, t = 0.02, 0.0
+    state, stop, trip_speed, end = None, [], None, None
+    for k in range(3000):
+        t = k * dt
+        if state is None or not stop:
+            s = k * dt * plan.cruise_speed_m_s  # on the planned path at the cruise speed
+            pt = ref.at(s)
+            v = tuple(plan.cruise_speed_m_s * x for x in pt.tangent)
+            state = VehicleState((*pt.position_m, 10.0), (*v, 0.0), t, k * 20)
+        phase = State.ACCELERATING if ctrl.monitor.s_m < ref.s_handover_m else State.GUIDING
+        res = ctrl.step(phase, t, state)
+        if ctrl.record.stop_reason is not None and res.event is None:
+            # WHEN the monitor has tripped: the vehicle flies the stop's setpoints exactly
+            assert res.setpoint.kind == "pva"
+            p_enu = frames.ned_to_enu_xyz(*res.setpoint.value_ned)
+            v_enu = frames.ned_to_enu_xyz(*res.setpoint.velocity_ned)
+            if not stop:
+                trip_speed = state.speed_m_s
+            stop.append((t, p_enu, math.hypot(*v_enu)))
+            state = VehicleState(p_enu, v_enu, t, k * 20)
+        elif res.event not in (None, Event.AT_SPEED):
+            end = res
+            break
+    # THEN after the trip the setpoints lie on the planned path, clear of the obstacle ahead on
+    # it, and slow down from the speed at the trip to rest
+    assert stop and end is not None
+    assert trip_speed == pytest.approx(plan.cruise_speed_m_s, rel=0.01)
+    for _, p, _ in stop:
+        assert ref.distance_m(p[:2]) < 1e-6
+        assert clearance_m(p[:2], late.obstacles) > 0.0
+    speeds = [v for _, _, v in stop]
+    # (within the millimetres per second the velocity-bias observer adds back)
+    assert all(b <= a + 1e-3 for a, b in itertools.pairwise(speeds))
+    assert speeds[0] == pytest.approx(trip_speed, abs=decel * dt + 1e-6) and speeds[-1] < 0.01
+    assert stop[-1][0] - stop[0][0] >= trip_speed / decel
+    # AND the trip's event comes once at rest, with the velocity-zero hold and the obstacle
+    assert end.event is Event.CLEARANCE_BREACH and end.setpoint.kind == "velocity"
+    assert "obstacle 3" in end.reason and "stopped along the path" in end.reason
+    assert ctrl.summary_fields()["stop_reason"] == end.reason
