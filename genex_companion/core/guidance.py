@@ -245,6 +245,23 @@ class Guidance:
                                False, saturated, tie)  # fmt: skip
 
 
+def faded_command(cmd: GuidanceCommand, fade_s: float) -> tuple[tuple[float, ...], bool]:
+    """The command, faded linearly to zero over its last fade_s [s] of time-to-go; and whether
+    it was faded (the daemon's terminal fade on the final leg, control.terminal_fade_s).
+
+    GENEX's gains grow as 1/t_go² (K1) and 1/t_go (K2): in the last fraction of a second a few
+    centimetres of telemetry noise become metres per second² (measured with the built-in
+    vehicle's 5 cm / 5 cm/s noise: saturation in the last ticks, 6° of final heading error).
+    The fade also drops what the noise-free law still turns there: a route accepted by a
+    fly-out without it can arrive off (runtime/flightplan checks the end-game as flown).
+    """
+    a = cmd.accel_m_s2
+    if fade_s <= 0.0 or not cmd.t_go_s < fade_s:
+        return a, False
+    k = max(0.0, cmd.t_go_s / fade_s)
+    return tuple(k * x for x in a), True
+
+
 def kernel_params(params: GuidanceParams, dim: int):
     """GuidanceParams as the parameter vector of core/kernel (indices kernel.P_*)."""
     n = params.n

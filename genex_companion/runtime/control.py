@@ -41,7 +41,7 @@ from genex_companion.core.geometry import (
     segment_distance_m,
     wrap_angle_rad,
 )
-from genex_companion.core.guidance import Guidance, GuidanceCommand
+from genex_companion.core.guidance import Guidance, GuidanceCommand, faded_command
 from genex_companion.core.monitor import TRACKING, FlightMonitor, Trip
 from genex_companion.core.reference import PathPoint
 from genex_companion.mavlink.autopilot import (
@@ -919,19 +919,9 @@ def _dot(v, u) -> float:
 
 
 def _faded(cmd: GuidanceCommand, fade_s: float) -> tuple[tuple[float, ...], bool]:
-    """The normal command, faded linearly to zero over the last fade_s of the final leg.
-
-    GENEX's gains grow as 1/t_go² (K1) and 1/t_go (K2): in the last fraction of a second a few
-    centimetres of telemetry noise become metres per second² (measured with the built-in
-    vehicle's 5 cm / 5 cm/s noise: saturation in the last ticks, 6° of final heading error).
-    With n >= 1 the noise-free command already goes to zero there, so fading costs little.
-    """
-    a = cmd.accel_m_s2
-    if fade_s <= 0.0 or not cmd.t_go_s < fade_s:
-        return a, False
-    k = max(0.0, cmd.t_go_s / fade_s)
-    return tuple(k * x for x in a), True
-
+    """The normal command, faded linearly to zero over the last fade_s of the final leg
+    (core.guidance.faded_command: the pre-flight check flies the same fade)."""
+    return faded_command(cmd, fade_s)
 
 
 def _fmt(p) -> str:

@@ -19,11 +19,19 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+import numpy as np
+
 from genex_companion.core.gates import gate_final_direction
-from genex_companion.core.geometry import Obstacle, clearance_m
-from genex_companion.core.guidance import GuidanceParams, Waypoint
+from genex_companion.core.geometry import (
+    Obstacle,
+    clearance_m,
+    heading_pitch_rad,
+    wrap_angle_rad,
+)
+from genex_companion.core.guidance import Guidance, GuidanceParams, Waypoint, faded_command
 from genex_companion.core.planner import NoRouteError, plan
 from genex_companion.core.reference import ReferencePath, build_reference
+from genex_companion.core.response import Kinematic
 from genex_companion.core.simulator import fly, scaled_speed_m_s
 from genex_companion.mission import Mission
 from genex_companion.runtime.config import CompanionConfig
@@ -311,6 +319,17 @@ def _prepare_flight(
                 f"the route's peak guidance command does not settle within {budget:g} m/s² "
                 f"(fly-out at {speed:.2f} m/s: {check.peak_accel_m_s2:.2f} m/s²)"
             )
+    if cfg.tracking.setpoint_mode == "accel" and cfg.control.terminal_fade_s > 0.0:
+        # The controller closes GENEX at the tick rate and fades it over the final leg's last
+        # terminal_fade_s: the end-game it flies, not the fly-out's, must land the heading.
+        # Slower, the fade covers less of the last turn (the path is the same at any speed).
+        limit = END_GAME_SHARE * cfg.control.max_final_heading_error_deg
+        for _ in range(END_GAME_SLOWER):
+            err = _end_game_error_deg(check, waypoints, mission, params, cfg)
+            if err <= limit or speed * END_GAME_STEP < cfg.speed.min_speed_m_s:
+                break
+            speed *= END_GAME_STEP
+            check = _fly_check(handover, speed, d, waypoints, mission.obstacles, unsat)
     if speed < cfg.speed.min_speed_m_s:
         raise FlightPlanError(
             f"the mission fits the vehicle's limits only at {speed:.2f} m/s, below "
@@ -387,6 +406,53 @@ def _fly_check(handover, speed, direction, waypoints, obstacles, unsat):
     """The pre-flight fly-out: the route at `speed` [m/s], unsaturated, at 2 cm steps."""
     return fly(handover, tuple(speed * u for u in direction), waypoints, obstacles, unsat,
                dt_s=0.02 / max(speed, 1.0))  # fmt: skip
+
+
+# The end-game as flown (accel mode): judged against this share of
+# control.max_final_heading_error_deg (the controller's own flight of the whole route ends
+# up to 0.28 deg from this check's on the campaign's worst maps), and flown slower by
+# END_GAME_STEP at most END_GAME_SLOWER times until it passes.
+END_GAME_SHARE = 0.6
+END_GAME_STEP = 0.85
+END_GAME_SLOWER = 8
+# The end-game is flown from this long before the fade starts [s].
+END_GAME_LEAD_S = 1.5
+
+
+def _end_game_error_deg(check, waypoints, mission: Mission, params: GuidanceParams,
+                        cfg: CompanionConfig) -> float:  # fmt: skip
+    """The arrival error [deg] (the larger of heading and pitch) of the route's end-game flown
+    as the controller flies it: from the fly-out's state END_GAME_LEAD_S before the terminal
+    fade, GENEX (saturated) closed at tick.rate_hz on the paper's constant-speed vehicle, faded
+    over the final leg's last control.terminal_fade_s."""
+    dim = mission.dim
+    t = check.t_s
+    fade_s = cfg.control.terminal_fade_s
+    k0 = int(np.searchsorted(t, t[-1] - fade_s - END_GAME_LEAD_S))
+    k0 = min(max(k0, 0), len(t) - 1)
+    guidance = Guidance(waypoints, mission.obstacles, params)
+    guidance.reset(int(check.waypoint_index[k0]))
+    pad = (0.0,) if dim == 2 else ()
+    vehicle = Kinematic((*check.position_m[k0], *pad), (*check.velocity_m_s[k0], *pad), dim)
+    dt = 1.0 / cfg.tick.rate_hz
+    now = float(t[k0])
+    last = len(waypoints) - 1
+    v = tuple(check.velocity_m_s[k0])
+    steps = int(4.0 * (t[-1] - now) / dt) + 10  # the leg's time, with room
+    for _ in range(steps):
+        v = vehicle.velocity_m_s[:dim]
+        cmd = guidance.step(now, vehicle.position_m[:dim], v)
+        if cmd.complete:
+            break
+        a, _ = faded_command(cmd, fade_s if guidance.waypoint_index >= last else 0.0)
+        vehicle.step(dt, (*a, *pad))
+        now += dt
+    h, pitch = heading_pitch_rad(v)
+    fh, fpitch = heading_pitch_rad(mission.destination.direction)
+    err = abs(math.degrees(wrap_angle_rad(h - fh)))
+    if dim == 3:
+        err = max(err, abs(math.degrees(pitch - fpitch)))
+    return err
 
 
 def _check_line(a: Sequence[float], b: Sequence[float], mission: Mission, margin: float) -> None:

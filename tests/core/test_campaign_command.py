@@ -173,3 +173,32 @@ def test_bad_options_exit_2(capsys):
     with pytest.raises(SystemExit) as exc:
         main(["campaign", "--maps", "2", "--setpoint-mode", "pva"])
     assert exc.value.code == 2
+
+
+@pytest.mark.parametrize("seed", [377, 326])
+def test_the_kinematic_end_game_is_accepted_as_the_controller_flies_it(seed):
+    # GIVEN 2D maps whose route's 2 cm fly-out lands within 0.13 deg, while the daemon's 50 Hz
+    # controller, fading GENEX over the last 0.5 s, landed them 1.4 / 1.3 deg off at the
+    # acceleration-fitted speed
+    import dataclasses
+
+    from genex_companion.commands.campaign import START_ALTITUDE_M, mission_mapping
+    from genex_companion.mission import parse_mission
+    from genex_companion.runtime.config import CompanionConfig
+    from genex_companion.runtime.flightplan import prepare_flight
+
+    opts = CampaignOptions(MapSpec(dim=2), "kinematic", 0.0, 0.0, 0.0, 0.0, 0.0, START_ALTITUDE_M)
+    # WHEN the campaign plans and flies them in the kinematic model (acceleration setpoints)
+    rec = fly_one((opts, seed))
+    # THEN they arrive within 0.5 deg of the destination's heading
+    assert rec["status"] == "flown" and abs(rec["heading_error_deg"]) <= 0.5
+    # AND that is the pre-flight check's doing: the end-game as flown asked for a speed below
+    # the acceleration fit
+    cfg = CompanionConfig()
+    cfg = dataclasses.replace(
+        cfg, tracking=dataclasses.replace(cfg.tracking, setpoint_mode="accel")
+    )
+    mission = parse_mission(mission_mapping(draw_scenario(opts.spec, seed), START_ALTITUDE_M), "m")
+    plan = prepare_flight(mission, (*mission.start.position_m, START_ALTITUDE_M), cfg)
+    assert plan.cruise_speed_m_s == pytest.approx(rec["cruise_speed_m_s"])
+    assert plan.cruise_speed_m_s < 0.9 * plan.fitted_speed_m_s
