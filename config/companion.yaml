@@ -155,8 +155,8 @@ monitor:
   # Bounds of every phase and of the flight (docs/safety.md). Leaving one: brake, hold, exit 1.
   max_path_distance_m: 1.0   # distance from the planned path (speed-up and GENEX phases)
   min_clearance_m: 0.1       # the flight's margin to every obstacle: closer is never "complete"
-  min_predicted_clearance_m: 0.0  # clearance predicted horizon_s ahead (measured state + command)
-  horizon_s: 0.5
+  min_predicted_clearance_m: 0.0  # clearance predicted horizon_s ahead (along the path while flying it)
+  horizon_s: 1.0
   phase_time_factor: 2.0     # a phase may last factor x its planned time + margin
   phase_time_margin_s: 10.0
   phase_distance_margin_m: 2.0  # past the handover point / the destination along the path

@@ -363,6 +363,7 @@ def fly_one(task: tuple[CampaignOptions, int]) -> dict:
     sp, sv = opts.position_noise_m, opts.velocity_noise_m_s
     accel = zero
     v1 = vehicle.velocity_m_s
+    autopilot_holds = False
     while t < min(t_max, hold_until):
         p, v = vehicle.position_m, v1
         v0 = v  # the true velocity (the controller may see a noisy one)
@@ -389,7 +390,11 @@ def fly_one(task: tuple[CampaignOptions, int]) -> dict:
             setpoint = res.setpoint
             accel = res.accel_enu_m_s2 if res.accel_enu_m_s2 is not None else zero
         if autopilot is not None:
-            if setpoint is not None:
+            if stop is not None:
+                if not autopilot_holds:
+                    autopilot.hold()  # the daemon asked for the hold mode
+                    autopilot_holds = True
+            elif setpoint is not None:
                 autopilot.command(setpoint)
             for _ in range(sub):
                 autopilot.step(wind.sample(physics_dt))

@@ -30,6 +30,7 @@ import functools
 import math
 
 from genex_companion.mavlink.autopilot import Autopilot
+from genex_companion.runtime.control import HOLD_SETPOINT as HOLD
 from genex_companion.runtime.control import Setpoint
 from genex_sitl import control as ap
 from genex_sitl.config import VehicleConfig
@@ -79,6 +80,7 @@ class AutopilotVehicle:
         self.jerk_limits_accel = flavor.jerk_limits_accel_setpoints
         self._groups: tuple[Vec3 | None, Vec3 | None, Vec3 | None] = (None, ZERO, None)
         self._kind = "vel"
+        self._holding = False
         self.prev_demand: Vec3 = ZERO
         self.demand_ned_m_s2: Vec3 = ZERO
 
@@ -110,7 +112,17 @@ class AutopilotVehicle:
             self.prev_demand = ZERO  # a new sub-mode starts its shaping afresh (genex_sitl)
         self._groups, self._kind = groups, kind
 
+    def hold(self) -> None:
+        """The flavor's hold mode (AUTO.LOITER, BRAKE), as the built-in vehicle flies it
+        (genex_sitl.modes, kind "hold"): velocity zero until slower than 0.2 m/s horizontally
+        and 0.3 m/s vertically, then a position hold where it is."""
+        self.command(HOLD)
+        self._holding = True
+
     def _demand(self, pos: Vec3, vel: Vec3) -> Vec3:
+        slow = math.hypot(vel[0], vel[1]) < 0.2 and abs(vel[2]) < 0.3
+        if self._holding and self._kind == "vel" and slow:
+            self._groups, self._kind = (pos, None, None), "pos"
         pos_sp, vel_sp, acc_sp = self._groups
         lim, dt = self.lim, self.dt_s
         if self.pid is not None and (pos_sp is not None or vel_sp is not None):

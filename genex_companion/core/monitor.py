@@ -45,7 +45,7 @@ class MonitorLimits:
     max_path_distance_m: float = 1.0
     min_clearance_m: float = 0.1
     min_predicted_clearance_m: float = 0.0
-    horizon_s: float = 0.5
+    horizon_s: float = 1.0
     accel_window_s: float = 0.2
     tracking_confirm_s: float = 0.0
 

@@ -718,7 +718,10 @@ class FlightController:
         pt = ref.at(st.s0_m + st.v0_m_s * tau - 0.5 * st.decel_m_s2 * tau * tau)
         t, k = pt.tangent, pt.curvature_1_m
         a_t = (-st.decel_m_s2 if v > 0.0 else 0.0) + self._drag_1_s * v
-        acc = [a_t * ti + v * v * ki for ti, ki in zip(t, k, strict=True)]
+        # the turn at the vehicle's own speed along the path (it lags the stop's): fed the
+        # stop's, a vehicle still faster than it would run wide of the curve
+        vc = min(max(_dot(state.velocity_m_s, t), 0.0), 1.2 * st.v0_m_s) if v > 0.0 else 0.0
+        acc = [a_t * ti + vc * vc * ki for ti, ki in zip(t, k, strict=True)]
         # the cross-track PI toward the path's line through the stop point (not along it: the
         # autopilot's position loop takes the along-path gap)
         q = state.position_m[: self.plan.dim]
@@ -760,9 +763,12 @@ class FlightController:
         if st.rest_since_s is not None and now_s - st.rest_since_s >= c.settle_s:
             why = f"stopped along the path {gap:.2f} m from its stop point"
         elif now_s - st.t0_s > c.timeout_s:
-            why = f"still {state.speed_m_s:.2f} m/s after {c.timeout_s:g} s of stopping"
+            why = (
+                f"still {state.speed_m_s:.2f} m/s after {c.timeout_s:g} s of stopping along "
+                "the path"
+            )
         elif gap > 2.0 * self.cfg.monitor.max_path_distance_m:
-            why = f"{gap:.2f} m from the stop's setpoint: not following it"
+            why = f"{gap:.2f} m from the stop along the path: not following it"
         if why is None:
             self._last_accel = (0.0, 0.0, 0.0)
             return TickResult(sp)

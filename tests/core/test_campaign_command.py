@@ -202,3 +202,17 @@ def test_the_kinematic_end_game_is_accepted_as_the_controller_flies_it(seed):
     plan = prepare_flight(mission, (*mission.start.position_m, START_ALTITUDE_M), cfg)
     assert plan.cruise_speed_m_s == pytest.approx(rec["cruise_speed_m_s"])
     assert plan.cruise_speed_m_s < 0.9 * plan.fitted_speed_m_s
+
+
+@pytest.mark.parametrize("dim,seed", [(2, 65), (2, 270), (3, 238)])
+def test_px4_like_in_wind_stops_along_the_path_clear_of_the_obstacle(dim, seed):
+    # GIVEN maps the PX4-like model in 2 m/s of wind (0.5 gusts, 0.05 noise) flew into an
+    # obstacle after the monitor stopped it (0.4-0.9 m inside with the velocity-zero hold)
+    opts = CampaignOptions(MapSpec(dim=dim), "px4", 2.0, 30.0, 0.5, 0.05, 0.05, 30.0)
+    # WHEN flown: the monitor predicts along the path, the daemon stops along it, then the
+    # autopilot's hold mode
+    rec = fly_one((opts, seed))
+    # THEN the flight is stopped and held, never inside an obstacle
+    assert rec["status"] == "held", rec
+    assert "along the path" in rec["reason"]
+    assert rec["min_clearance_m"] > 0.0
