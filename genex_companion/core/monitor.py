@@ -256,11 +256,16 @@ class FlightMonitor:
 
     def _path_motion(self, s_m: float, p, v) -> tuple:
         """(foot point s, speed along the path >= 0, offset from the path, velocity across it)."""
-        pt = self.path.at(s_m)
-        t = pt.tangent
-        u = sum(a * b for a, b in zip(v, t, strict=False))
-        offset = tuple(a - b for a, b in zip(p, pt.position_m, strict=False))
-        across = tuple(a - u * b for a, b in zip(v, t, strict=False))
+        path = self.path
+        t, r = path.tangent_at(s_m), path.position_at(s_m)
+        if len(t) == 2:
+            u = v[0] * t[0] + v[1] * t[1]
+            offset: tuple = (p[0] - r[0], p[1] - r[1])
+            across: tuple = (v[0] - u * t[0], v[1] - u * t[1])
+        else:
+            u = v[0] * t[0] + v[1] * t[1] + v[2] * t[2]
+            offset = (p[0] - r[0], p[1] - r[1], p[2] - r[2])
+            across = (v[0] - u * t[0], v[1] - u * t[1], v[2] - u * t[2])
         return s_m, max(u, 0.0), offset, across
 
     def _predicted_along(self, s_m: float, u: float, offset, across) -> tuple:
@@ -269,10 +274,16 @@ class FlightMonitor:
         at its present rate."""
         best, k, when = math.inf, None, 0.0
         h = self.limits.horizon_s
+        at = self.path.position_at
+        three = len(offset) > 2
         for j in range(1, 6):
             tau = h * j / 5.0
-            r = self.path.at(s_m + u * tau).position_m
-            q = tuple(r[i] + offset[i] + across[i] * tau for i in range(len(r)))
+            r = at(s_m + u * tau)
+            if three:
+                q: tuple = (r[0] + offset[0] + across[0] * tau, r[1] + offset[1] + across[1] * tau,
+                            r[2] + offset[2] + across[2] * tau)  # fmt: skip
+            else:
+                q = (r[0] + offset[0] + across[0] * tau, r[1] + offset[1] + across[1] * tau)
             c, i = self._clearance(q)
             if c < best:
                 best, k, when = c, i, tau

@@ -147,6 +147,15 @@ class ReferencePath:
         n = max(math.sqrt(tx * tx + ty * ty + tz * tz), 1e-12)
         return (tx / n, ty / n, tz / n)
 
+    def position_at(self, s_m: float) -> tuple[float, ...]:
+        """`at(s_m).position_m` alone (the same arithmetic)."""
+        k, w = self._segment(s_m)
+        u = 1.0 - w
+        p0, p1 = self._p[k], self._p[k + 1]
+        if self.dim == 2:
+            return (u * p0[0] + w * p1[0], u * p0[1] + w * p1[1])
+        return (u * p0[0] + w * p1[0], u * p0[1] + w * p1[1], u * p0[2] + w * p1[2])
+
     def curvature_at(self, s_m: float) -> tuple[float, ...]:
         """`at(s_m).curvature_1_m` alone."""
         k, w = self._segment(s_m)

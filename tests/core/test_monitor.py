@@ -167,6 +167,7 @@ def test_projection_is_the_nearest_point_of_its_window_wherever_the_vehicle_is()
         pt = path.at(s)
         assert path.waypoint_index_at(s) == pt.waypoint_index
         assert path.tangent_at(s) == pt.tangent and path.curvature_at(s) == pt.curvature_1_m
+        assert path.position_at(s) == pt.position_m
 
 
 @pytest.mark.parametrize("dim", [2, 3])
