@@ -20,9 +20,12 @@ Math frame (x east, y north, z up); 2D missions use the horizontal components.
 from __future__ import annotations
 
 import math
+from bisect import bisect_right
 from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass
+
+import numpy as np
 
 from genex_companion.core.geometry import Obstacle, surface_distance_m
 from genex_companion.core.reference import ReferencePath
@@ -96,6 +99,8 @@ class FlightMonitor:
         self._near_obstacles: list[tuple[int, float, float, float | None, float]] = []
         self._near_center: tuple[float, ...] | None = None
         self._near_radius_m = 0.0
+        self._path_clear: list[float] | None = None  # the path's clearance per sample
+        self._half_chord_m = 0.0
         self._velocities: deque[tuple[float, tuple[float, ...]]] = deque()
         self._last_sample_s: float | None = None
         self._off_path_since_s: float | None = None
@@ -166,7 +171,10 @@ class FlightMonitor:
         if clear - reach > floor + 1e-9:
             pred, kp, tau = math.inf, None, 0.0
         elif along is not None:
-            pred, kp, tau = self._predicted_along(*along)
+            if self._along_bound(*along) > floor + 1e-9:
+                pred, kp, tau = math.inf, None, 0.0  # the same argument, from the path's side
+            else:
+                pred, kp, tau = self._predicted_along(*along)
         else:
             pred, kp, tau = self._predicted(p, v, a)
         self.min_predicted_clearance_m = min(self.min_predicted_clearance_m, pred)
@@ -268,6 +276,19 @@ class FlightMonitor:
             across = (v[0] - u * t[0], v[1] - u * t[1], v[2] - u * t[2])
         return s_m, max(u, 0.0), offset, across
 
+    def _along_bound(self, s_m: float, u: float, offset, across) -> float:
+        """A lower bound of `_predicted_along`: the path's least clearance over the samples
+        the predicted foot points fall between, less how far the predicted points can be from
+        them (clearance changes at most as fast as the point moves)."""
+        if self._path_clear is None:
+            self._path_clear, self._half_chord_m = _path_clearance(self.path, self.obstacles)
+        S = self.path._s
+        h = self.limits.horizon_s
+        lo = max(bisect_right(S, s_m) - 1, 0)
+        hi = min(bisect_right(S, s_m + u * h) + 1, len(S))
+        least = min(self._path_clear[lo:hi])
+        return least - self._half_chord_m - math.hypot(*offset) - math.hypot(*across) * h
+
     def _predicted_along(self, s_m: float, u: float, offset, across) -> tuple:
         """Smallest clearance over the next horizon_s (5 points) at path(s + u τ) + offset +
         across · τ: the vehicle goes on along the path, keeping its offset and drifting off it
@@ -299,6 +320,19 @@ class FlightMonitor:
         if t_s - t0 >= w:
             a = math.dist(v, v0) / (t_s - t0)
             self.peak_achieved_accel_m_s2 = max(self.peak_achieved_accel_m_s2, a)
+
+
+def _path_clearance(path: ReferencePath, obstacles) -> tuple[list[float], float]:
+    """The clearance of every sample of the path (a 2D obstacle in 3D: a vertical cylinder),
+    and half the longest segment between samples [m]."""
+    pos = np.asarray(path.position_m, dtype=float)
+    clear = np.full(len(pos), np.inf)
+    for ob in obstacles:
+        c = np.asarray(ob.center_m, dtype=float)
+        d = np.linalg.norm(pos[:, : len(c)] - c, axis=1) - ob.radius_m
+        np.minimum(clear, d, out=clear)
+    half = float(np.linalg.norm(np.diff(pos, axis=0), axis=1).max()) / 2.0 if len(pos) > 1 else 0.0
+    return clear.tolist(), half
 
 
 def _fmt(p: Sequence[float]) -> str:
