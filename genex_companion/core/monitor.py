@@ -265,7 +265,7 @@ class FlightMonitor:
     def _path_motion(self, s_m: float, p, v) -> tuple:
         """(foot point s, speed along the path >= 0, offset from the path, velocity across it)."""
         path = self.path
-        t, r = path.tangent_at(s_m), path.position_at(s_m)
+        r, t = path.position_tangent_at(s_m)
         if len(t) == 2:
             u = v[0] * t[0] + v[1] * t[1]
             offset: tuple = (p[0] - r[0], p[1] - r[1])

@@ -147,6 +147,24 @@ class ReferencePath:
         n = max(math.sqrt(tx * tx + ty * ty + tz * tz), 1e-12)
         return (tx / n, ty / n, tz / n)
 
+    def position_tangent_at(self, s_m: float) -> tuple[tuple[float, ...], tuple[float, ...]]:
+        """(`at(s_m).position_m`, `at(s_m).tangent`) from one segment search (the same
+        arithmetic)."""
+        k, w = self._segment(s_m)
+        u = 1.0 - w
+        p0, p1 = self._p[k], self._p[k + 1]
+        t0, t1 = self._t[k], self._t[k + 1]
+        if self.dim == 2:
+            tx, ty = u * t0[0] + w * t1[0], u * t0[1] + w * t1[1]
+            n = max(math.sqrt(tx * tx + ty * ty), 1e-12)
+            return (u * p0[0] + w * p1[0], u * p0[1] + w * p1[1]), (tx / n, ty / n)
+        tx, ty, tz = u * t0[0] + w * t1[0], u * t0[1] + w * t1[1], u * t0[2] + w * t1[2]
+        n = max(math.sqrt(tx * tx + ty * ty + tz * tz), 1e-12)
+        return (
+            (u * p0[0] + w * p1[0], u * p0[1] + w * p1[1], u * p0[2] + w * p1[2]),
+            (tx / n, ty / n, tz / n),
+        )
+
     def position_at(self, s_m: float) -> tuple[float, ...]:
         """`at(s_m).position_m` alone (the same arithmetic)."""
         k, w = self._segment(s_m)

@@ -168,6 +168,7 @@ def test_projection_is_the_nearest_point_of_its_window_wherever_the_vehicle_is()
         assert path.waypoint_index_at(s) == pt.waypoint_index
         assert path.tangent_at(s) == pt.tangent and path.curvature_at(s) == pt.curvature_1_m
         assert path.position_at(s) == pt.position_m
+        assert path.position_tangent_at(s) == (pt.position_m, pt.tangent)
 
 
 @pytest.mark.parametrize("dim", [2, 3])
