@@ -101,7 +101,7 @@ takeoff:
 brake:
   stop_speed_m_s: 0.2        # at the destination: velocity-zero setpoints until slower than
   settle_s: 0.5              # this for this long (or timeout_s), then the hold mode
-  timeout_s: 10.0
+  timeout_s: 10.0            # also the stop along the path after a clearance trip (reference mode)
 
 keepout:
   # Where the obstacles come from (docs/keep-out-zones.md):

@@ -201,7 +201,8 @@ class TakeoffConfig:
 @dataclass(frozen=True)
 class BrakeConfig:
     """At the destination: velocity-zero setpoints until slower than stop_speed_m_s for settle_s
-    (or timeout_s), then the flavor's hold mode and the stream stops."""
+    (or timeout_s), then the flavor's hold mode and the stream stops. The same bounds end the
+    stop along the path after a clearance trip in reference mode (runtime/control.py)."""
 
     stop_speed_m_s: float = 0.2
     settle_s: float = 0.5
