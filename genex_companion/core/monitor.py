@@ -2,8 +2,12 @@
 
 Fed every trusted state (time passed in), it keeps:
 - the distance of the vehicle from the planned path (core/reference.ReferencePath),
-- the clearance now (and the nearest obstacle), and the clearance predicted `horizon_s` ahead
-  from the measured position and velocity and the commanded acceleration,
+- the clearance now (and the nearest obstacle), and the clearance predicted `horizon_s` ahead:
+  while the path is checked, along the planned path from the vehicle's foot point at its speed
+  along it, with its present offset from the path and its velocity across it (the autopilot
+  follows the path: a straight line p + v τ cuts through the curves GENEX flies around an
+  obstacle, and the stop such a false trip starts goes straight on into it); otherwise from
+  the measured position and velocity and the commanded acceleration,
 - the achieved acceleration, from the telemetry's velocity over at least `accel_window_s`
   (a finite difference over one 50 Hz sample would turn centimetres per second of noise into
   metres per second squared).
@@ -16,9 +20,12 @@ Math frame (x east, y north, z up); 2D missions use the horizontal components.
 from __future__ import annotations
 
 import math
+from bisect import bisect_right
 from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass
+
+import numpy as np
 
 from genex_companion.core.geometry import Obstacle, surface_distance_m
 from genex_companion.core.reference import ReferencePath
@@ -41,7 +48,7 @@ class MonitorLimits:
     max_path_distance_m: float = 1.0
     min_clearance_m: float = 0.1
     min_predicted_clearance_m: float = 0.0
-    horizon_s: float = 0.5
+    horizon_s: float = 1.0
     accel_window_s: float = 0.2
     tracking_confirm_s: float = 0.0
 
@@ -92,6 +99,8 @@ class FlightMonitor:
         self._near_obstacles: list[tuple[int, float, float, float | None, float]] = []
         self._near_center: tuple[float, ...] | None = None
         self._near_radius_m = 0.0
+        self._path_clear: list[float] | None = None  # the path's clearance per sample
+        self._half_chord_m = 0.0
         self._velocities: deque[tuple[float, tuple[float, ...]]] = deque()
         self._last_sample_s: float | None = None
         self._off_path_since_s: float | None = None
@@ -139,7 +148,14 @@ class FlightMonitor:
         a = tuple(accel_cmd_m_s2[:d]) if accel_cmd_m_s2 is not None else (0.0,) * d
         h = lim.horizon_s
         speed = math.hypot(*v)
-        reach = speed * h + 0.5 * math.hypot(*a) * h * h
+        along = None
+        if check_path and self.path is not None:
+            pr = self.path.project(p, self.s_m, 1.0, 1.0 + 2.0 * speed)
+            along = self._path_motion(pr.s_m, p, v)
+            # the predicted points lie within (speed along + speed across) x tau of p
+            reach = (along[1] + math.hypot(*along[3])) * h
+        else:
+            reach = speed * h + 0.5 * math.hypot(*a) * h * h
         self._near(p, reach)
         clear, k = self._clearance(p)
         self.clearance_m = clear
@@ -154,6 +170,11 @@ class FlightMonitor:
         floor = max(self.min_predicted_clearance_m, lim.min_predicted_clearance_m)
         if clear - reach > floor + 1e-9:
             pred, kp, tau = math.inf, None, 0.0
+        elif along is not None:
+            if self._along_bound(*along) > floor + 1e-9:
+                pred, kp, tau = math.inf, None, 0.0  # the same argument, from the path's side
+            else:
+                pred, kp, tau = self._predicted_along(*along)
         else:
             pred, kp, tau = self._predicted(p, v, a)
         self.min_predicted_clearance_m = min(self.min_predicted_clearance_m, pred)
@@ -161,8 +182,7 @@ class FlightMonitor:
             trip = Trip(CLEARANCE, f"clearance predicted {tau:.2f} s ahead is {pred:.2f} m from "
                         f"obstacle {kp} (bound {lim.min_predicted_clearance_m:g} m) at "
                         f"{speed:.2f} m/s", t_s)  # fmt: skip
-        if check_path and self.path is not None:
-            pr = self.path.project(p, self.s_m, 1.0, 1.0 + 2.0 * speed)
+        if along is not None:
             self.s_m, self.path_distance_m = pr.s_m, pr.distance_m
             self.max_path_distance_m = max(self.max_path_distance_m, pr.distance_m)
             off = pr.distance_m > lim.max_path_distance_m
@@ -242,6 +262,54 @@ class FlightMonitor:
                 best, k, when = c, i, tau
         return best, k, when
 
+    def _path_motion(self, s_m: float, p, v) -> tuple:
+        """(foot point s, speed along the path >= 0, offset from the path, velocity across it)."""
+        path = self.path
+        r, t = path.position_tangent_at(s_m)
+        if len(t) == 2:
+            u = v[0] * t[0] + v[1] * t[1]
+            offset: tuple = (p[0] - r[0], p[1] - r[1])
+            across: tuple = (v[0] - u * t[0], v[1] - u * t[1])
+        else:
+            u = v[0] * t[0] + v[1] * t[1] + v[2] * t[2]
+            offset = (p[0] - r[0], p[1] - r[1], p[2] - r[2])
+            across = (v[0] - u * t[0], v[1] - u * t[1], v[2] - u * t[2])
+        return s_m, max(u, 0.0), offset, across
+
+    def _along_bound(self, s_m: float, u: float, offset, across) -> float:
+        """A lower bound of `_predicted_along`: the path's least clearance over the samples
+        the predicted foot points fall between, less how far the predicted points can be from
+        them (clearance changes at most as fast as the point moves)."""
+        if self._path_clear is None:
+            self._path_clear, self._half_chord_m = _path_clearance(self.path, self.obstacles)
+        S = self.path._s
+        h = self.limits.horizon_s
+        lo = max(bisect_right(S, s_m) - 1, 0)
+        hi = min(bisect_right(S, s_m + u * h) + 1, len(S))
+        least = min(self._path_clear[lo:hi])
+        return least - self._half_chord_m - math.hypot(*offset) - math.hypot(*across) * h
+
+    def _predicted_along(self, s_m: float, u: float, offset, across) -> tuple:
+        """Smallest clearance over the next horizon_s (5 points) at path(s + u τ) + offset +
+        across · τ: the vehicle goes on along the path, keeping its offset and drifting off it
+        at its present rate."""
+        best, k, when = math.inf, None, 0.0
+        h = self.limits.horizon_s
+        at = self.path.position_at
+        three = len(offset) > 2
+        for j in range(1, 6):
+            tau = h * j / 5.0
+            r = at(s_m + u * tau)
+            if three:
+                q: tuple = (r[0] + offset[0] + across[0] * tau, r[1] + offset[1] + across[1] * tau,
+                            r[2] + offset[2] + across[2] * tau)  # fmt: skip
+            else:
+                q = (r[0] + offset[0] + across[0] * tau, r[1] + offset[1] + across[1] * tau)
+            c, i = self._clearance(q)
+            if c < best:
+                best, k, when = c, i, tau
+        return best, k, when
+
     def _achieved(self, t_s: float, v: tuple[float, ...]) -> None:
         q = self._velocities
         q.append((t_s, v))
@@ -252,6 +320,19 @@ class FlightMonitor:
         if t_s - t0 >= w:
             a = math.dist(v, v0) / (t_s - t0)
             self.peak_achieved_accel_m_s2 = max(self.peak_achieved_accel_m_s2, a)
+
+
+def _path_clearance(path: ReferencePath, obstacles) -> tuple[list[float], float]:
+    """The clearance of every sample of the path (a 2D obstacle in 3D: a vertical cylinder),
+    and half the longest segment between samples [m]."""
+    pos = np.asarray(path.position_m, dtype=float)
+    clear = np.full(len(pos), np.inf)
+    for ob in obstacles:
+        c = np.asarray(ob.center_m, dtype=float)
+        d = np.linalg.norm(pos[:, : len(c)] - c, axis=1) - ob.radius_m
+        np.minimum(clear, d, out=clear)
+    half = float(np.linalg.norm(np.diff(pos, axis=0), axis=1).max()) / 2.0 if len(pos) > 1 else 0.0
+    return clear.tolist(), half
 
 
 def _fmt(p: Sequence[float]) -> str:
