@@ -11,8 +11,7 @@ import sys
 import pytest
 
 from genex_companion.cli import main
-
-from .conftest import mission_path
+from tests.core.conftest import mission_path
 
 JSON_FIELDS = {"reached", "flight_time_s", "miss_distance_m", "final_heading_error_deg",
                "min_clearance_m", "peak_accel_m_s2", "waypoints"}  # fmt: skip
