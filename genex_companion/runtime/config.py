@@ -321,9 +321,6 @@ class TrackingConfig:
     terminal_mode: str = "own"
     terminal_own_kp_1_s2: float = 1.5
     terminal_own_kd_1_s: float = 2.5
-    velocity_rotation: bool = False
-    velocity_rotation_tau_s: float = 0.3
-    max_velocity_rotation_deg: float = 45.0
 
 
 @dataclass(frozen=True)
@@ -468,8 +465,6 @@ _RULES: dict[str, tuple[Any, str]] = {
     "tracking.cross_track_kd_1_s": (lambda v: v >= 0.0, _NONNEG),
     "tracking.min_handover_speed_fraction": (lambda v: 0.0 <= v <= 1.0, "a fraction in [0, 1]"),
     "tracking.velocity_bias_window_s": (lambda v: 0.05 <= v <= 2.0, "a time between 0.05 and 2 s"),
-    "tracking.velocity_rotation_tau_s": (lambda v: 0.0 <= v <= 10.0, "a time between 0 and 10 s"),
-    "tracking.max_velocity_rotation_deg": (lambda v: 0.0 <= v <= 90.0, "an angle 0-90 deg"),
     "tracking.terminal_mode": (lambda v: v in ("bias", "own"), "one of bias, own"),
     "tracking.terminal_own_kp_1_s2": (lambda v: 0.0 <= v <= 10.0, "a number between 0 and 10"),
     "tracking.terminal_own_kd_1_s": (lambda v: 0.0 <= v <= 10.0, "a number between 0 and 10"),

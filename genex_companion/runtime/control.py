@@ -68,7 +68,6 @@ assert TYPE_MASK_POS_VEL_ACCEL == 3072
 # cruise speed is straight: the `own` law flies it (a straight final approach: 0).
 TERMINAL_STRAIGHT_M_S2 = 0.05
 TERMINAL_OWN_MIN_S = 1.5  # a shorter final straight is flown with the `bias` law
-ROTATION_MIN_SPEED_M_S = 0.8  # slower: the velocity's rotation is not measured (held)
 
 
 @dataclass(frozen=True, slots=True)
@@ -220,7 +219,6 @@ class FlightController:
         self._samples: deque[tuple[float, Vec3, Vec3]] = deque()  # (sample s, position, velocity)
         self._sample_v_sum = [0.0, 0.0, 0.0]  # the velocities in _samples, summed
         self.velocity_bias_m_s: Vec3 = (0.0, 0.0, 0.0)  # reported velocity - the track's
-        self.velocity_rotation_rad = 0.0  # the reported velocity's heading - the track's
         self._b_eff: Vec3 = (0.0, 0.0, 0.0)  # the correction applied to this tick's velocity
         self.max_velocity_bias_m_s = 0.0
         self._last_now_s: float | None = None
@@ -266,10 +264,6 @@ class FlightController:
         if self.mode == "reference" and phase in (State.ACCELERATING, State.GUIDING):
             b = self.velocity_bias_m_s
             v = state.velocity_m_s
-            if self.cfg.tracking.velocity_rotation:
-                # the reported velocity turned back by the measured rotation (horizontally)
-                c, sn = math.cos(self.velocity_rotation_rad), math.sin(self.velocity_rotation_rad)
-                b = (v[0] - (c * v[0] + sn * v[1]), v[1] - (-sn * v[0] + c * v[1]), b[2])
             self._b_eff = b
             corrected = VehicleState(
                 state.position_m,
@@ -495,17 +489,12 @@ class FlightController:
         a, clipped = saturate(n3, e3, lim.max_accel_horizontal_m_s2, lim.max_accel_vertical_m_s2)
         a = (a[0] + drag[0], a[1] + drag[1], a[2] + (drag[2] if dim == 3 else 0.0))
         b = self.velocity_bias_m_s
-        rotate = tr.velocity_rotation
-        if rotate:
-            pos, vel, a = self._rotated(pos, vel, a, state.position_m)
-            vel = (vel[0], vel[1], vel[2] + (b[2] if dim == 3 else 0.0))
-        else:
-            # the autopilot flies its own velocity estimate to the setpoint: carry its bias
-            vel = (vel[0] + b[0], vel[1] + b[1], vel[2] + (b[2] if dim == 3 else 0.0))
+        # the autopilot flies its own velocity estimate to the setpoint: carry its bias
+        vel = (vel[0] + b[0], vel[1] + b[1], vel[2] + (b[2] if dim == 3 else 0.0))
         if b_now is not None:
             if self._terminal_law(s_m) == "own":
                 pos, vel = self._terminal_own(pos, vel, state, t)
-            elif not rotate:
+            else:
                 vel = self._terminal_velocity(vel, t, b_now)
         rec = self.record
         if pt.waypoint_index > rec.waypoint_index:
@@ -520,24 +509,6 @@ class FlightController:
         rec.peak_accel_m_s2 = max(rec.peak_accel_m_s2, math.hypot(*a))
         self._last_accel = a
         return TickResult(Setpoint.pva_enu(pos, vel, a), accel_enu_m_s2=a)
-
-    def _rotated(self, pos: Vec3, vel: Vec3, a: Vec3, p: Vec3) -> tuple[Vec3, Vec3, Vec3]:
-        """tracking.velocity_rotation: the setpoint turned (horizontally) into the frame the
-        autopilot believes it flies in. PX4 SIH's reported velocity was rotated from the
-        track by up to 42° and back within 10 s while GPS_RAW_INT's course agreed with the
-        track, and the thrust's true horizontal acceleration was turned the other way from the
-        one its attitude estimate gave (correlation -0.66 over a flight): a heading-estimate
-        error. Position (about the vehicle), velocity and acceleration are turned by the
-        measured rotation, so what the autopilot executes in its frame is the wanted one."""
-        c, sn = math.cos(self.velocity_rotation_rad), math.sin(self.velocity_rotation_rad)
-
-        def r(x: float, y: float) -> tuple[float, float]:
-            return c * x - sn * y, sn * x + c * y
-
-        dx, dy = r(pos[0] - p[0], pos[1] - p[1])
-        vx, vy = r(vel[0], vel[1])
-        ax, ay = r(a[0], a[1])
-        return (p[0] + dx, p[1] + dy, pos[2]), (vx, vy, vel[2]), (ax, ay, a[2])
 
     def _observe_velocity_bias(self, state: VehicleState) -> None:
         """Reported velocity minus the velocity of the track the reported positions draw.
@@ -584,15 +555,6 @@ class FlightController:
             b0, b1, b2 = b0 * f / norm, b1 * f / norm, b2 * f / norm
         self.velocity_bias_m_s = (b0, b1, b2)
         self.max_velocity_bias_m_s = max(self.max_velocity_bias_m_s, min(norm, 1e9))
-        # the rotation of the reported velocity from the track's (horizontal), when moving
-        tx, ty = (p[0] - p0[0]) / span, (p[1] - p0[1]) / span
-        rx, ry = vs[0] / n, vs[1] / n
-        if tr.velocity_rotation and math.hypot(tx, ty) >= ROTATION_MIN_SPEED_M_S:
-            meas = math.atan2(tx * ry - ty * rx, tx * rx + ty * ry)
-            lim = math.radians(tr.max_velocity_rotation_deg)
-            meas = max(-lim, min(lim, meas))
-            kr = min(1.0, (t_s - q[-2][0]) / max(tr.velocity_rotation_tau_s, 1e-3))
-            self.velocity_rotation_rad += kr * (meas - self.velocity_rotation_rad)
 
     def _terminal_bias(self, s_m: float) -> tuple[float, ...] | None:
         """The reported velocity minus the track's over the final stretch, without the slow
