@@ -502,6 +502,29 @@ _SUMMARY_SIG = (
 )
 
 
+@_jit("float64(float64[:, ::1], int64, float64, float64, float64)")
+def last_leg_miss_m(rows, first, dest_x, dest_y, dest_z):
+    """The closest approach [m] to the destination along the polyline of the samples from row
+    `first` on (fly_loop's row layout: position in columns 1-3)."""
+    n = rows.shape[0]
+    miss = math.sqrt(
+        (dest_x - rows[first, 1]) ** 2 + (dest_y - rows[first, 2]) ** 2
+        + (dest_z - rows[first, 3]) ** 2
+    )  # fmt: skip
+    for k in range(first, n - 1):
+        ax, ay, az = rows[k, 1], rows[k, 2], rows[k, 3]
+        ex, ey, ez = rows[k + 1, 1] - ax, rows[k + 1, 2] - ay, rows[k + 1, 3] - az
+        wx, wy, wz = dest_x - ax, dest_y - ay, dest_z - az
+        den = ex * ex + ey * ey + ez * ez
+        s = (wx * ex + wy * ey + wz * ez) / den if den > 0.0 else 0.0
+        s = 0.0 if s < 0.0 else (1.0 if s > 1.0 else s)
+        cx, cy, cz = wx - s * ex, wy - s * ey, wz - s * ez
+        d = math.sqrt(cx * cx + cy * cy + cz * cz)
+        if d < miss:
+            miss = d
+    return miss
+
+
 @_jit(_SUMMARY_SIG)
 def flight_summary(rows, idxs, dim, n_wp, dest_x, dest_y, dest_z, obs, step_m):
     """What core/simulator.Flight reports about the rows of fly_loop (simulator.normal_components,
@@ -544,18 +567,5 @@ def flight_summary(rows, idxs, dim, n_wp, dest_x, dest_y, dest_z, obs, step_m):
     if first < 0:
         first = n - 1
     first = first - 1 if first > 0 else 0
-    # closest approach to the destination along the polyline of the last leg's samples
-    a = rows[first]
-    miss = math.sqrt((dest_x - a[1]) ** 2 + (dest_y - a[2]) ** 2 + (dest_z - a[3]) ** 2)
-    for k in range(first, n - 1):
-        a, b = rows[k], rows[k + 1]
-        ex, ey, ez = b[1] - a[1], b[2] - a[2], b[3] - a[3]
-        wx, wy, wz = dest_x - a[1], dest_y - a[2], dest_z - a[3]
-        den = ex * ex + ey * ey + ez * ez
-        s = (wx * ex + wy * ey + wz * ez) / den if den > 0.0 else 0.0
-        s = 0.0 if s < 0.0 else (1.0 if s > 1.0 else s)
-        cx, cy, cz = wx - s * ex, wy - s * ey, wz - s * ez
-        d = math.sqrt(cx * cx + cy * cy + cz * cz)
-        if d < miss:
-            miss = d
+    miss = last_leg_miss_m(rows, first, dest_x, dest_y, dest_z)
     return out, miss, clear, peak

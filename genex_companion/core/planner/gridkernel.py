@@ -16,7 +16,7 @@ import math
 
 import numpy as np
 
-from genex_companion.core.kernel import _jit
+from genex_companion.core.kernel import _jit, last_leg_miss_m
 
 
 @_jit("float64(float64, float64, float64, float64, float64, float64, float64, float64[:, ::1], "
@@ -281,17 +281,5 @@ def arrival_of(rows, idxs, n_wp, dest_x, dest_y, dest_z):
     vx, vy, vz = rows[n - 1, 4], rows[n - 1, 5], rows[n - 1, 6]
     heading = math.atan2(vy, vx)
     pitch = math.atan2(vz, math.hypot(vx, vy))
-    a = rows[first]
-    miss = math.sqrt((dest_x - a[1]) ** 2 + (dest_y - a[2]) ** 2 + (dest_z - a[3]) ** 2)
-    for k in range(first, n - 1):
-        ax0, ay0, az0 = rows[k, 1], rows[k, 2], rows[k, 3]
-        ex, ey, ez = rows[k + 1, 1] - ax0, rows[k + 1, 2] - ay0, rows[k + 1, 3] - az0
-        wx, wy, wz = dest_x - ax0, dest_y - ay0, dest_z - az0
-        den = ex * ex + ey * ey + ez * ez
-        s = (wx * ex + wy * ey + wz * ez) / den if den > 0.0 else 0.0
-        s = 0.0 if s < 0.0 else (1.0 if s > 1.0 else s)
-        cx, cy, cz = wx - s * ex, wy - s * ey, wz - s * ez
-        d = math.sqrt(cx * cx + cy * cy + cz * cz)
-        if d < miss:
-            miss = d
+    miss = last_leg_miss_m(rows, first, dest_x, dest_y, dest_z)
     return heading, pitch, miss, peak
