@@ -315,34 +315,23 @@ def test_speed_ladder_flies_a_tight_end_game_slower_and_says_so():
     assert abs(math.degrees(flight.final_heading_error_rad)) <= 0.5
 
 
-@pytest.mark.parametrize("speed_m_s", [4.0, 7.0, 10.0, 15.0])
-def test_an_obstacle_just_behind_the_destination_is_no_reason_to_refuse(speed_m_s):
-    """GIVEN the map hypothesis found (test_planner_properties): one 7 m obstacle whose surface
-    is 2.9 m behind the destination, the destination's heading 12 deg off the way away from it
-    WHEN planned at speed_m_s (4-15 m/s, accel limit 60 m/s²)
+# (the obstacle's centre y [m], speed [m/s]): 37.97 puts its surface 2.9 m behind the
+# destination (the map hypothesis found first); 38.97, 2.3 m behind (the map the 2D property
+# drew after the campaign test), landed only by the 1-1.25 m end-game arcs (before them:
+# refused "too tight", 807 routes flown, the best 0.51 deg off)
+BEHIND_THE_DESTINATION = [(37.96875, v) for v in (4.0, 7.0, 10.0, 15.0)] + [
+    (38.96875, v) for v in (5.5, 7.0)
+]
+
+
+@pytest.mark.parametrize(("centre_y_m", "speed_m_s"), BEHIND_THE_DESTINATION)
+def test_an_obstacle_just_behind_the_destination_is_no_reason_to_refuse(centre_y_m, speed_m_s):
+    """GIVEN one 7 m obstacle 2.3-2.9 m behind the destination, the destination's heading
+    12 deg off the way away from it
+    WHEN planned at speed_m_s (accel limit 60 m/s²)
     THEN a route is accepted at that speed, and flown at 0.2 m and 5 cm steps it keeps the
     margin and lands within 0.5 deg (before the end-games: "too tight" at every speed)."""
-    obstacles = [Obstacle((37.96875, 37.96875), 7.0)]
-    start, sdir = (0.0, 0.0), (1.0, 0.0)
-    dest, ddir = (45.0, 45.0), (math.cos(1.0), math.sin(1.0))
-    report = plan(start, sdir, dest, ddir, obstacles, PARAMS, speed_m_s=speed_m_s)
-    assert report.flyout_speed_m_s == speed_m_s
-    for step_m in (0.2, 0.05):
-        flight = fly(start, (speed_m_s, 0.0), report.waypoints, obstacles, PARAMS,
-                     step_m / speed_m_s)  # fmt: skip
-        assert flight.reached and flight.min_clearance_m > 0.2
-        assert abs(math.degrees(flight.final_heading_error_rad)) <= 0.5
-
-
-@pytest.mark.parametrize("speed_m_s", [5.5, 7.0])
-def test_an_obstacle_closer_behind_the_destination_is_landed_by_a_tighter_end_game(speed_m_s):
-    """GIVEN the map the 2D property drew after the campaign test (a 7 m obstacle whose surface
-    is 2.3 m behind the destination, 1 m closer than the map above)
-    WHEN planned at speed_m_s
-    THEN a route is accepted at that speed, and flown at 0.2 m and 5 cm steps it keeps the
-    margin and lands within 0.5 deg (before the 1-1.25 m end-game arcs: refused "too tight",
-    807 routes flown, the best 0.51 deg off)."""
-    obstacles = [Obstacle((37.96875, 38.96875), 7.0)]
+    obstacles = [Obstacle((37.96875, centre_y_m), 7.0)]
     start, sdir = (0.0, 0.0), (1.0, 0.0)
     dest, ddir = (45.0, 45.0), (math.cos(1.0), math.sin(1.0))
     report = plan(start, sdir, dest, ddir, obstacles, PARAMS, speed_m_s=speed_m_s)
