@@ -176,7 +176,9 @@ def test_the_tlog_records_a_frame_at_its_kernel_receive_time_not_at_the_drain(tm
     from pymavlink import mavutil
 
     port = free_port()
-    cfg = companion_config().with_overrides(url=f"udpin:127.0.0.1:{port}")
+    cfg = companion_config(tick=dict(receive="tick")).with_overrides(
+        url=f"udpin:127.0.0.1:{port}"
+    )
     path = tmp_path / "f.tlog"
     d = Daemon(low_mission(), cfg, tlog_path=str(path))
     window = {}
