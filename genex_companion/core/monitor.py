@@ -130,10 +130,16 @@ class FlightMonitor:
         *,
         sample_time_s: float | None = None,
         check_path: bool = True,
+        track_velocity_m_s: Sequence[float] | None = None,
     ) -> Trip | None:
         """One trusted state at t_s [s]. sample_time_s: the autopilot's sample time (a repeated
         one, an extrapolated state, is not used for the achieved acceleration). check_path:
-        hold the vehicle to the planned path (off while taking off and braking)."""
+        hold the vehicle to the planned path (off while taking off and braking).
+        track_velocity_m_s: the velocity of the track the reported positions draw [m/s] (the
+        controller's estimate), which the prediction along the path drifts with; None: the
+        reported velocity. Real PX4 SIH reports a velocity turned 10-14° from its own track
+        for seconds (0.75 m/s across the path at 2.7 m/s): drifted a second with that, the
+        prediction put paper-2d-two's vehicle into an obstacle it passed 0.55 m clear."""
         lim, d = self.limits, self.dim
         if d == 2:
             p = (float(position_m[0]), float(position_m[1]))
@@ -151,7 +157,9 @@ class FlightMonitor:
         along = None
         if check_path and self.path is not None:
             pr = self.path.project(p, self.s_m, 1.0, 1.0 + 2.0 * speed)
-            along = self._path_motion(pr.s_m, p, v)
+            tv = track_velocity_m_s
+            vt = v if tv is None else tuple(float(x) for x in tv[:d])
+            along = self._path_motion(pr.s_m, p, vt)
             # the predicted points lie within (speed along + speed across) x tau of p
             reach = (along[1] + math.hypot(*along[3])) * h
         else:

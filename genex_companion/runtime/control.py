@@ -232,13 +232,15 @@ class FlightController:
         """The setpoint for `phase` at now_s [s] from a trusted state (math frame)."""
         self._phase_start.setdefault(phase, now_s)
         flying = phase in (State.ACCELERATING, State.GUIDING)
+        v, b = state.velocity_m_s, self.velocity_bias_m_s
         trip = self.monitor.update(
             now_s,
             state.position_m,
-            state.velocity_m_s,
+            v,
             self._last_accel,
             sample_time_s=state.time_boot_ms / 1000.0,
             check_path=flying,
+            track_velocity_m_s=(v[0] - b[0], v[1] - b[1], v[2] - b[2]),
         )
         self._track(state)
         self._observe_velocity_bias(state)

@@ -271,3 +271,29 @@ def test_the_prediction_along_the_path_trips_on_a_drift_toward_the_obstacle():
     trip = mon.update(0.0, p, v)
     assert trip is not None and trip.kind == CLEARANCE and "predicted" in trip.reason
     assert "obstacle 1" in trip.reason and not mon.breached
+
+
+def test_the_prediction_drifts_with_the_tracks_velocity_not_a_turned_reported_one():
+    # GIVEN the same turn and obstacle, the vehicle 0.2 m outside the path flying along it at
+    # 2 m/s (its positions draw that track), while the autopilot reports that velocity turned
+    # 0.3 m/s further out (real PX4 SIH: 10-14 deg off its own track for seconds)
+    path, _ = quarter_turn_path()
+    obs = (_outside_obstacle(path),)
+    th = math.radians(45.0)
+    out = (-math.cos(th), math.sin(th))
+    p = (10.0 - 10.2 * math.cos(th), 5.0 + 10.2 * math.sin(th))
+    track = (2.0 * math.sin(th), 2.0 * math.cos(th))
+    reported = (track[0] + 0.3 * out[0], track[1] + 0.3 * out[1])
+
+    def monitor():
+        mon = FlightMonitor(path, obs, 2, limits(horizon_s=1.5))
+        mon.s_m = path.project(p, 0.0, 0.0, path.s_end_m).s_m
+        return mon
+
+    # WHEN it is monitored with the track's velocity given, and without it
+    with_track = monitor().update(0.0, p, reported, track_velocity_m_s=track)
+    reported_only = monitor().update(0.0, p, reported)
+    # THEN only the reported velocity's drift reaches the obstacle: the track's keeps the
+    # offset's clearance and does not stop a flight that is clear
+    assert reported_only is not None and "predicted" in reported_only.reason
+    assert with_track is None
