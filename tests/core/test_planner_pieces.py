@@ -362,9 +362,9 @@ def test_clearance_within_a_reach_is_exact_below_it(dim):
     assert (got[~below] >= 1.5).all()
 
 
-def test_sector_roadmap_keeps_the_nearest_free_node_of_every_direction_sector():
-    # GIVEN a random 3D map and its sector roadmap (26 sectors, 40 nearest nodes looked at)
-    rng = np.random.default_rng(5)
+def _random_sector_roadmap(rng):
+    """25 random spheres between (5, 5, 5) and (35, 35, 35) m and the sector roadmap from the
+    origin to (40, 40, 40) (26 sectors, 40 nearest nodes looked at): (index, roadmap)."""
     obs = [Obstacle(tuple(float(x) for x in rng.uniform(5.0, 35.0, 3)), float(rng.uniform(1, 3)))
            for _ in range(25)]  # fmt: skip
     index = index_of(obs)
@@ -372,6 +372,13 @@ def test_sector_roadmap_keeps_the_nearest_free_node_of_every_direction_sector():
     rm = build_roadmap(index, start, d, dest, d, min_gap_m=1.0, need_m=0.5,
                        standoff_m=np.full(index.n, 1.5), approach_m=10.0, start_cone_deg=45.0,
                        entry_cone_deg=60.0, direct_cone_deg=15.0, neighbours=40)  # fmt: skip
+    return index, rm
+
+
+def test_sector_roadmap_keeps_the_nearest_free_node_of_every_direction_sector():
+    # GIVEN a random 3D map and its sector roadmap (26 sectors, 40 nearest nodes looked at)
+    rng = np.random.default_rng(5)
+    index, rm = _random_sector_roadmap(rng)
     # WHEN its edges are built (the nearest free node per sector found round by round)
     src, dst, _ = rm._edges()
     edges = set(zip(src.tolist(), dst.tolist(), strict=True))
@@ -402,14 +409,7 @@ def test_lazy_sector_edges_are_the_full_edge_set():
     WHEN every node's edges are found one node at a time (as the lazy A* expands them)
     THEN they are exactly the edges, with the same costs, of the full build for every node,
     and the A* path costs what Dijkstra's shortest path over the full build costs."""
-    rng = np.random.default_rng(11)
-    obs = [Obstacle(tuple(float(x) for x in rng.uniform(5.0, 35.0, 3)), float(rng.uniform(1, 3)))
-           for _ in range(25)]  # fmt: skip
-    index = index_of(obs)
-    start, dest, d = np.zeros(3), np.full(3, 40.0), np.ones(3) / math.sqrt(3.0)
-    rm = build_roadmap(index, start, d, dest, d, min_gap_m=1.0, need_m=0.5,
-                       standoff_m=np.full(index.n, 1.5), approach_m=10.0, start_cone_deg=45.0,
-                       entry_cone_deg=60.0, direct_cone_deg=15.0, neighbours=40)  # fmt: skip
+    _, rm = _random_sector_roadmap(np.random.default_rng(11))
     src, dst, w = rm._edges()
     full = {(a, b): c for a, b, c in zip(src.tolist(), dst.tolist(), w.tolist(), strict=True)}
     lazy = {}
